@@ -1,0 +1,32 @@
+# Every target does its own set-up: a fresh clone needs only `make reproduce` or `make test`.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: setup reproduce demo test bench clean-cache
+
+$(STAMP): pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[dev]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+reproduce: $(STAMP)
+	$(PY) -m baselines.reproduce_paper
+
+demo: $(STAMP)
+	$(PY) -m baselines.demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) -m baselines.bench_model
+	$(PY) -m baselines.bench_env
+
+# numba's cache does not notice edits in a called kernel of another module.
+clean-cache:
+	find cpmmc_gym -name '*.nbi' -delete -o -name '*.nbc' -delete

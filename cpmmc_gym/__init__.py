@@ -1,0 +1,18 @@
+"""cpmmc-gym: cooperative multiple mobile cranes as a validated Gymnasium benchmark.
+
+``import cpmmc_gym`` registers ``CPMMC-v0`` and stays light (numpy, numba,
+gymnasium; no torch, no matplotlib).
+"""
+
+from .errors import InfeasibleConfigurationError, WorkspaceError
+from .model import CPMMCModel, status_message
+from .params import CPMMCParams
+
+__all__ = [
+    "CPMMCParams",
+    "CPMMCModel",
+    "InfeasibleConfigurationError",
+    "WorkspaceError",
+    "status_message",
+]
+__version__ = "0.1.0"

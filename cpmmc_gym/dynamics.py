@@ -1,0 +1,155 @@
+"""Lagrange dynamics of the CPMMC as numba kernels (MODEL.md s. 5; eqs. 36-72).
+
+    M(q) q_ddot + C(q, q_dot) q_dot + G(q) = tau + tau_dist
+
+Kinetic energy: load K_m = 1/2 m |J q_dot|^2; booms (thin uniform rods)
+K_L = sum 1/2 (Jbar theta_dot^2 + Jtilde(theta) phi_dot^2) with
+Jbar = m_L L^2/3 (eq. 49), Jtilde = m_L L^2 cos^2(theta)/3 (eq. 50); turrets
+K_r = sum 1/2 J_r phi_dot^2.  Potential: V = m g Z + sum m_L g l_g sin(theta).
+
+The load's part of C is m J^T Jdot: for the metric J^T J pulled back from the
+load's flat space, the Christoffel symbols of the first kind are
+Gamma_{i,jk} = sum_a J_ai d2P_a/dq_j dq_k, so C_ij = sum_k Gamma_{i,jk} qdot_k
+= (J^T Jdot)_ij exactly, and Mdot - 2C = m (Jdot^T J - J^T Jdot) is skew.
+The booms' diagonal, l_c-dependent inertias add their own Christoffel terms.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._jit import JIT_OPTIONS
+
+from .kinematics import NON_FINITE, OK, WORK_ROWS, load_kinematics_kernel, luffing_state
+from .params import IDX_BOOM_MASS, IDX_G, IDX_L, IDX_LG, IDX_THETA, IDX_TURRET_INERTIA
+
+
+SINGULAR_MASS_MATRIX = 6
+
+
+@njit(**JIT_OPTIONS)
+def dynamics_terms_kernel(q, qdot, mass, p, actuated, work, M, C, G, P, Pdot, J, Jdot):
+    """M(q), C(q, qdot) (Christoffel form) and G(q) into M, C, G.
+
+    Also leaves the load's P, Pdot, J and Jdot in the arrays given.
+    ``work`` is a (WORK_ROWS, 9) scratch array.  Returns a status code.
+    """
+    dof = q.shape[0]
+    st = load_kinematics_kernel(q, qdot, p, actuated, work, P, Pdot, J, Jdot)
+    if st != OK:
+        return st
+    g = p[IDX_G]
+    for a in range(dof):
+        G[a] = mass * g * J[2, a]
+        for b in range(dof):
+            M[a, b] = mass * (J[0, a] * J[0, b] + J[1, a] * J[1, b] + J[2, a] * J[2, b])
+            C[a, b] = mass * (J[0, a] * Jdot[0, b] + J[1, a] * Jdot[1, b] + J[2, a] * Jdot[2, b])
+    mL = p[IDX_BOOM_MASS]
+    L = p[IDX_L]
+    Jbar = mL * L * L / 3.0
+    for i in range(3):
+        th, d1, d2, thd, lcd = luffing_state(q, qdot, i, p, actuated)
+        cth = math.cos(th)
+        sth = math.sin(th)
+        M[i, i] += Jbar * cth * cth + p[IDX_TURRET_INERTIA]
+        if actuated:
+            s = 6 + i
+            M[s, s] += Jbar * d1 * d1
+            # a = Jtilde(theta(lc)) + J_r, c = Jbar theta'^2; derivatives in lc
+            a_p = -2.0 * Jbar * cth * sth * d1
+            c_p = 2.0 * Jbar * d1 * d2
+            phid = qdot[i]
+            C[i, i] += 0.5 * a_p * lcd
+            C[i, s] += 0.5 * a_p * phid
+            C[s, i] -= 0.5 * a_p * phid
+            C[s, s] += 0.5 * c_p * lcd
+            G[s] += mL * g * p[IDX_LG] * cth * d1
+    return OK
+
+
+@njit(**JIT_OPTIONS)
+def cholesky_solve(A, b, x):
+    """Solve A x = b for symmetric positive definite A (overwrites A with L).
+
+    Returns False when A is not numerically positive definite.
+    """
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= A[i, k] * A[j, k]
+            A[i, j] = t / d
+    for i in range(n):
+        t = b[i]
+        for k in range(i):
+            t -= A[i, k] * x[k]
+        x[i] = t / A[i, i]
+    for i in range(n - 1, -1, -1):
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= A[k, i] * x[k]
+        x[i] = t / A[i, i]
+    return True
+
+
+@njit(**JIT_OPTIONS)
+def forward_dynamics_kernel(q, qdot, tau, mass, p, actuated, scratch, qddot):
+    """q_ddot = M^{-1} (tau - C q_dot - G).  ``scratch`` from :func:`make_scratch`.
+
+    Returns a status code.
+    """
+    dof = q.shape[0]
+    w = WORK_ROWS
+    work = scratch[0:w]
+    M = scratch[w : w + dof, 0:dof]
+    C = scratch[w + 9 : w + 9 + dof, 0:dof]
+    J = scratch[w + 18 : w + 21, 0:dof]
+    Jdot = scratch[w + 21 : w + 24, 0:dof]
+    G = scratch[w + 24, 0:dof]
+    rhs = scratch[w + 25, 0:dof]
+    P = scratch[w + 26, 0:3]
+    Pdot = scratch[w + 26, 3:6]
+    st = dynamics_terms_kernel(q, qdot, mass, p, actuated, work, M, C, G, P, Pdot, J, Jdot)
+    if st != OK:
+        return st
+    for a in range(dof):
+        acc = tau[a] - G[a]
+        for b in range(dof):
+            acc -= C[a, b] * qdot[b]
+        rhs[a] = acc
+    if not cholesky_solve(M, rhs, qddot):
+        return SINGULAR_MASS_MATRIX
+    for a in range(dof):
+        if not math.isfinite(qddot[a]):
+            return NON_FINITE
+    return OK
+
+
+@njit(cache=True)
+def make_scratch():
+    """Scratch rows for one state's dynamics evaluation (any dof <= 9)."""
+    return np.empty((WORK_ROWS + 27, 9))
+
+
+@njit(**JIT_OPTIONS)
+def potential_energy_kernel(q, P, mass, p, actuated):
+    """V = m g Z + sum_i m_L g l_g sin(theta_i) (eqs. 39, 54)."""
+    V = mass * p[IDX_G] * P[2]
+    for i in range(3):
+        if actuated:
+            th = luffing_state(q, q, i, p, actuated)[0]
+        else:
+            th = p[IDX_THETA]
+        V += p[IDX_BOOM_MASS] * p[IDX_G] * p[IDX_LG] * math.sin(th)
+    return V
