@@ -16,3 +16,12 @@ __all__ = [
     "status_message",
 ]
 __version__ = "0.1.0"
+
+from gymnasium.envs.registration import register as _register
+
+_register(
+    id="CPMMC-v0",
+    entry_point="cpmmc_gym.envs.cpmmc_env:CPMMCEnv",
+    vector_entry_point="cpmmc_gym.envs.vector_env:CPMMCVectorEnv",
+    max_episode_steps=None,
+)

@@ -47,7 +47,10 @@ WORK_ROWS = 30
 
 STATUS_MESSAGES = {
     OK: "ok",
-    NO_INTERSECTION: "infeasible: the three cable spheres do not intersect (no real trilateration root)",
+    NO_INTERSECTION: (
+        "infeasible: the three cable spheres do not intersect, or a cable length is <= 0 "
+        "(no real trilateration root)"
+    ),
     COLLINEAR_TIPS: "singular: the three boom tips are (nearly) collinear",
     LOAD_IN_TIP_PLANE: "singular: the load is (nearly) in the plane of the boom tips",
     NON_FINITE: "non-finite state",
@@ -184,6 +187,9 @@ def forward_kinematics_kernel(q, p, actuated, tips, out):
     for k in range(q.shape[0]):
         if not math.isfinite(q[k]):
             return NON_FINITE
+    for i in range(3):
+        if not q[3 + i] > 0.0:
+            return NO_INTERSECTION  # a cable of length <= 0 (|l| would give a mirrored, wrong P)
     boom_tips_kernel(q, p, actuated, tips)
     for i in range(3):
         if not math.isfinite(tips[i, 2]):
@@ -330,7 +336,9 @@ def inverse_kinematics_kernel(P, Pd, Pdd, p, actuated, q, qd, qdd):
     (Pd, Pdd) are the load's velocity and acceleration; (qd, qdd) receive the
     exact joint velocity and acceleration of that constrained solution.
     Returns a status code (OUTSIDE_WORKSPACE when a boom cannot reach, a
-    cable would have length <= 0, or the load would not hang below the tips).
+    cable would have length <= 0, or the load would not hang below the tips,
+    i.e. below each tip and below the plane through them: forward kinematics
+    of the result must give P back).
     """
     L = p[IDX_L]
     s = p[IDX_S]
@@ -421,4 +429,10 @@ def inverse_kinematics_kernel(P, Pd, Pdd, p, actuated, q, qd, qdd):
     st = forward_kinematics_kernel(q, p, actuated, tips, Pchk)
     if st != OK:
         return st
+    # A target below every tip may still lie above the (tilted) plane of the
+    # tips; the hanging root is then the other one, so P is not reachable.
+    tol = 1e-7 * (1.0 + max(q[3], max(q[4], q[5])))
+    for c in range(3):
+        if not abs(Pchk[c] - P[c]) <= tol:
+            return OUTSIDE_WORKSPACE
     return OK

@@ -1,0 +1,194 @@
+"""Everything that defines one trial, shared by the single and the vector env.
+
+:class:`TrialSetup` validates the env's keyword arguments and builds the
+model, the reference on the control grid, the repetitive disturbance table,
+the action limits, the observation bounds and the reward settings.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..disturbances import NoDisturbance, PaperDisturbance, SmoothNoise, sample_on_grid
+from ..model import CPMMCModel
+from ..params import CPMMCParams
+from ..trajectory import CartesianPath, HelixPath, JointReference
+from . import transition as tr
+
+#: Default actuator limits: slewing torque [N m], winch force [N], cylinder force [N].
+#: Chosen (the paper gives none) an order of magnitude above the largest
+#: efforts of the paper's figures and of our 10 t runs (slewing ~1e4 N m with
+#: plant-scaled gains, cable ~4e4 N static for 10 t, cylinders ~3e5 N).
+DEFAULT_ACTION_LIMITS = {"slewing": 2.0e5, "winch": 2.0e5, "cylinder": 2.0e6}
+
+DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "effort": 0.1, "lateral": 0.1}
+
+TERMINATION_REASONS = {
+    1: "infeasible_geometry",
+    2: "singular_geometry",
+    3: "singular_geometry",
+    4: "non_finite_state",
+    5: "infeasible_geometry",
+    6: "singular_geometry",
+    tr.CABLE_SLACK: "cable_slack",
+    tr.LOAD_ERROR_LIMIT: "load_error_limit",
+    tr.LOAD_BELOW_GROUND: "load_below_ground",
+    tr.STATE_OUT_OF_BOUNDS: "state_out_of_bounds",
+}
+
+
+def _positive(name, value, upper=math.inf):
+    if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value) and 0 < value < upper):
+        raise ValueError(f"{name} must be a finite number in (0, {upper}), got {value!r}")
+    return float(value)
+
+
+@dataclass
+class TrialSetup:
+    """Validated description of one repeated trial (see :class:`CPMMCEnv` for the arguments)."""
+
+    payload_mass: float = 3000.0
+    luffing: str = "fixed"
+    duration: float = 4.0
+    dt: float = 0.01
+    n_substeps: int = 2
+    disturbance: str | Callable = "paper"
+    disturbance_noise_std: float | np.ndarray = 0.0
+    reference: CartesianPath | None = None
+    reward_weights: dict | None = None
+    tracking_scale: float = 0.25
+    lateral_scale: float = 1000.0
+    min_tension: float = 0.0
+    terminate_on_slack: bool = True
+    max_load_error: float = 2.0
+    observation_noise_std: float = 0.0
+    action_limits: dict | np.ndarray | None = None
+    params: CPMMCParams | None = None
+    model: CPMMCModel = field(init=False)
+
+    def __post_init__(self):
+        _positive("payload_mass", self.payload_mass)
+        if self.params is None:
+            self.params = CPMMCParams(payload_mass=float(self.payload_mass), luffing=self.luffing)
+        elif not isinstance(self.params, CPMMCParams):
+            raise ValueError("params must be a CPMMCParams")
+        else:
+            self.params = self.params.replace(payload_mass=float(self.payload_mass), luffing=self.luffing)
+        self.model = CPMMCModel(self.params)
+        dof = self.model.dof
+        self.duration = _positive("duration", self.duration, 3600.0)
+        self.dt = _positive("dt", self.dt, 1.0)
+        if not (isinstance(self.n_substeps, (int, np.integer)) and 1 <= self.n_substeps <= 1000):
+            raise ValueError(f"n_substeps must be an integer in [1, 1000], got {self.n_substeps!r}")
+        self.n_steps = int(round(self.duration / self.dt))
+        if self.n_steps < 1 or abs(self.n_steps * self.dt - self.duration) > 1e-9 * self.duration:
+            raise ValueError(f"duration ({self.duration}) must be a whole multiple of dt ({self.dt})")
+        self.tracking_scale = _positive("tracking_scale", self.tracking_scale)
+        self.lateral_scale = _positive("lateral_scale", self.lateral_scale)
+        self.max_load_error = _positive("max_load_error", self.max_load_error)
+        if not (isinstance(self.min_tension, (int, float)) and math.isfinite(self.min_tension)):
+            raise ValueError(f"min_tension must be a finite number [N], got {self.min_tension!r}")
+        obs_std = np.asarray(self.observation_noise_std, dtype=float)
+        if obs_std.ndim > 1 or not (np.isfinite(obs_std).all() and (obs_std >= 0).all()):
+            raise ValueError("observation_noise_std must be a finite scalar or per-entry vector >= 0")
+        self.observation_noise_std = obs_std
+        # reward
+        w = dict(DEFAULT_REWARD_WEIGHTS)
+        if self.reward_weights is not None:
+            unknown = set(self.reward_weights) - set(w)
+            if unknown:
+                raise ValueError(f"reward_weights keys must be among {sorted(w)}, got {sorted(unknown)}")
+            w.update(self.reward_weights)
+        for k, v in w.items():
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"reward_weights[{k!r}] must be a finite number >= 0, got {v!r}")
+        self.reward_weights = w
+        # actuator limits
+        if self.action_limits is None or isinstance(self.action_limits, dict):
+            lim = dict(DEFAULT_ACTION_LIMITS)
+            if self.action_limits:
+                unknown = set(self.action_limits) - set(lim)
+                if unknown:
+                    raise ValueError(f"action_limits keys must be among {sorted(lim)}, got {sorted(unknown)}")
+                lim.update(self.action_limits)
+            vec = np.array([lim["slewing"]] * 3 + [lim["winch"]] * 3 + ([lim["cylinder"]] * 3 if dof == 9 else []))
+        else:
+            vec = np.asarray(self.action_limits, dtype=float).reshape(-1)
+            if vec.shape != (dof,):
+                raise ValueError(f"action_limits must be a dict or an array of shape ({dof},)")
+        if not (np.isfinite(vec).all() and (vec > 0).all()):
+            raise ValueError("action_limits must be finite and > 0 [N m, N]")
+        self.action_limit = vec.astype(np.float64)
+        # reference on the grid t_k = k dt, k = 0..K
+        path = self.reference if self.reference is not None else HelixPath()
+        self.reference = path
+        self.times = np.arange(self.n_steps + 1) * self.dt
+        self.joint_reference = JointReference.from_path(self.model, path, self.times)
+        self.phase = np.ascontiguousarray(self.times / self.duration)
+        # repetitive disturbance, sampled once on the RK4 stage grid
+        if isinstance(self.disturbance, str):
+            if self.disturbance == "paper":
+                d = PaperDisturbance(dof=dof)
+            elif self.disturbance == "none":
+                d = NoDisturbance(dof=dof)
+            else:
+                raise ValueError(f"disturbance must be 'paper', 'none' or a callable, got {self.disturbance!r}")
+        elif callable(self.disturbance):
+            d = self.disturbance
+        else:
+            raise ValueError(f"disturbance must be 'paper', 'none' or a callable, got {self.disturbance!r}")
+        self.disturbance_fn = d
+        self.disturbance_table = sample_on_grid(d, self.n_steps, self.dt, self.n_substeps, dof)
+        noise = np.asarray(self.disturbance_noise_std, dtype=float)
+        if noise.ndim > 1 or noise.size not in (1, dof) or not (np.isfinite(noise).all() and (noise >= 0).all()):
+            raise ValueError(f"disturbance_noise_std must be a scalar or ({dof},) array >= 0 [N m, N]")
+        self.disturbance_noise_std = noise
+        # settings vector for the kernel
+        s = np.zeros(tr.N_SETTINGS)
+        s[tr.C_W_TRACK] = w["tracking"]
+        s[tr.C_W_EFFORT] = w["effort"]
+        s[tr.C_W_LATERAL] = w["lateral"]
+        s[tr.C_TRACK_SCALE] = self.tracking_scale
+        s[tr.C_LATERAL_SCALE] = self.lateral_scale
+        s[tr.C_MIN_TENSION] = self.min_tension
+        s[tr.C_MAX_LOAD_ERROR] = self.max_load_error
+        s[tr.C_TERMINATE_ON_SLACK] = 1.0 if self.terminate_on_slack else 0.0
+        self.settings = s
+        self.layout = tr.observation_layout(dof)
+        self.obs_low, self.obs_high = self._observation_bounds(dof)
+
+    @property
+    def has_noise(self) -> bool:
+        return bool(np.any(self.disturbance_noise_std > 0))
+
+    def disturbance_for_trial(self, rng: np.random.Generator) -> np.ndarray:
+        """The trial's disturbance table: the repetitive part plus, if configured, seeded noise."""
+        if not self.has_noise:
+            return self.disturbance_table
+        noise = SmoothNoise(self.disturbance_noise_std, self.model.dof, self.duration, rng)
+        return self.disturbance_table + sample_on_grid(noise, self.n_steps, self.dt, self.n_substeps, self.model.dof)
+
+    def _observation_bounds(self, dof):
+        """Finite bounds; leaving them ends the episode (``state_out_of_bounds``)."""
+        ang = 2 * math.pi
+        length = 100.0
+        low = np.empty(4 * dof + 7)
+        high = np.empty(4 * dof + 7)
+        lay = self.layout
+        per_joint = np.array([ang] * 3 + [length] * (dof - 3))
+        low[lay["joint_error"]], high[lay["joint_error"]] = -per_joint, per_joint
+        low[lay["joint_velocity_error"]], high[lay["joint_velocity_error"]] = -50.0, 50.0
+        low[lay["q"]] = np.array([-ang] * 3 + [0.0] * (dof - 3))
+        high[lay["q"]] = per_joint
+        low[lay["qdot"]], high[lay["qdot"]] = -50.0, 50.0
+        low[lay["load_error"]], high[lay["load_error"]] = -50.0, 50.0
+        low[lay["load_velocity_error"]], high[lay["load_velocity_error"]] = -100.0, 100.0
+        low[lay["phase"]], high[lay["phase"]] = 0.0, 1.0
+        return low, high
+
+    def termination_reason(self, code: int) -> str | None:
+        return None if code == 0 else TERMINATION_REASONS.get(int(code), f"status_{int(code)}")
