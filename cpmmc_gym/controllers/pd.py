@@ -1,0 +1,82 @@
+"""PD tracking with model feedforward: the paper's baseline (MODEL.md s. 7)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Controller, joint_errors
+from .feedforward import Feedforward
+
+__all__ = ["PDController", "paper_gains", "plant_scaled_gains"]
+
+
+def paper_gains(dof: int) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 99: K_p0 = 2 K_d0 = diag(3000, 3000, 3000, 1500, 1500, 1500).
+
+    The paper has no luffing cylinders in its case study; for the 9-input
+    model we give the cylinders the cable gains (our choice, documented).
+    """
+    kp = np.array([3000.0] * 3 + [1500.0] * (dof - 3))
+    return kp, kp / 2.0
+
+
+def plant_scaled_gains(model, omega: float = 2.0, zeta: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Gains scaled to the plant: K_p = omega^2 I_eff, K_d = 2 zeta omega I_eff per joint.
+
+    I_eff is the diagonal of M at the start of the default helix (slewing
+    ~1.5e5 kg m^2 including the load's share, cables ~3e3 kg for 3 t), so
+    every joint gets closed-loop natural frequency ~omega.  Choice (not the
+    paper's): with the literal eq. 99 gains the loop is ~0.1-0.3 rad/s.
+    """
+    from ..trajectory import HelixPath
+
+    q0 = model.inverse_kinematics(HelixPath().position(0.0))
+    inertia = np.diag(model.mass_matrix(q0))
+    return omega**2 * inertia, 2.0 * zeta * omega * inertia
+
+
+class PDController(Controller):
+    """tau = tau_ff(q_d) + K_p e + K_d e_dot, e = q_d - q.
+
+    Parameters
+    ----------
+    model : CPMMCModel
+        The env's model, for the feedforward.
+    kp, kd : (dof,) arrays
+        Diagonal gains [N m/rad, N/m; N m s/rad, N s/m].
+    feedforward : {"none", "gravity", "inverse_dynamics"}
+        Model term along q_d (the ILC's T_{-1}).
+    layout : dict
+        The env's ``observation_structure``.
+    """
+
+    def __init__(self, model, kp, kd, layout: dict, feedforward: str = "gravity"):
+        self.model = model
+        self.dof = model.dof
+        self.kp = np.broadcast_to(np.asarray(kp, dtype=float), (self.dof,)).copy()
+        self.kd = np.broadcast_to(np.asarray(kd, dtype=float), (self.dof,)).copy()
+        if not (np.isfinite(self.kp).all() and np.isfinite(self.kd).all() and (self.kp >= 0).all() and (self.kd >= 0).all()):
+            raise ValueError("kp and kd must be finite and >= 0")
+        self.layout = layout
+        self.feedforward = Feedforward(model, feedforward)
+
+    @classmethod
+    def from_paper(cls, model, layout: dict, feedforward: str = "gravity") -> "PDController":
+        """Eq. 99 gains exactly."""
+        kp, kd = paper_gains(model.dof)
+        return cls(model, kp, kd, layout, feedforward)
+
+    @classmethod
+    def from_env(cls, env, gains: str = "plant", feedforward: str = "gravity", **kw) -> "PDController":
+        """Build from an env: ``gains="paper"`` (eq. 99) or ``"plant"`` (:func:`plant_scaled_gains`)."""
+        u = env.unwrapped
+        if gains == "paper":
+            return cls.from_paper(u.model, u.observation_structure, feedforward)
+        if gains == "plant":
+            kp, kd = plant_scaled_gains(u.model, **kw)
+            return cls(u.model, kp, kd, u.observation_structure, feedforward)
+        raise ValueError(f"gains must be 'paper' or 'plant', got {gains!r}")
+
+    def act(self, obs, info) -> np.ndarray:
+        e, ed = joint_errors(obs, self.layout)
+        return self.feedforward(info) + self.kp * e + self.kd * ed
