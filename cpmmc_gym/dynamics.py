@@ -50,10 +50,13 @@ def dynamics_terms_kernel(q, qdot, mass, p, actuated, work, M, C, G, P, Pdot, J,
     mL = p[IDX_BOOM_MASS]
     L = p[IDX_L]
     Jbar = mL * L * L / 3.0
+    geo = work[30:33]  # per-crane trigonometry left by load_kinematics_kernel
     for i in range(3):
-        th, d1, d2, thd, lcd = luffing_state(q, qdot, i, p, actuated)
-        cth = math.cos(th)
-        sth = math.sin(th)
+        cth = geo[i, 2]
+        sth = geo[i, 3]
+        d1 = geo[i, 4]
+        d2 = geo[i, 5]
+        lcd = geo[i, 7]
         M[i, i] += Jbar * cth * cth + p[IDX_TURRET_INERTIA]
         if actuated:
             s = 6 + i

@@ -22,6 +22,7 @@ from numba import njit
 from ._jit import JIT_OPTIONS
 
 from .params import (
+    IDX_COS_THETA,
     IDX_F,
     IDX_H,
     IDX_L,
@@ -30,6 +31,7 @@ from .params import (
     IDX_OY,
     IDX_PSI,
     IDX_S,
+    IDX_SIN_THETA,
     IDX_SINGULAR_TOL,
     IDX_THETA,
     IDX_TIP_DISTANCE,
@@ -43,7 +45,7 @@ NON_FINITE = 4
 OUTSIDE_WORKSPACE = 5
 
 #: rows of the scratch array of :func:`load_kinematics_kernel` (9 columns)
-WORK_ROWS = 30
+WORK_ROWS = 33
 
 STATUS_MESSAGES = {
     OK: "ok",
@@ -105,24 +107,56 @@ def luffing_state(q, qdot, i, p, actuated):
 
 # --------------------------------------------------------------------------- tips
 @njit(**JIT_OPTIONS)
-def boom_tips_kernel(q, p, actuated, tips):
-    """Boom tips A_i (MODEL.md s. 1, eqs. 11-14) into ``tips`` (3, 3).
+def crane_geometry_kernel(q, qdot, p, actuated, geo, tips):
+    """Per-crane trigonometry and the boom tips A_i (MODEL.md s. 1, eqs. 11-14).
 
-    A_i = O_i + (L cos theta_i - s) u_i + L sin theta_i e_z with the heading
-    u_i = (cos(psi_i + phi_i), sin(psi_i + phi_i), 0).
+    ``geo`` (3, 8) receives, per crane, [cos(psi_i + phi_i), sin(psi_i + phi_i),
+    cos theta_i, sin theta_i, dtheta/dlc, d2theta/dlc2, theta_dot_i, lc_dot_i]
+    and ``tips`` (3, 3) the tips A_i = O_i + (L cos theta_i - s) u_i + L sin theta_i e_z,
+    u_i = (cos(psi_i + phi_i), sin(psi_i + phi_i), 0).  Every other kernel reads
+    its trigonometry from here, so each sine and cosine is computed once.
+    Returns OUTSIDE_WORKSPACE when a cylinder length is outside its range.
     """
     L = p[IDX_L]
     s = p[IDX_S]
     for i in range(3):
         if actuated:
-            th = luffing_angle_from_cylinder(q[6 + i], p)[0]
+            th, d1, d2 = luffing_angle_from_cylinder(q[6 + i], p)
+            if not math.isfinite(th):
+                return OUTSIDE_WORKSPACE
+            cth = math.cos(th)
+            sth = math.sin(th)
+            lcd = qdot[6 + i]
         else:
-            th = p[IDX_THETA]
+            cth = p[IDX_COS_THETA]
+            sth = p[IDX_SIN_THETA]
+            d1 = 0.0
+            d2 = 0.0
+            lcd = 0.0
         ang = p[IDX_PSI + i] + q[i]
-        rho = L * math.cos(th) - s
-        tips[i, 0] = p[IDX_OX + i] + rho * math.cos(ang)
-        tips[i, 1] = p[IDX_OY + i] + rho * math.sin(ang)
-        tips[i, 2] = L * math.sin(th)
+        cu = math.cos(ang)
+        su = math.sin(ang)
+        geo[i, 0] = cu
+        geo[i, 1] = su
+        geo[i, 2] = cth
+        geo[i, 3] = sth
+        geo[i, 4] = d1
+        geo[i, 5] = d2
+        geo[i, 6] = d1 * lcd
+        geo[i, 7] = lcd
+        rho = L * cth - s
+        tips[i, 0] = p[IDX_OX + i] + rho * cu
+        tips[i, 1] = p[IDX_OY + i] + rho * su
+        tips[i, 2] = L * sth
+    return OK
+
+
+@njit(**JIT_OPTIONS)
+def boom_tips_kernel(q, p, actuated, tips):
+    """Boom tips A_i into ``tips`` (3, 3); NaN rows when a cylinder length is out of range."""
+    geo = np.empty((3, 8))
+    if crane_geometry_kernel(q, q, p, actuated, geo, tips) != OK:
+        tips[:, :] = math.nan
 
 
 @njit(**JIT_OPTIONS)
@@ -182,19 +216,24 @@ def trilaterate(tips, lengths, tol, out):
 
 
 @njit(**JIT_OPTIONS)
-def forward_kinematics_kernel(q, p, actuated, tips, out):
-    """P = FK(q): boom tips then trilateration.  Returns a status code."""
+def _checked_geometry(q, qdot, p, actuated, geo, tips, out):
+    """Validity checks, crane geometry and trilateration; the one FK path."""
     for k in range(q.shape[0]):
-        if not math.isfinite(q[k]):
+        if not (math.isfinite(q[k]) and math.isfinite(qdot[k])):
             return NON_FINITE
     for i in range(3):
         if not q[3 + i] > 0.0:
             return NO_INTERSECTION  # a cable of length <= 0 (|l| would give a mirrored, wrong P)
-    boom_tips_kernel(q, p, actuated, tips)
-    for i in range(3):
-        if not math.isfinite(tips[i, 2]):
-            return OUTSIDE_WORKSPACE  # cylinder length out of its geometric range
+    if crane_geometry_kernel(q, qdot, p, actuated, geo, tips) != OK:
+        return OUTSIDE_WORKSPACE  # cylinder length out of its geometric range
     return trilaterate(tips, q[3:6], p[IDX_SINGULAR_TOL], out)
+
+
+@njit(**JIT_OPTIONS)
+def forward_kinematics_kernel(q, p, actuated, tips, out):
+    """P = FK(q): boom tips then trilateration.  Returns a status code."""
+    geo = np.empty((3, 8))
+    return _checked_geometry(q, q, p, actuated, geo, tips, out)
 
 
 @njit(**JIT_OPTIONS)
@@ -243,7 +282,8 @@ def load_kinematics_kernel(q, qdot, p, actuated, work, P, Pdot, J, Jdot):
     dAphi_dt = work[21:24, 0:3]
     W = work[24:27, 0:dof]
     Wdot = work[27:30, 0:dof]
-    st = forward_kinematics_kernel(q, p, actuated, tips, P)
+    geo = work[30:33, 0:8]
+    st = _checked_geometry(q, qdot, p, actuated, geo, tips, P)
     if st != OK:
         return st
     for r in range(3):
@@ -257,13 +297,15 @@ def load_kinematics_kernel(q, qdot, p, actuated, work, P, Pdot, J, Jdot):
     if det == 0.0 or not math.isfinite(det):
         return LOAD_IN_TIP_PLANE
     for i in range(3):
-        th, d1, d2, thd, lcd = luffing_state(q, qdot, i, p, actuated)
-        ang = p[IDX_PSI + i] + q[i]
-        cu = math.cos(ang)
-        su = math.sin(ang)
+        cu = geo[i, 0]
+        su = geo[i, 1]
+        cth = geo[i, 2]
+        sth = geo[i, 3]
+        d1 = geo[i, 4]
+        d2 = geo[i, 5]
+        thd = geo[i, 6]
+        lcd = geo[i, 7]
         phid = qdot[i]
-        sth = math.sin(th)
-        cth = math.cos(th)
         rho = L * cth - s
         rhod = -L * sth * thd
         # dA/dphi = rho n, n = (-su, cu, 0); d/dt = rhod n + rho ndot, ndot = -u phid

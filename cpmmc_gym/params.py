@@ -35,7 +35,9 @@ IDX_OX = 12  # 12, 13, 14: x of O_1..O_3
 IDX_OY = 15  # 15, 16, 17: y of O_1..O_3
 IDX_PSI = 18  # 18, 19, 20: home headings psi_1..psi_3
 IDX_SINGULAR_TOL = 21
-N_PARAMS = 22
+IDX_COS_THETA = 22  # cos and sin of the fixed luffing angle, precomputed
+IDX_SIN_THETA = 23
+N_PARAMS = 24
 
 
 def _positive(name: str, value: float) -> None:
@@ -233,5 +235,7 @@ class CPMMCParams:
         v[IDX_OY : IDX_OY + 3] = O[:, 1]
         v[IDX_PSI : IDX_PSI + 3] = self.home_headings
         v[IDX_SINGULAR_TOL] = self.singular_tolerance
+        v[IDX_COS_THETA] = math.cos(self.luffing_angle)
+        v[IDX_SIN_THETA] = math.sin(self.luffing_angle)
         v.setflags(write=False)
         return v
