@@ -48,16 +48,30 @@ def run_trial(env, controller, seed: int | None = None, options: dict | None = N
     )
 
 
-def run_trials(env, controller, n_trials: int, seed: int | None = None, progress=None) -> list[TrialResult]:
-    """``n_trials`` consecutive trials; ``seed`` seeds the first reset only (trial 0).
+def run_trials(
+    env, controller, n_trials: int, seed: int | None = None, progress=None, start_trial: int | None = None
+) -> list[TrialResult]:
+    """``n_trials`` consecutive trials; ``seed`` seeds the first reset only.
+
+    The env numbers the trials (``info["trial"]``, passed to
+    ``controller.begin_trial``): a seeded first reset starts at trial 0, an
+    unseeded one continues the env's count.  ``start_trial`` sets the first
+    trial's index explicitly (``reset(options={"trial": start_trial})``), e.g.
+    to continue a learning controller loaded from disk at ``ilc.trial``.
 
     ``progress`` is an optional callable ``f(result)`` called after each trial.
     """
-    if not (isinstance(n_trials, (int, np.integer)) and n_trials >= 1):
+    if not (isinstance(n_trials, (int, np.integer)) and not isinstance(n_trials, bool) and n_trials >= 1):
         raise ValueError(f"n_trials must be an integer >= 1, got {n_trials!r}")
+    if start_trial is not None and not (
+        isinstance(start_trial, (int, np.integer)) and not isinstance(start_trial, bool) and start_trial >= 0
+    ):
+        raise ValueError(f"start_trial must be None or an integer >= 0, got {start_trial!r}")
     results = []
     for j in range(n_trials):
-        res = run_trial(env, controller, seed=seed if j == 0 else None)
+        first = j == 0
+        options = {"trial": int(start_trial)} if first and start_trial is not None else None
+        res = run_trial(env, controller, seed=seed if first else None, options=options)
         results.append(res)
         if progress is not None:
             progress(res)

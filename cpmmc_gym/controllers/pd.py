@@ -20,23 +20,44 @@ def paper_gains(dof: int) -> tuple[np.ndarray, np.ndarray]:
     return kp, kp / 2.0
 
 
-def plant_scaled_gains(model, omega: float = 2.0, zeta: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def plant_scaled_gains(model, omega: float = 2.0, zeta: float = 1.0, payload_mass: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Gains scaled to the plant: K_p = omega^2 I_eff, K_d = 2 zeta omega I_eff per joint.
 
-    I_eff is the diagonal of M at the start of the default helix (slewing
-    ~1.5e5 kg m^2 including the load's share, cables ~3e3 kg for 3 t), so
-    every joint gets closed-loop natural frequency ~omega.  Choice (not the
+    I_eff is the diagonal of M at the start of the default helix (for 3 t and
+    theta = 70 deg: slewing ~3.5e4 kg m^2, boom plus turret plus the load's
+    share; cables ~1.2e4 kg, the load seen through the cable Jacobian, ~3.9e4
+    kg for 10 t), so every joint gets closed-loop natural frequency ~omega.  Choice (not the
     paper's): with the literal eq. 99 gains the loop is ~0.1-0.3 rad/s.
+
+    Parameters
+    ----------
+    model : CPMMCModel
+    omega : float
+        Target natural frequency [rad/s], > 0.
+    zeta : float
+        Damping ratio, > 0.
+    payload_mass : float, optional
+        Payload [kg] the gains are tuned for; default the model's.  Pass the
+        light-duty 3000 kg to run heavier loads with the same gains, as the
+        paper does (one set of gains for the whole payload sweep).
     """
     from ..trajectory import HelixPath
 
+    for name, v in (("omega", omega), ("zeta", zeta)):
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
     q0 = model.inverse_kinematics(HelixPath().position(0.0))
-    inertia = np.diag(model.mass_matrix(q0))
+    inertia = np.diag(model.mass_matrix(q0, payload_mass=payload_mass))
     return omega**2 * inertia, 2.0 * zeta * omega * inertia
 
 
 class PDController(Controller):
     """tau = tau_ff(q_d) + K_p e + K_d e_dot, e = q_d - q.
+
+    With the same gains and feedforward this is exactly the first trial (j = 0)
+    of :class:`~cpmmc_gym.controllers.RobustILC`: tau = T_{-1}(t) + K_p0 e +
+    K_d0 e_dot, so the two differ only by learning.  The command is returned
+    unclipped (the env clips to its action limits).
 
     Parameters
     ----------
@@ -67,13 +88,26 @@ class PDController(Controller):
         return cls(model, kp, kd, layout, feedforward)
 
     @classmethod
-    def from_env(cls, env, gains: str = "plant", feedforward: str = "gravity", **kw) -> "PDController":
-        """Build from an env: ``gains="paper"`` (eq. 99) or ``"plant"`` (:func:`plant_scaled_gains`)."""
+    def from_env(
+        cls,
+        env,
+        gains: str = "plant",
+        feedforward: str = "gravity",
+        omega: float = 2.0,
+        zeta: float = 1.0,
+        gain_payload_mass: float | None = None,
+    ) -> "PDController":
+        """Build from an env: ``gains="paper"`` (eq. 99) or ``"plant"``.
+
+        ``"plant"``: :func:`plant_scaled_gains` with ``omega`` [rad/s],
+        ``zeta`` and the payload ``gain_payload_mass`` [kg] the gains are
+        tuned for (default: the env's).
+        """
         u = env.unwrapped
         if gains == "paper":
             return cls.from_paper(u.model, u.observation_structure, feedforward)
         if gains == "plant":
-            kp, kd = plant_scaled_gains(u.model, **kw)
+            kp, kd = plant_scaled_gains(u.model, omega=omega, zeta=zeta, payload_mass=gain_payload_mass)
             return cls(u.model, kp, kd, u.observation_structure, feedforward)
         raise ValueError(f"gains must be 'paper' or 'plant', got {gains!r}")
 

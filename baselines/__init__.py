@@ -1,0 +1,1 @@
+"""Scripts that compose the package: the paper's reproduction, demos, benchmarks."""

@@ -1,0 +1,222 @@
+"""Figures of the reproduction, one per figure group of the paper (Figs. 6-34), for each configuration.
+
+Call :func:`make_all` with the trial logs of :mod:`baselines.reproduce_paper`;
+matplotlib must already be on the Agg backend.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+JOINTS = ("phi_1", "phi_2", "phi_3", "l_1", "l_2", "l_3")
+UNITS = ("rad",) * 3 + ("m",) * 3
+DPI = 80
+
+
+def _trial_colors(n):
+    import matplotlib.pyplot as plt
+
+    return plt.cm.viridis(np.linspace(0.0, 0.9, max(n, 1)))
+
+
+def _save(fig, path: Path, **adjust) -> str:
+    # fixed margins: tight_layout costs ~0.2 s a figure
+    margins = dict(left=0.08, right=0.98, bottom=0.13, top=0.88, wspace=0.28, hspace=0.3)
+    margins.update(adjust)
+    fig.subplots_adjust(**margins)
+    fig.savefig(path, dpi=DPI)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path.name
+
+
+def joint_tracking(logs, title, path):
+    """Figs. 6-11: each joint, desired and actual in every ILC trial (3 t)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
+    trials = logs["ilc"]
+    colors = _trial_colors(len(trials))
+    for i, ax in enumerate(axes.T.ravel()):
+        j = [0, 3, 1, 4, 2, 5][i]
+        ref = trials[0]
+        for n, (lg, c) in enumerate(zip(trials, colors)):
+            ax.plot(lg["t"], lg["q"][:, j], color=c, lw=1, label=f"trial {n}")
+        ax.plot(ref["t"], ref["q_desired"][:, j], "k--", lw=1.2, label="desired")
+        ax.set_title(f"{JOINTS[j]} [{UNITS[j]}]", fontsize=9)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=6, ncol=2)
+    fig.suptitle(f"Joint tracking per ILC trial, 3 t - {title}", fontsize=10)
+    return _save(fig, path)
+
+
+def max_errors_per_trial(summary, key, title, ylabel, path, paper=None):
+    """Figs. 12-13 (positions) and 20-21 (velocities): max error of each joint per trial; PD dashed."""
+    import matplotlib.pyplot as plt
+
+    il = np.asarray(summary["ilc"][key])
+    pd = np.asarray(summary["pd"][key])
+    trials = np.arange(il.shape[0])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, sl, name, unit in ((axes[0], slice(3, 6), "cables", ylabel[0]), (axes[1], slice(0, 3), "slewing", ylabel[1])):
+        for j, c in zip(range(sl.start, sl.stop), ("C0", "C1", "C2")):
+            ax.semilogy(trials, il[:, j], "o-", color=c, label=f"ILC {JOINTS[j]}")
+            ax.axhline(pd[j], color=c, ls="--", lw=0.8, label=f"PD {JOINTS[j]}")
+        if paper is not None:
+            ax.semilogy([5] * 3, paper[name], "k*", ms=9, label="paper, 5th iteration")
+        ax.set_xlabel("trial j")
+        ax.set_ylabel(unit)
+        ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=6, ncol=2)
+    fig.suptitle(f"{title}", fontsize=10)
+    return _save(fig, path)
+
+
+def load_path(logs, compare, title, path):
+    """Figs. 22-23: load path in 3-D, ILC per trial and ILC vs PD."""
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(10, 4.8))
+    trials = logs["ilc"]
+    ref = trials[0]["load_reference"]
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.plot(*ref.T, "k--", lw=1.5, label="desired")
+    for n, (lg, c) in enumerate(zip(trials, _trial_colors(len(trials)))):
+        ax.plot(*lg["load_position"].T, color=c, lw=1, label=f"trial {n}")
+    ax.set_title("robust ILC per trial", fontsize=9)
+    ax.legend(fontsize=6)
+    ax2 = fig.add_subplot(1, 2, 2, projection="3d")
+    ax2.plot(*ref.T, "k--", lw=1.5, label="desired")
+    ax2.plot(*logs["pd"]["load_position"].T, "C3", lw=1.2, label="PD")
+    ax2.plot(*trials[compare]["load_position"].T, "C0", lw=1.2, label=f"ILC trial {compare}")
+    ax2.set_title("ILC vs PD", fontsize=9)
+    ax2.legend(fontsize=7)
+    for a in (ax, ax2):
+        a.set_xlabel("X [m]")
+        a.set_ylabel("Y [m]")
+        a.set_zlabel("Z [m]")
+    fig.suptitle(f"Load path, 3 t - {title}", fontsize=10)
+    return _save(fig, path, left=0.0, right=0.93, bottom=0.05, top=0.9, wspace=0.15)
+
+
+def lateral_forces(logs, compare, title, path):
+    """Figs. 24-25: lateral force on each crane, PD and ILC (3 t)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for ax, lg, name in ((axes[0], logs["pd"], "PD"), (axes[1], logs["ilc"][compare], f"robust ILC, trial {compare}")):
+        t = lg["t"][: len(lg["lateral_forces"])]
+        for i in range(3):
+            ax.plot(t, lg["lateral_forces"][:, i], lw=1, label=f"crane {i + 1}")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("lateral force [N]")
+    fig.suptitle(f"Lateral forces on the cranes, 3 t - {title}", fontsize=10)
+    return _save(fig, path)
+
+
+def light_vs_heavy(logs_light, logs_heavy, compare, column, ylabel, what, title, path):
+    """Figs. 26-31: cable forces (tensions) or slewing torques, 3 t vs 10 t, ILC trial ``compare``."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+    for i, ax in enumerate(axes):
+        for lg, name, c in ((logs_light, "3 t", "C0"), (logs_heavy, "10 t", "C3")):
+            trial = lg["ilc"][compare]
+            y = column(trial)[:, i]
+            ax.plot(trial["t"][: len(y)], y, color=c, lw=1, label=name)
+        ax.set_title(f"{what} {i + 1}", fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel(ylabel)
+    fig.suptitle(f"{what}s, robust ILC trial {compare}, 3 t vs 10 t - {title}", fontsize=10)
+    return _save(fig, path)
+
+
+def driving_power(logs, compare, title, path):
+    """Figs. 32-33: driving power of the winches and slewing motors, ILC and PD (3 t)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for ax, lg, name in ((axes[0], logs["ilc"][compare], f"robust ILC, trial {compare}"), (axes[1], logs["pd"], "PD")):
+        p = lg["actuator_powers"] / 1e3
+        t = lg["t"][: len(p)]
+        for j in (3, 4, 5, 0, 1, 2):
+            ax.plot(t, p[:, j], lw=1, ls="-" if j >= 3 else ":",
+                    label=("winch " if j >= 3 else "slewing ") + str(j % 3 + 1))
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=6, ncol=2)
+    axes[0].set_ylabel("power tau q_dot [kW]")
+    fig.suptitle(f"Driving power, 3 t - {title}", fontsize=10)
+    return _save(fig, path)
+
+
+def load_error_per_trial(summary_cfg, title, path):
+    """Max load position error per trial for each payload, PD dashed (the learning curve)."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    for (key, s), c in zip(summary_cfg.items(), ("C0", "C1", "C3")):
+        e = s["ilc"]["max_load_error"]
+        ax.semilogy(range(len(e)), e, "o-", color=c, label=f"ILC {int(key) / 1000:g} t")
+        ax.axhline(s["pd"]["max_load_error"], color=c, ls="--", lw=0.8, label=f"PD {int(key) / 1000:g} t")
+    ax.set_xlabel("trial j")
+    ax.set_ylabel("max |P - P_d| [m]")
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title(f"Max load error per trial - {title}", fontsize=9)
+    return _save(fig, path)
+
+
+def load_error_vs_payload(summary_cfg, compare, paper_values, title, path):
+    """Fig. 34: max load error vs payload, ILC trial ``compare``, PD and the paper's values."""
+    import matplotlib.pyplot as plt
+
+    masses = [s["payload_mass"] / 1000 for s in summary_cfg.values()]
+    il = [s["ilc"]["max_load_error"][compare] for s in summary_cfg.values()]
+    pd = [s["pd"]["max_load_error"] for s in summary_cfg.values()]
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    ax.semilogy(masses, il, "o-", label=f"robust ILC, trial {compare}")
+    ax.semilogy(masses, pd, "s--", label="PD")
+    ax.semilogy(masses, paper_values, "k*", ms=9, label="paper (Fig. 34)")
+    ax.set_xlabel("payload [t]")
+    ax.set_ylabel("max |P - P_d| [m]")
+    ax.legend(fontsize=8)
+    ax.set_title(f"Max load error vs payload - {title}", fontsize=9)
+    return _save(fig, path)
+
+
+def make_all(all_logs: dict, summaries: dict, compare: int, out: Path) -> list[str]:
+    """Every figure for every configuration; returns the file names (in ``out``)."""
+    from .report import PAPER
+
+    out = Path(out)
+    names = []
+    for cfg, logs in all_logs.items():
+        light, heavy = logs["3000"], logs["10000"]
+        s = summaries[cfg]
+        f = lambda stem: out / f"{cfg}_{stem}.png"  # noqa: E731
+        names += [
+            joint_tracking(light, cfg, f("joint_tracking")),
+            max_errors_per_trial(s["3000"], "max_joint_error", f"Max joint position errors per trial, 3 t - {cfg}",
+                                 ("max |e| [m]", "max |e| [rad]"), f("max_joint_errors"),
+                                 {"cables": PAPER["joint_error"][3:], "slewing": PAPER["joint_error"][:3]}),
+            max_errors_per_trial(s["3000"], "max_joint_velocity_error", f"Max joint velocity errors per trial, 3 t - {cfg}",
+                                 ("max |e_dot| [m/s]", "max |e_dot| [rad/s]"), f("max_velocity_errors"),
+                                 {"cables": PAPER["velocity_error_last"][3:], "slewing": PAPER["velocity_error_last"][:3]}),
+            load_path(light, compare, cfg, f("load_path")),
+            lateral_forces(light, compare, cfg, f("lateral_forces")),
+            light_vs_heavy(light, heavy, compare, lambda lg: lg["cable_tensions"], "tension [N]", "Cable force",
+                           cfg, f("cable_forces")),
+            light_vs_heavy(light, heavy, compare, lambda lg: lg["tau"][:, 0:3], "torque [N m]", "Slewing torque",
+                           cfg, f("slewing_torques")),
+            driving_power(light, compare, cfg, f("driving_power")),
+            load_error_per_trial(s, cfg, f("max_load_error_per_trial")),
+            load_error_vs_payload(s, compare, PAPER["load_error_vs_payload"], cfg, f("max_load_error_vs_payload")),
+        ]
+    return names
