@@ -1,4 +1,16 @@
-"""Residual policies: tau = base controller's tau + scale * policy(obs)."""
+"""Residual policies: tau = base controller's tau + scale * policy(obs).
+
+Two ways to size a unit residual action (``scale``):
+
+* :func:`default_residual_scale` -- fixed numbers, the same for every load;
+* :func:`plant_residual_scale` -- scaled to the plant: the winch entries are
+  proportional to the payload's weight, so that one policy means the same
+  *relative* correction for a 3 t and a 10 t load.  The plant-scaled PD's
+  gains and gravity feedforward are proportional to the load in the same way
+  (its closed-loop errors are the same for 3, 5, 7 and 10 t), so a residual
+  sized like this makes the whole loop nearly independent of the mass.  This
+  is what the training scripts use (``training/``).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +18,19 @@ import numpy as np
 
 from .base import Controller
 
-__all__ = ["ResidualController", "default_residual_scale", "residual_torque"]
+__all__ = ["ResidualController", "default_residual_scale", "plant_residual_scale", "residual_scale", "residual_torque"]
+
+#: Slewing entry of :func:`plant_residual_scale` [N m].  The slewing inertia
+#: (boom and turret, ~3.5e4 kg m^2 at 70 deg) does not depend on the load, and
+#: the inverse-dynamics torque along the paper's helix beyond gravity peaks at
+#: ~7.8e3 N m, so 1e4 N m covers it.
+PLANT_SLEWING_SCALE = 1.0e4
+#: Winch entry of :func:`plant_residual_scale`, as a fraction of the load's
+#: weight m g: the inertial winch force along the helix beyond gravity peaks
+#: at ~0.45 m g (1.3e4 N for 3 t), so 0.5 m g covers it.
+PLANT_WINCH_FRACTION = 0.5
+#: Cylinder entry of both scales [N].
+CYLINDER_SCALE = 5.0e4
 
 
 def default_residual_scale(dof: int) -> np.ndarray:
@@ -15,14 +39,64 @@ def default_residual_scale(dof: int) -> np.ndarray:
     Choice: about a tenth of the slewing and a cable's static load for 10 t,
     enough to cancel the PD's tracking errors, small against the limits.
     """
-    return np.array([2.0e4] * 3 + [1.0e4] * 3 + [5.0e4] * (dof - 6))
+    return np.array([2.0e4] * 3 + [1.0e4] * 3 + [CYLINDER_SCALE] * (dof - 6))
+
+
+def plant_residual_scale(model=None, *, dof: int | None = None, payload_mass: float | None = None) -> np.ndarray:
+    """Plant-scaled size of a unit residual action, shape (dof,) [N m, N].
+
+    Slewing :data:`PLANT_SLEWING_SCALE` N m, winches
+    :data:`PLANT_WINCH_FRACTION` * m g N (1.47e4 N for 3 t, 4.9e4 N for 10 t),
+    cylinders :data:`CYLINDER_SCALE` N.
+
+    Parameters
+    ----------
+    model : CPMMCModel, optional
+        Gives ``dof``, the payload mass and g.
+    dof, payload_mass : optional
+        Override (or replace, without a model) the model's; ``payload_mass``
+        may be an array (N,), giving an (N, dof) batch.
+    """
+    g = 9.81
+    if model is not None:
+        dof = model.dof if dof is None else dof
+        payload_mass = model.payload_mass if payload_mass is None else payload_mass
+        g = float(getattr(model.params, "gravity", g))
+    if dof is None or payload_mass is None:
+        raise ValueError("plant_residual_scale needs a model, or dof and payload_mass")
+    m = np.asarray(payload_mass, dtype=float)
+    if not (np.isfinite(m).all() and (m > 0).all()):
+        raise ValueError(f"payload_mass must be finite and > 0 [kg], got {payload_mass!r}")
+    winch = PLANT_WINCH_FRACTION * g * m
+    parts = [np.full(m.shape + (3,), PLANT_SLEWING_SCALE), np.repeat(winch[..., None], 3, axis=-1)]
+    if dof > 6:
+        parts.append(np.full(m.shape + (dof - 6,), CYLINDER_SCALE))
+    return np.concatenate(parts, axis=-1)
+
+
+def residual_scale(scale, model) -> np.ndarray:
+    """Resolve a ``scale`` argument: None or ``"default"``, ``"plant"``, or an array (broadcast to (dof,))."""
+    dof = model.dof
+    if scale is None or (isinstance(scale, str) and scale == "default"):
+        return default_residual_scale(dof)
+    if isinstance(scale, str):
+        if scale == "plant":
+            return plant_residual_scale(model)
+        raise ValueError(f"scale must be 'default', 'plant' or an array of shape ({dof},), got {scale!r}")
+    s = np.broadcast_to(np.asarray(scale, dtype=float), (dof,)).copy()
+    if not (np.isfinite(s).all() and (s >= 0).all()):
+        raise ValueError("scale must be finite and >= 0 [N m, N]")
+    return s
 
 
 def residual_torque(base_tau: np.ndarray, action: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """tau = base_tau + scale * clip(action, -1, 1) (the one residual combination rule)."""
+    """tau = base_tau + scale * clip(action, -1, 1) (the one residual combination rule).
+
+    Works on one action (dof,) or a batch (N, dof) alike.
+    """
     a = np.asarray(action, dtype=np.float64)
-    if a.shape != scale.shape:
-        raise ValueError(f"residual action must have shape {scale.shape}, got {a.shape}")
+    if a.shape[-1:] != np.shape(scale)[-1:] or a.ndim < np.ndim(scale):
+        raise ValueError(f"residual action must have shape {np.shape(scale)}, got {a.shape}")
     if not np.isfinite(a).all():
         raise ValueError("residual action must be finite")
     return base_tau + scale * np.clip(a, -1.0, 1.0)
@@ -37,11 +111,16 @@ class ResidualController(Controller):
         PD, ILC, ... (None: the policy acts alone, tau = scale * action).
     policy : object with ``predict(obs, deterministic=True) -> (action, state)``
         e.g. a stable-baselines3 model; actions in [-1, 1]^dof.
+    dof : int
+        Number of generalized forces.
     scale : (dof,) array, optional
-        Physical size of a unit action (:func:`default_residual_scale`).
+        Physical size of a unit action (:func:`default_residual_scale`, or
+        :func:`plant_residual_scale` for the env's load).
     obs_transform : callable, optional
         Applied to the env's observation before ``policy.predict`` (e.g. the
-        training run's observation normalisation).
+        training run's :class:`cpmmc_gym.wrappers.ObservationScaler`).
+    deterministic : bool
+        Passed to ``policy.predict``.
     """
 
     def __init__(self, base: Controller | None, policy, dof: int, scale=None, obs_transform=None, deterministic=True):

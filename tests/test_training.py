@@ -1,0 +1,155 @@
+"""Training package: the SB3 adapter over the native vector env, a tiny training run, saving/loading, evaluation."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import cpmmc_gym  # noqa: E402,F401
+from cpmmc_gym.controllers.pd import PDController  # noqa: E402
+from cpmmc_gym.controllers.residual import plant_residual_scale  # noqa: E402
+from cpmmc_gym.wrappers import ObservationScaler  # noqa: E402
+from training.common import evaluate_controller, load_policy, load_residual_controller, make_train_env  # noqa: E402
+from training.vec_env import BatchedPD, ResidualVecEnv, shaping_penalty  # noqa: E402
+
+
+def test_import_cpmmc_gym_does_not_import_torch_or_sb3():
+    code = (
+        "import sys, cpmmc_gym, cpmmc_gym.wrappers, cpmmc_gym.controllers.residual, gymnasium as gym;"
+        "gym.make('CPMMC-v0');"
+        "bad = [m for m in ('torch', 'stable_baselines3') if m in sys.modules];"
+        "assert not bad, bad"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_batched_pd_equals_pd_controller_for_each_load():
+    masses = np.array([3000.0, 4321.0, 10000.0])
+    venv = gym.make_vec("CPMMC-v0", num_envs=3, vectorization_mode="vector_entry_point", payload_masses=masses)
+    u = venv.unwrapped
+    bpd = BatchedPD(3, u.setup.params, u.reference, u.observation_structure)
+    bpd.reset(np.arange(3), masses, np.zeros(3, int))
+    rng = np.random.default_rng(0)
+    obs = rng.standard_normal((3, u.single_observation_space.shape[0])).astype(np.float32) * 0.1
+    k = np.array([0, 17, 399])
+    tau = bpd(obs, k)
+    ref = u.reference
+    for i, m in enumerate(masses):
+        env = gym.make("CPMMC-v0", payload_mass=float(m))
+        pd = PDController.from_env(env)
+        kk = int(k[i])
+        info = {"k": kk, "q_desired": ref.q[kk], "qdot_desired": ref.q_dot[kk], "qddot_desired": ref.q_ddot[kk]}
+        np.testing.assert_allclose(tau[i], pd.act(obs[i], info), rtol=1e-12, atol=1e-9)
+
+
+def test_native_adapter_with_zero_action_reproduces_single_env_pd_and_autoresets_same_step():
+    venv = ResidualVecEnv(2, base="pd", scale="plant", obs_scaler=None, seed=0, terminate_on_slack=False,
+                          payload_mass=5000.0)
+    obs = venv.reset()
+    env = gym.make("CPMMC-v0", payload_mass=5000.0, terminate_on_slack=False)
+    pd = PDController.from_env(env)
+    o, info = env.reset(seed=0)
+    np.testing.assert_allclose(obs[0], o, atol=1e-9)
+    for k in range(400):
+        obs, rew, done, infos = venv.step(np.zeros((2, 6), dtype=np.float32))
+        o, r, term, trunc, info = env.step(pd.act(o, info))
+        if k < 399:
+            np.testing.assert_allclose(obs[0], o, rtol=1e-6, atol=1e-6)
+            assert not done.any()
+        np.testing.assert_allclose(rew[0], r, rtol=1e-5)
+    assert trunc and done.all()
+    np.testing.assert_allclose(infos[0]["terminal_observation"], o, rtol=1e-6, atol=1e-6)
+    assert infos[0]["TimeLimit.truncated"] is True
+    assert infos[0]["episode"]["l"] == 400
+    # same-step autoreset: the returned observation is already the next trial's first one
+    o0, _ = env.reset(seed=0)
+    np.testing.assert_allclose(obs[0], o0, atol=1e-9)
+
+
+def test_native_adapter_terminates_on_slack_and_scales_by_mass():
+    venv = ResidualVecEnv(2, base="none", scale="plant", seed=1, payload_mass_range=(3000.0, 10000.0))
+    venv.reset()
+    m = venv.venv.unwrapped.payload_masses
+    assert np.all((m >= 3000.0) & (m <= 10000.0)) and m[0] != m[1]
+    np.testing.assert_allclose(venv.scale, plant_residual_scale(dof=6, payload_mass=m))
+    # without a base and with zero residual, nothing holds the load up: slack at once
+    _, _, done, infos = venv.step(np.zeros((2, 6), np.float32))
+    assert done.all()
+    assert all(i["termination_reason"] == "cable_slack" for i in infos)
+    assert all("terminal_observation" in i for i in infos)
+    np.testing.assert_allclose([i["payload_mass"] for i in infos], m)
+    m2 = venv.venv.unwrapped.payload_masses  # redrawn at the same-step reset
+    assert not np.allclose(m2, m)
+    np.testing.assert_allclose(venv.scale, plant_residual_scale(dof=6, payload_mass=m2))
+    pen = shaping_penalty(np.array([1.0, 0.0]), np.array([-5.0, 1e9]), np.array([3000.0, 3000.0]), 2.0, 0.5, 0.1)
+    np.testing.assert_allclose(pen, [2.5, 0.0])
+
+
+@pytest.mark.parametrize("vec", ["native", "dummy"])
+def test_train_envs_have_unit_action_space(vec):
+    venv = make_train_env(vec, n_envs=2, payload_mass_range=(3000.0, 7000.0), seed=0)
+    assert venv.action_space == gym.spaces.Box(-1.0, 1.0, (6,), np.float32)
+    obs = venv.reset()
+    assert obs.shape == (2, 31) and obs.dtype == np.float32
+    obs, rew, done, infos = venv.step(np.zeros((2, 6), np.float32))
+    assert np.isfinite(rew).all()
+    venv.close()
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    from training.train_residual import main
+
+    out = tmp_path_factory.mktemp("run") / "sac"
+    result = main(["--algo", "sac", "--total-steps", "300", "--n-envs", "2", "--learning-starts", "100",
+                   "--batch-size", "32", "--net-arch", "16", "16", "--eval-freq", "200", "--checkpoint-freq", "200",
+                   "--mass-range", "3000", "7000", "--out", str(out), "--no-progress", "--verbose", "0"])
+    return out, result
+
+
+def test_tiny_training_run_saves_a_model_that_loads_and_predicts(tiny_run):
+    out, result = tiny_run
+    for f in ("final/model.zip", "final/policy.json", "best/model.zip", "evaluations.csv", "summary.json",
+              "progress.csv"):
+        assert (out / f).exists(), f
+    assert result["timesteps"] >= 300
+    assert result["train_time_s"] > 0
+    assert list((out / "checkpoints").glob("*.zip"))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["command"].startswith("python -m training.train_residual")
+    model, cfg = load_policy(out / "final")
+    assert cfg["algorithm"] == "sac" and cfg["base"] == "pd"
+    env = gym.make("CPMMC-v0")
+    obs, _ = env.reset(seed=0)
+    x = ObservationScaler.from_dict(cfg["obs_scaler"])(obs)
+    a, _ = model.predict(x, deterministic=True)
+    assert a.shape == (6,) and np.all(np.abs(a) <= 1.0)
+
+
+def test_evaluation_is_deterministic(tiny_run):
+    out, _ = tiny_run
+    results = []
+    for _ in range(2):
+        env = gym.make("CPMMC-v0", payload_mass=7000.0)
+        ctrl = load_residual_controller(out / "best", env)
+        results.append(evaluate_controller(ctrl, payload_mass=7000.0, seed=0))
+    assert results[0].metrics == results[1].metrics
+    np.testing.assert_array_equal(results[0].log["tau"], results[1].log["tau"])
+
+
+def test_ppo_tiny_run(tmp_path):
+    from training.train_residual import main
+
+    result = main(["--algo", "ppo", "--total-steps", "128", "--n-envs", "2", "--n-steps", "32", "--batch-size", "32",
+                   "--n-epochs", "1", "--net-arch", "16", "--eval-freq", "1000000", "--out", str(tmp_path / "ppo"),
+                   "--no-progress", "--no-tensorboard", "--verbose", "0", "--vec", "dummy"])
+    assert result["timesteps"] >= 128
+    model, cfg = load_policy(tmp_path / "ppo" / "final")
+    assert cfg["algorithm"] == "ppo"

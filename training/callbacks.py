@@ -1,0 +1,180 @@
+"""SB3 callbacks of the training script: progress bar, episode statistics, evaluation on the paper trial."""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from cpmmc_gym.controllers.residual import ResidualController, residual_scale
+
+from .common import evaluate_controller, make_base, summary
+
+__all__ = ["TqdmCallback", "EpisodeStatsCallback", "PaperTrialEvalCallback", "evaluation_score"]
+
+
+class TqdmCallback(BaseCallback):
+    """A tqdm progress bar over the timesteps (SB3's own needs ``rich``, which the project does not install)."""
+
+    def __init__(self, total: int, disable: bool = False):
+        super().__init__()
+        self.total = int(total)
+        self.disable = disable
+        self.bar = None
+        self._last = 0
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        self.bar = tqdm(total=self.total, unit="step", dynamic_ncols=True, disable=self.disable, mininterval=2.0)
+        self._last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        n = self.num_timesteps - self._last
+        if n and self.bar is not None:
+            self.bar.update(n)
+            self._last = self.num_timesteps
+        return True
+
+    def set_postfix(self, **kw) -> None:
+        if self.bar is not None:
+            self.bar.set_postfix(**kw, refresh=False)
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class EpisodeStatsCallback(BaseCallback):
+    """Logs the training episodes' max load error, slack steps, length and return (``train/ep_*``)."""
+
+    def __init__(self, window: int = 50):
+        super().__init__()
+        self.window = window
+        self.buf: list[dict] = []
+        self.n_episodes = 0
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", []):
+            ep = info.get("episode")
+            if ep is not None and "max_load_error" in ep:
+                self.buf.append(ep)
+                self.n_episodes += 1
+        self.buf = self.buf[-self.window :]
+        if self.buf:
+            self.logger.record("train/ep_max_load_error", float(np.mean([e["max_load_error"] for e in self.buf])))
+            self.logger.record("train/ep_slack_steps", float(np.mean([e["slack_steps"] for e in self.buf])))
+            self.logger.record("train/ep_len", float(np.mean([e["l"] for e in self.buf])))
+            self.logger.record("train/ep_return", float(np.mean([e["r"] for e in self.buf])))
+            self.logger.record("train/episodes", self.n_episodes)
+        return True
+
+
+def evaluation_score(rows: list[dict]) -> float:
+    """Lower is better: the worst (over the evaluated loads) max load error [m] plus 0.05 m per slack step.
+
+    Slack is a hard constraint of the task; 0.05 m per step makes one slack
+    step cost more than a sizeable error improvement.
+    """
+    return float(max(r["max_load_error"] + 0.05 * r["slack_events"] for r in rows))
+
+
+class PaperTrialEvalCallback(BaseCallback):
+    """Every ``eval_freq`` timesteps, run the deterministic paper trial for each load in ``masses``.
+
+    The policy acts through a :class:`ResidualController` exactly as at
+    evaluation time (fresh single env, ``terminate_on_slack=False``, seed 0).
+    Writes one row per evaluation and load to ``<run_dir>/evaluations.csv``,
+    records ``eval/*`` in the SB3 logger, and saves the best policy (lowest
+    :func:`evaluation_score`) to ``<run_dir>/best`` through ``save_fn``.
+    """
+
+    def __init__(self, run_dir, eval_freq: int, masses, config: dict, save_fn, progress: TqdmCallback | None = None,
+                 verbose: int = 0):
+        super().__init__(verbose)
+        self.run_dir = Path(run_dir)
+        self.eval_freq = int(eval_freq)
+        self.masses = [float(m) for m in masses]
+        self.config = config
+        self.save_fn = save_fn
+        self.progress = progress
+        self.best_score = np.inf
+        self.best_step = None
+        self.history: list[dict] = []
+        self._next = 0
+        self._t0 = None
+
+    def _init_callback(self) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._csv = self.run_dir / "evaluations.csv"
+        self._t0 = time.perf_counter()
+        self._next = self.eval_freq
+
+    def evaluate(self) -> list[dict]:
+        import gymnasium as gym
+
+        from .common import EVAL_ENV_DEFAULTS
+
+        rows = []
+        cfg = self.config
+        for m in self.masses:
+            env = gym.make("CPMMC-v0", payload_mass=m, **EVAL_ENV_DEFAULTS)
+            ctrl = ResidualController(
+                make_base(cfg["base"], env, cfg.get("ilc_memory"), gains=cfg.get("gains", "plant")), self.model,
+                env.unwrapped.model.dof, scale=residual_scale(cfg["scale"], env.unwrapped.model),
+                obs_transform=self.obs_scaler,
+            )
+            env.close()
+            res = evaluate_controller(ctrl, payload_mass=m, seed=0)
+            row = {"timesteps": self.num_timesteps, "wall_time": time.perf_counter() - self._t0, "payload_mass": m}
+            row.update(summary(res.metrics))
+            row["total_reward"] = res.total_reward
+            rows.append(row)
+        return rows
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps < self._next:
+            return True
+        self._next += self.eval_freq
+        self._run()
+        return True
+
+    def _run(self) -> None:
+        rows = self.evaluate()
+        score = evaluation_score(rows)
+        new_file = not self._csv.exists()
+        with open(self._csv, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]) + ["score"])
+            if new_file:
+                w.writeheader()
+            for r in rows:
+                w.writerow({**r, "score": score})
+        self.history.extend(rows)
+        worst = max(rows, key=lambda r: r["max_load_error"])
+        self.logger.record("eval/max_load_error", worst["max_load_error"])
+        self.logger.record("eval/slack_events", sum(r["slack_events"] for r in rows))
+        self.logger.record("eval/score", score)
+        if score < self.best_score:
+            self.best_score = score
+            self.best_step = self.num_timesteps
+            self.save_fn(self.run_dir / "best", self.model, {"best_score": score, "best_timesteps": self.num_timesteps})
+        if self.progress is not None:
+            self.progress.set_postfix(err=f"{worst['max_load_error']:.3f}",
+                                      slack=sum(r["slack_events"] for r in rows), best=f"{self.best_score:.3f}")
+        if self.verbose:
+            print(f"[eval] t={self.num_timesteps} score={score:.4f} " + " ".join(
+                f"{r['payload_mass'] / 1000:.0f}t:{r['max_load_error']:.3f}m/{r['slack_events']}sl" for r in rows),
+                flush=True)
+
+    def _on_training_end(self) -> None:
+        if not self.history or self.history[-1]["timesteps"] != self.num_timesteps:
+            self._run()
+
+    @property
+    def obs_scaler(self):
+        from cpmmc_gym.wrappers import ObservationScaler
+
+        return ObservationScaler.from_dict(self.config["obs_scaler"])

@@ -1,0 +1,141 @@
+"""Evaluate PD, robust ILC and trained residual policies on the paper's trial for several payloads.
+
+    python -m training.evaluate --policy results/training/sac_pd/best --masses 3000 5000 7000 10000 \
+        --ilc-trials 6 --out results/training/sweep
+
+For every payload m (a fresh ``CPMMC-v0`` with ``payload_mass=m``,
+``terminate_on_slack=False``, seed 0: the deterministic paper trial):
+
+* **PD**: ``PDController.from_env(env, gains="plant")`` (gravity feedforward);
+* **ILC**: ``RobustILC.from_env(env, gains="plant")`` learnt from scratch for
+  this load over ``--ilc-trials`` trials; the row reports its *last* trial,
+  and ``learning_slack_events`` the slack steps summed over all its trials;
+* **each policy**: the residual controller as trained (its base rebuilt for
+  this load), zero-shot: one trial, no adaptation.
+
+Prints a markdown table and writes ``<out>.csv`` and ``<out>.json``.  The
+evaluation is deterministic: the same arguments give the same numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+
+import cpmmc_gym  # noqa: F401
+from cpmmc_gym.controllers.pd import PDController
+from cpmmc_gym.runner import run_trial, run_trials
+
+from .common import EVAL_ENV_DEFAULTS, PAPER_MASSES, load_residual_controller, set_threads, summary
+
+COLUMNS = ["controller", "payload_mass", "trials", "max_load_error", "rms_load_error", "slack_events",
+           "learning_slack_events", "max_lateral_force", "max_cable_tension", "peak_power", "energy", "wall_time"]
+
+
+def _row(name, mass, trials, res, learning_slack=None) -> dict:
+    r = {"controller": name, "payload_mass": mass, "trials": trials}
+    r.update(summary(res.metrics))
+    r["learning_slack_events"] = res.metrics["slack_events"] if learning_slack is None else learning_slack
+    r["wall_time"] = res.wall_time
+    return r
+
+
+def sweep(policies: dict, masses=PAPER_MASSES, ilc_trials: int = 6, include_pd: bool = True,
+          include_ilc: bool = True, seed: int = 0, env_kwargs: dict | None = None) -> list[dict]:
+    """Rows (one per controller and load) of the evaluation described in the module docstring.
+
+    ``policies`` maps a display name to a policy directory
+    (:func:`training.common.load_residual_controller`).
+    """
+    kw = dict(EVAL_ENV_DEFAULTS)
+    kw.update(env_kwargs or {})
+    rows = []
+    for m in masses:
+        m = float(m)
+
+        def make():
+            return gym.make("CPMMC-v0", payload_mass=m, **kw)
+
+        if include_pd:
+            env = make()
+            rows.append(_row("PD", m, 1, run_trial(env, PDController.from_env(env, gains="plant"), seed=seed)))
+        if include_ilc and ilc_trials > 0:
+            from cpmmc_gym.controllers.ilc import RobustILC
+
+            env = make()
+            res = run_trials(env, RobustILC.from_env(env, gains="plant"), ilc_trials, seed=seed)
+            rows.append(_row(f"ILC ({ilc_trials} trials)", m, ilc_trials, res[-1],
+                             sum(r.metrics["slack_events"] for r in res)))
+        for name, path in policies.items():
+            env = make()
+            ctrl = load_residual_controller(path, env)
+            rows.append(_row(name, m, 1, run_trial(env, ctrl, seed=seed)))
+    return rows
+
+
+def markdown_table(rows: list[dict]) -> str:
+    head = ("| controller | load [t] | max load error [m] | RMS load error [m] | slack steps | "
+            "max lateral force [N] | max cable tension [kN] | peak power [kW] |")
+    lines = [head, "|" + "---|" * 8]
+    for r in rows:
+        lines.append(
+            f"| {r['controller']} | {r['payload_mass'] / 1000:.0f} | {r['max_load_error']:.3f} | "
+            f"{r['rms_load_error']:.3f} | {r['slack_events']} | {r['max_lateral_force']:.0f} | "
+            f"{r['max_cable_tension'] / 1000:.1f} | {r['peak_power'] / 1000:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def write(rows: list[dict], out: str | Path, meta: dict | None = None) -> None:
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out.with_suffix(".csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    with open(out.with_suffix(".json"), "w") as f:
+        json.dump({"meta": meta or {}, "rows": rows}, f, indent=2)
+    with open(out.with_suffix(".md"), "w") as f:
+        f.write(markdown_table(rows) + "\n")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m training.evaluate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", action="append", default=[], metavar="[NAME=]DIR",
+                   help="a policy directory written by training.train_residual (repeatable)")
+    p.add_argument("--masses", type=float, nargs="+", default=list(PAPER_MASSES))
+    p.add_argument("--ilc-trials", type=int, default=6, help="trials the ILC learns for each load (0: no ILC)")
+    p.add_argument("--no-pd", action="store_true")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="write <out>.csv, <out>.json and <out>.md")
+    args = p.parse_args(argv)
+    set_threads(1, 1)
+    policies = {}
+    for spec in args.policy:
+        name, _, path = spec.rpartition("=")
+        if not name:
+            cfg = json.loads((Path(path) / "policy.json").read_text()) if (Path(path) / "policy.json").exists() else {}
+            name = f"residual {cfg.get('algorithm', '?').upper()}+{cfg.get('base', '?').upper()}"
+            if name in policies:
+                name = f"{name} ({path})"
+        policies[name] = path
+    t0 = time.perf_counter()
+    rows = sweep(policies, args.masses, args.ilc_trials, not args.no_pd, args.ilc_trials > 0, args.seed)
+    print(markdown_table(rows))
+    if args.out:
+        meta = {"command": "python -m training.evaluate " + " ".join(sys.argv[1:] if argv is None else argv),
+                "policies": policies, "eval_time_s": time.perf_counter() - t0}
+        write(rows, args.out, meta)
+        print(f"wrote {args.out}.csv/.json/.md")
+    return rows
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,225 @@
+"""Train a residual policy over a base controller on CPMMC-v0 with stable-baselines3.
+
+    python -m training.train_residual --algo sac --base pd --seed 0 \
+        --total-steps 400000 --n-envs 8 --mass-range 3000 10000 --out runs/sac_pd
+
+The agent acts in [-1, 1]^6; each env receives
+tau = base(obs) + scale * action (:class:`cpmmc_gym.wrappers.ResidualActionWrapper`),
+with ``scale = plant_residual_scale`` of the env's load by default (the winch
+entries proportional to m g, so one policy serves every load).  The agent
+sees the observation normalised by the fixed, physically scaled
+:class:`cpmmc_gym.wrappers.ObservationScaler` (no running statistics; its
+numbers are stored in ``policy.json``).
+
+Output directory::
+
+    <out>/best/model.zip, policy.json     lowest evaluation score (max load error + slack)
+    <out>/final/model.zip, policy.json    at the end of training
+    <out>/checkpoints/*.zip               every --checkpoint-freq timesteps
+    <out>/evaluations.csv                 one row per evaluation and load
+    <out>/progress.csv, tb/               SB3 logs (CSV; TensorBoard unless --no-tensorboard)
+    <out>/summary.json                    command, configuration, training time, best score
+
+Load a policy with :func:`training.common.load_residual_controller` or give
+the directory to ``python -m baselines.benchmark --policy DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .common import (
+    ALGORITHMS,
+    PAPER_MASSES,
+    TRAIN_ENV_DEFAULTS,
+    _algo_class,
+    make_train_env,
+    save_policy,
+    set_threads,
+)
+
+#: Per-algorithm defaults (overridable on the command line).  Chosen for a
+#: 2-core CPU: small networks, one gradient step per vector step.
+DEFAULTS = {
+    "sac": dict(learning_rate=3e-4, buffer_size=300_000, batch_size=256, gamma=0.99, tau=0.005,
+                learning_starts=2000, train_freq=1, gradient_steps=1, net_arch=[256, 256]),
+    "td3": dict(learning_rate=1e-3, buffer_size=300_000, batch_size=256, gamma=0.99, tau=0.005,
+                learning_starts=2000, train_freq=1, gradient_steps=1, net_arch=[256, 256], action_noise=0.1),
+    "ppo": dict(learning_rate=3e-4, n_steps=400, batch_size=800, n_epochs=10, gamma=0.99, gae_lambda=0.95,
+                clip_range=0.2, ent_coef=0.0, net_arch=[128, 128], log_std_init=-1.5),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m training.train_residual", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", choices=ALGORITHMS, default="sac")
+    p.add_argument("--base", choices=("pd", "ilc", "none"), default="pd",
+                   help="base controller under the residual (ilc: a frozen RobustILC memory from --ilc-memory)")
+    p.add_argument("--ilc-memory", default=None, help="file written by RobustILC.save (for --base ilc)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--total-steps", type=int, default=200_000, help="environment steps (all envs together)")
+    p.add_argument("--n-envs", type=int, default=8)
+    p.add_argument("--vec", choices=("native", "dummy", "subproc"), default="native",
+                   help="native: the batched CPMMCVectorEnv through training.vec_env (fastest, measured); "
+                        "dummy/subproc: SB3's DummyVecEnv/SubprocVecEnv of single envs")
+    p.add_argument("--mass", type=float, default=3000.0, help="payload [kg] without --mass-range")
+    p.add_argument("--mass-range", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
+                   help="draw each training episode's payload uniformly in [LOW, HIGH] kg")
+    p.add_argument("--scale", choices=("plant", "default"), default="plant",
+                   help="size of a unit residual action: plant_residual_scale (winch ~ m g) or default_residual_scale")
+    p.add_argument("--slack-penalty", type=float, default=0.0, help="reward penalty per slack step (training only)")
+    p.add_argument("--margin-penalty", type=float, default=0.0,
+                   help="reward penalty margin_penalty * clip(1 - T_min/T_0, 0, 1) (training only)")
+    p.add_argument("--tension-margin", type=float, default=0.1,
+                   help="T_0 as a fraction of a cable's static share m g / 3")
+    p.add_argument("--ent-coef", default=None, help="SAC entropy coefficient, e.g. auto_0.1")
+    p.add_argument("--tracking-scale", type=float, default=None,
+                   help="length [m] of the tracking reward exp(-|e_P|/scale) (env default 0.25)")
+    p.add_argument("--reward-weights", type=json.loads, default=None,
+                   help='JSON dict for the env\'s reward_weights, e.g. \'{"effort": 0.1, "lateral": 0.1}\'')
+    p.add_argument("--no-terminate-on-slack", action="store_true", help="train without ending episodes on slack")
+    p.add_argument("--eval-freq", type=int, default=20_000, help="timesteps between evaluations")
+    p.add_argument("--eval-masses", type=float, nargs="+", default=[3000.0],
+                   help=f"loads [kg] of the periodic evaluation (the sweep is {list(PAPER_MASSES)})")
+    p.add_argument("--checkpoint-freq", type=int, default=100_000)
+    p.add_argument("--out", default=None, help="run directory (default runs/<algo>_<base>_s<seed>)")
+    p.add_argument("--learning-rate", type=float, default=None)
+    p.add_argument("--batch-size", type=int, default=None)
+    p.add_argument("--gradient-steps", type=int, default=None, help="SAC/TD3 gradient steps per vector step")
+    p.add_argument("--learning-starts", type=int, default=None)
+    p.add_argument("--gamma", type=float, default=None)
+    p.add_argument("--n-steps", type=int, default=None, help="PPO rollout length per env")
+    p.add_argument("--n-epochs", type=int, default=None, help="PPO epochs per rollout")
+    p.add_argument("--log-std-init", type=float, default=None, help="PPO initial log std of the Gaussian policy")
+    p.add_argument("--net-arch", type=int, nargs="+", default=None)
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--numba-threads", type=int, default=1)
+    p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--verbose", type=int, default=1)
+    return p
+
+
+def make_model(args, env, run_dir: Path):
+    algo = args.algo
+    hp = dict(DEFAULTS[algo])
+    keys = ["learning_rate", "batch_size", "gamma", "net_arch"]
+    keys += ["n_steps", "n_epochs", "log_std_init"] if algo == "ppo" else ["gradient_steps", "learning_starts"]
+    for key in keys:
+        v = getattr(args, key, None)
+        if v is not None:
+            hp[key] = v
+    if getattr(args, "ent_coef", None) is not None and algo == "sac":
+        hp["ent_coef"] = args.ent_coef
+    net_arch = hp.pop("net_arch")
+    policy_kwargs = {"net_arch": net_arch}
+    cls = _algo_class(algo)
+    common = dict(seed=args.seed, verbose=0, device="cpu",
+                  tensorboard_log=None if args.no_tensorboard else str(run_dir / "tb"))
+    if algo == "ppo":
+        policy_kwargs["log_std_init"] = hp.pop("log_std_init")
+        hp.pop("gradient_steps", None)
+        hp.pop("learning_starts", None)
+    if algo == "td3":
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        sigma = hp.pop("action_noise")
+        d = env.action_space.shape[0]
+        hp["action_noise"] = NormalActionNoise(np.zeros(d), sigma * np.ones(d))
+    model = cls("MlpPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
+    record = {k: v for k, v in hp.items() if k != "action_noise"}
+    record["net_arch"] = net_arch
+    return model, record
+
+
+def main(argv=None) -> dict:
+    args = build_parser().parse_args(argv)
+    command = "python -m training.train_residual " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
+    set_threads(args.torch_threads, args.numba_threads)
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.logger import configure
+
+    from cpmmc_gym.wrappers import ObservationScaler
+
+    from .callbacks import EpisodeStatsCallback, PaperTrialEvalCallback, TqdmCallback
+
+    run_dir = Path(args.out or f"runs/{args.algo}_{args.base}_s{args.seed}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    env_kwargs = {}
+    if args.no_terminate_on_slack:
+        env_kwargs["terminate_on_slack"] = False
+    if args.tracking_scale is not None:
+        env_kwargs["tracking_scale"] = args.tracking_scale
+    if args.reward_weights is not None:
+        env_kwargs["reward_weights"] = args.reward_weights
+    env = make_train_env(args.vec, args.n_envs, args.base, args.ilc_memory, args.scale, args.mass, args.mass_range,
+                         args.seed, args.slack_penalty, env_kwargs, args.margin_penalty, args.tension_margin)
+    import gymnasium as gym
+
+    probe = gym.make("CPMMC-v0")
+    scaler = ObservationScaler.from_env(probe)
+    probe.close()
+    model, hp = make_model(args, env, run_dir)
+    fmt = ["csv"] + ([] if args.no_tensorboard else ["tensorboard"])
+    model.set_logger(configure(str(run_dir), fmt))
+    config = {
+        "algorithm": args.algo,
+        "base": args.base,
+        "ilc_memory": args.ilc_memory,
+        "gains": "plant",
+        "scale": args.scale,
+        "obs_scaler": scaler.to_dict(),
+        "seed": args.seed,
+        "total_steps": args.total_steps,
+        "n_envs": args.n_envs,
+        "vec": args.vec,
+        "payload_mass": args.mass,
+        "payload_mass_range": args.mass_range,
+        "slack_penalty": args.slack_penalty,
+        "margin_penalty": args.margin_penalty,
+        "tension_margin": args.tension_margin,
+        "env_kwargs": {**TRAIN_ENV_DEFAULTS, **env_kwargs},
+        "hyperparameters": hp,
+        "command": command,
+    }
+
+    def save_fn(directory, m, extra=None):
+        save_policy(directory, m, {**config, **(extra or {})})
+
+    progress = TqdmCallback(args.total_steps, disable=args.no_progress)
+    evaluator = PaperTrialEvalCallback(run_dir, args.eval_freq, args.eval_masses, config, save_fn, progress,
+                                       verbose=args.verbose)
+    ckpt = CheckpointCallback(max(args.checkpoint_freq // args.n_envs, 1), str(run_dir / "checkpoints"),
+                              name_prefix=f"{args.algo}_{args.base}")
+    callbacks = CallbackList([progress, EpisodeStatsCallback(), evaluator, ckpt])
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=args.total_steps, callback=callbacks, log_interval=1 if args.algo == "ppo" else 10)
+    train_time = time.perf_counter() - t0
+    save_fn(run_dir / "final", model, {"train_time_s": train_time})
+    env.close()
+    result = {
+        **config,
+        "train_time_s": train_time,
+        "timesteps": int(model.num_timesteps),
+        "best_score": evaluator.best_score,
+        "best_timesteps": evaluator.best_step,
+        "final_evaluation": [r for r in evaluator.history if r["timesteps"] == evaluator.history[-1]["timesteps"]],
+    }
+    with open(run_dir / "summary.json", "w") as f:
+        json.dump(result, f, indent=2, default=str)
+    if args.verbose:
+        print(f"trained {model.num_timesteps} steps in {train_time:.0f} s; best score {evaluator.best_score:.4f} "
+              f"at {evaluator.best_step}; saved to {run_dir}", flush=True)
+    return result
+
+
+if __name__ == "__main__":
+    main()
