@@ -90,17 +90,22 @@ class CPMMCParams:
         9-input model, q = [phi_1..3, l_1..3, l_c1..3].
     luffing_angle : float
         Fixed luffing angle theta [rad] of the 6-input model.  **Not given by
-        the paper.**  Default 70 deg: along the eq. 97 helix the matrix of
-        cable directions has a condition number of about 4 (29 at 50 deg, 12
-        at 60 deg), the static tensions of every load in the sweep stay
-        positive, and the tips (18.8 m high) stay well above the helix's top
-        (13 m after 4 s).
+        the paper.**  Default 75 deg: it is the smallest of the candidate
+        angles (50, 60, 70, 75 deg) at which the eq. 97 helix can be tracked
+        with taut cables.  The helix's exact inverse dynamics needs a minimum
+        cable tension of +1.3 kN (3 t) and +4.5 kN (10 t) at 75 deg, but
+        -1.7 kN (a pushing cable, impossible) during the first 0.27 s at
+        70 deg.  The cable direction matrix is also best conditioned there
+        (condition number <= 3.1 along the helix; 4.1 at 70 deg, 29 at 50
+        deg), and the tips (19.3 m high) stay above the helix's top (13 m).
     tip_to_load_distance : float
         ``d`` [m], horizontal distance from each boom tip to the load, the
         second inverse-kinematics constraint of the 9-input model (eqs.
-        32-35).  **Not given by the paper.**  Default 5.0 m: at the centroid
-        it gives theta = 70.1 deg, the same geometry as the fixed-luffing
-        default, so both variants start from one well-conditioned pose.
+        32-35).  **Not given by the paper.**  Default 7.0 m: theta is then
+        74.5-79 deg along the helix (76 deg at the centroid), close to the
+        fixed-luffing default, and the helix's inverse dynamics keeps every
+        cable above +1.0 kN (3 t); with d = 5 m (theta ~ 70 deg) a cable
+        would have to push (-2.5 kN).
     singular_tolerance : float
         Geometry is declared singular when the load is closer than this
         fraction of the cable length to the plane of the boom tips
@@ -120,8 +125,8 @@ class CPMMCParams:
     boom_cog_distance: float = 10.0
     cylinder_pivot_distance: float = 7.0
     luffing: Literal["fixed", "actuated"] = "fixed"
-    luffing_angle: float = math.radians(70.0)
-    tip_to_load_distance: float = 5.0
+    luffing_angle: float = math.radians(75.0)
+    tip_to_load_distance: float = 7.0
     singular_tolerance: float = 0.02
     _vector: np.ndarray = field(init=False, repr=False, compare=False)
 

@@ -331,9 +331,11 @@ def test_workspace_error_in_a_batch_names_the_state(model, points):
 
 def test_target_nearly_in_the_tips_plane_is_reported_singular():
     """Fixed luffing: a target 5 cm below the tips' (horizontal) plane."""
-    model = CPMMCModel(CPMMCParams(luffing="fixed"))
+    params = CPMMCParams(luffing="fixed")
+    model = CPMMCModel(params)
+    tip_height = params.boom_length * math.sin(params.luffing_angle)
     with pytest.raises(WorkspaceError, match="singular"):
-        model.inverse_kinematics([10.0, 5.77, 18.79385242 - 0.05])
+        model.inverse_kinematics([10.0, 5.77, tip_height - 0.05])
 
 
 # ------------------------------------------------------ infeasible q (FK)
