@@ -1,0 +1,286 @@
+"""Benchmark any set of controllers on CPMMC-v0, episode by episode.
+
+    python -m baselines.benchmark pd ilc policy=results/training/sac_pd/best \
+        mypkg.mymodule:MyController --episodes 6 --mass 3000 --out results/benchmark/paper_3t
+
+Each positional argument is a controller, optionally named ``NAME=SPEC``:
+
+| SPEC | controller |
+|---|---|
+| ``pd`` | ``PDController.from_env(env, gains="plant")`` (gravity feedforward) |
+| ``pd-paper`` | ``PDController.from_env(env, gains="paper")`` (eq. 99 gains) |
+| ``ilc`` | ``RobustILC.from_env(env, gains="plant")``, learning from trial 0 over the episodes |
+| ``ilc-paper`` | ``RobustILC.from_env(env, gains="paper")`` |
+| ``ilc:PATH`` | ``RobustILC.load(PATH, ...)``: a saved memory, learning on from its trial |
+| ``policy:DIR`` (or a ``DIR`` with a ``policy.json``) | a residual policy from ``training.train_residual`` (needs the ``rl`` extra) |
+| ``package.module:ClassName`` | your own :class:`cpmmc_gym.controllers.Controller` |
+
+A user class is constructed as ``ClassName.from_env(env)`` if it has a
+``from_env`` classmethod, otherwise as ``ClassName(env)``; it must then
+follow the protocol of :class:`cpmmc_gym.controllers.Controller`
+(``begin_trial(j)``, ``act(obs, info) -> tau (dof,)``, ``end_trial(log)``).
+The module must be importable (installed, or on ``PYTHONPATH`` / the
+current directory).
+
+Every controller gets a fresh env (``payload_mass=--mass``,
+``terminate_on_slack=False`` so that slack is counted, not hidden) and runs
+``--episodes`` consecutive trials: the first reset is seeded with ``--seed``
+(and, for a controller with an integer ``trial`` attribute such as a loaded
+ILC, starts at that trial index), so a learning controller (ILC) improves
+from episode to episode while PD and policies give flat lines.
+
+Output: a table printed episode by episode -- max and RMS load error, max
+joint errors (slewing [rad] and cables [m]), max lateral force, max cable
+tension, peak power, total energy, slack steps, wall time -- and, with
+``--out PREFIX``, ``PREFIX.csv``, ``PREFIX.json`` (full per-joint vectors) and
+``PREFIX.png`` (the metrics across episodes, one line per controller; needs
+matplotlib, the ``plots`` extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import importlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
+from cpmmc_gym.controllers.pd import PDController
+from cpmmc_gym.runner import run_trial
+
+__all__ = ["make_controller", "run_benchmark", "format_table", "write_results", "plot_results", "main"]
+
+COLUMNS = [
+    "controller", "episode", "trial", "max_load_error", "rms_load_error", "max_slewing_error", "max_cable_error",
+    "max_lateral_force", "max_cable_tension", "peak_power", "energy", "slack_events", "termination_reason",
+    "wall_time",
+]
+
+
+# --------------------------------------------------------------- controllers
+def load_class(path: str):
+    """``"package.module:ClassName"`` -> the class (clear errors for a bad path)."""
+    if ":" not in path:
+        raise ValueError(f"a controller class is given as 'package.module:ClassName', got {path!r}")
+    mod_name, _, cls_name = path.partition(":")
+    if os.getcwd() not in sys.path and "" not in sys.path:
+        sys.path.insert(0, os.getcwd())
+    try:
+        mod = importlib.import_module(mod_name)
+    except ImportError as exc:
+        raise ValueError(f"cannot import module {mod_name!r} of controller {path!r}: {exc}") from exc
+    try:
+        cls = getattr(mod, cls_name)
+    except AttributeError:
+        raise ValueError(f"module {mod_name!r} has no attribute {cls_name!r} (controller {path!r})") from None
+    return cls
+
+
+def make_controller(spec: str, env):
+    """Build the controller of one ``SPEC`` (table in the module docstring) for ``env``."""
+    if spec == "pd":
+        return PDController.from_env(env, gains="plant")
+    if spec == "pd-paper":
+        return PDController.from_env(env, gains="paper")
+    if spec in ("ilc", "ilc-paper") or spec.startswith("ilc:"):
+        from cpmmc_gym.controllers.ilc import RobustILC
+
+        if spec.startswith("ilc:"):
+            u = env.unwrapped
+            return RobustILC.load(spec[4:], u.model, u.observation_structure)
+        return RobustILC.from_env(env, gains="paper" if spec == "ilc-paper" else "plant")
+    if spec.startswith("policy:") or (Path(spec).is_dir() and (Path(spec) / "policy.json").exists()):
+        from training.common import load_residual_controller
+
+        return load_residual_controller(spec[7:] if spec.startswith("policy:") else spec, env)
+    if ":" in spec:
+        cls = load_class(spec)
+        factory = getattr(cls, "from_env", None)
+        ctrl = factory(env) if callable(factory) else cls(env)
+        if not callable(getattr(ctrl, "act", None)):
+            raise TypeError(f"{spec}: the constructed object has no act(obs, info) method")
+        return ctrl
+    raise ValueError(
+        f"unknown controller {spec!r}: use pd, pd-paper, ilc, ilc-paper, ilc:PATH, policy:DIR or package.module:ClassName"
+    )
+
+
+def parse_specs(specs: list[str]) -> list[tuple[str, str]]:
+    """``["pd", "mine=pkg.mod:Cls"]`` -> [(name, spec)], names made unique."""
+    out, seen = [], set()
+    for s in specs:
+        name, eq, spec = s.partition("=")
+        if not eq:
+            name, spec = s, s
+        base, i = name, 2
+        while name in seen:
+            name = f"{base}#{i}"
+            i += 1
+        seen.add(name)
+        out.append((name, spec))
+    return out
+
+
+# ---------------------------------------------------------------- benchmark
+def episode_row(name: str, episode: int, res) -> dict:
+    m = res.metrics
+    e = np.asarray(m["max_joint_error"])
+    return {
+        "controller": name,
+        "episode": episode,
+        "trial": res.trial,
+        "max_load_error": m["max_load_error"],
+        "rms_load_error": m["rms_load_error"],
+        "max_slewing_error": float(e[:3].max()),
+        "max_cable_error": float(e[3:6].max()),
+        "max_joint_error": m["max_joint_error"],
+        "max_lateral_force": float(np.max(m["max_lateral_force"])),
+        "max_lateral_forces": m["max_lateral_force"],
+        "max_cable_tension": float(np.max(m["max_cable_tension"])),
+        "max_cable_tensions": m["max_cable_tension"],
+        "min_cable_tensions": m["min_cable_tension"],
+        "peak_power": float(np.max(m["max_power"])),
+        "max_power": m["max_power"],
+        "energy": m["energy_used"],
+        "slack_events": m["slack_events"],
+        "termination_reason": res.termination_reason,
+        "wall_time": res.wall_time,
+    }
+
+
+def run_benchmark(controllers: list[tuple[str, str]], episodes: int = 3, payload_mass: float = 3000.0, seed: int = 0,
+                  env_kwargs: dict | None = None, progress=None) -> list[dict]:
+    """One row per controller and episode (see :func:`episode_row` for the keys)."""
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    kw = {"terminate_on_slack": False}
+    kw.update(env_kwargs or {})
+    rows = []
+    for name, spec in controllers:
+        env = gym.make("CPMMC-v0", payload_mass=payload_mass, **kw)
+        ctrl = make_controller(spec, env)
+        start = getattr(ctrl, "trial", 0)
+        start = int(start) if isinstance(start, (int, np.integer)) and not isinstance(start, bool) else 0
+        for ep in range(episodes):
+            opts = {"trial": start} if ep == 0 else None
+            res = run_trial(env, ctrl, seed=seed if ep == 0 else None, options=opts)
+            row = episode_row(name, ep, res)
+            rows.append(row)
+            if progress is not None:
+                progress(row)
+        env.close()
+    return rows
+
+
+HEADER = ("controller", "ep", "max e_P [m]", "RMS e_P [m]", "max e_phi [rad]", "max e_l [m]", "max F_lat [N]",
+          "max T [kN]", "peak P [kW]", "energy [kJ]", "slack", "wall [s]")
+
+
+def format_row(r: dict, width: int = 14) -> str:
+    cells = [
+        f"{r['controller'][:width]:<{width}}", f"{r['episode']:>3d}", f"{r['max_load_error']:>11.4f}",
+        f"{r['rms_load_error']:>11.4f}", f"{r['max_slewing_error']:>15.5f}", f"{r['max_cable_error']:>11.4f}",
+        f"{r['max_lateral_force']:>13.1f}", f"{r['max_cable_tension'] / 1e3:>10.2f}", f"{r['peak_power'] / 1e3:>11.2f}",
+        f"{r['energy'] / 1e3:>11.1f}", f"{r['slack_events']:>5d}", f"{r['wall_time']:>8.3f}",
+    ]
+    return " ".join(cells)
+
+
+def format_header(width: int = 14) -> str:
+    widths = [width, 3, 11, 11, 15, 11, 13, 10, 11, 11, 5, 8]
+    return " ".join(f"{h:<{w}}" if i == 0 else f"{h:>{w}}" for i, (h, w) in enumerate(zip(HEADER, widths)))
+
+
+def format_table(rows: list[dict]) -> str:
+    width = max([14] + [len(r["controller"]) for r in rows])
+    return "\n".join([format_header(width)] + [format_row(r, width) for r in rows])
+
+
+def write_results(rows: list[dict], prefix: str | os.PathLike, meta: dict | None = None) -> list[Path]:
+    """``prefix.csv`` (the table's columns) and ``prefix.json`` (everything, per-joint vectors included)."""
+    p = Path(prefix)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    csv_path, json_path = p.with_name(p.name + ".csv"), p.with_name(p.name + ".json")
+    with open(csv_path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    with open(json_path, "w") as f:
+        json.dump({"meta": meta or {}, "episodes": rows}, f, indent=2)
+    return [csv_path, json_path]
+
+
+def plot_results(rows: list[dict], path: str | os.PathLike, title: str = "") -> Path:
+    """PNG: max load error (log), slack steps, max lateral force and peak power across episodes, a line per controller."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ImportError('plotting needs matplotlib: pip install -e ".[plots]"') from exc
+    names = list(dict.fromkeys(r["controller"] for r in rows))
+    panels = [("max_load_error", "max load error [m]", True), ("slack_events", "slack steps", False),
+              ("max_lateral_force", "max lateral force [N]", False), ("peak_power", "peak power [kW]", False)]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
+    for ax, (key, label, log) in zip(axes.flat, panels):
+        for n in names:
+            rs = [r for r in rows if r["controller"] == n]
+            y = np.array([r[key] for r in rs], dtype=float)
+            if key == "peak_power":
+                y = y / 1e3
+            ax.plot([r["episode"] for r in rs], y, marker="o", label=n)
+        if log:
+            ax.set_yscale("log")
+        ax.set_xlabel("episode (trial)")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main(argv=None) -> list[dict]:
+    p = argparse.ArgumentParser(prog="python -m baselines.benchmark", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("controllers", nargs="+", metavar="[NAME=]SPEC")
+    p.add_argument("--episodes", type=int, default=6)
+    p.add_argument("--mass", type=float, default=3000.0, help="payload [kg]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--env-kwargs", type=json.loads, default=None,
+                   help='extra CPMMC-v0 arguments as JSON, e.g. \'{"disturbance_noise_std": 20}\'')
+    p.add_argument("--out", default=None, help="write PREFIX.csv, PREFIX.json and PREFIX.png")
+    p.add_argument("--no-plot", action="store_true")
+    args = p.parse_args(argv)
+    specs = parse_specs(args.controllers)
+    width = max([14] + [len(n) for n, _ in specs])
+    print(format_header(width), flush=True)
+    t0 = time.perf_counter()
+    rows = run_benchmark(specs, args.episodes, args.mass, args.seed, args.env_kwargs,
+                         progress=lambda r: print(format_row(r, width), flush=True))
+    if args.out:
+        meta = {"command": "python -m baselines.benchmark " + " ".join(sys.argv[1:] if argv is None else argv),
+                "controllers": dict(specs), "episodes": args.episodes, "payload_mass": args.mass, "seed": args.seed,
+                "env_kwargs": args.env_kwargs, "total_wall_time": time.perf_counter() - t0}
+        files = write_results(rows, args.out, meta)
+        if not args.no_plot:
+            files.append(plot_results(rows, Path(args.out).with_name(Path(args.out).name + ".png"),
+                                      f"CPMMC-v0, {args.mass / 1000:g} t, seed {args.seed}"))
+        print("wrote " + ", ".join(str(f) for f in files))
+    return rows
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,132 @@
+"""baselines.benchmark: controller specs, the per-episode table, files, user classes by import path."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cpmmc_gym  # noqa: F401
+from baselines.benchmark import (
+    COLUMNS,
+    format_table,
+    load_class,
+    main,
+    make_controller,
+    parse_specs,
+    run_benchmark,
+)
+
+USER_MODULE = textwrap.dedent(
+    '''
+    import numpy as np
+    from cpmmc_gym.controllers import Controller, PDController
+
+
+    class HalfGainPD(Controller):
+        """Built with from_env: a plant PD with half the gains."""
+
+        def __init__(self, pd):
+            self.pd = pd
+            self.dof = pd.dof
+            pd.kp *= 0.5
+            pd.kd *= 0.5
+            self.trials = []
+
+        @classmethod
+        def from_env(cls, env):
+            return cls(PDController.from_env(env))
+
+        def begin_trial(self, trial):
+            self.trials.append(trial)
+
+        def act(self, obs, info):
+            return self.pd.act(obs, info)
+
+
+    class GravityOnly:
+        """Built as Class(env): duck-typed, gravity feedforward only."""
+
+        def __init__(self, env):
+            self.model = env.unwrapped.model
+            self.dof = self.model.dof
+
+        def begin_trial(self, trial):
+            pass
+
+        def act(self, obs, info):
+            return self.model.gravity_vector(info["q_desired"])
+
+        def end_trial(self, log):
+            pass
+    '''
+)
+
+
+@pytest.fixture
+def user_module(tmp_path, monkeypatch):
+    (tmp_path / "my_cpmmc_controllers.py").write_text(USER_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return "my_cpmmc_controllers"
+
+
+def test_two_controllers_two_episodes_table_has_the_right_rows():
+    rows = run_benchmark(parse_specs(["pd", "ilc"]), episodes=2)
+    assert [(r["controller"], r["episode"]) for r in rows] == [("pd", 0), ("pd", 1), ("ilc", 0), ("ilc", 1)]
+    assert [r["trial"] for r in rows] == [0, 1, 0, 1]
+    pd0, pd1, ilc0, ilc1 = rows
+    # PD does not learn: identical episodes; ILC's trial 0 is PD, then it learns
+    assert pd0["max_load_error"] == pd1["max_load_error"]
+    assert ilc0["max_load_error"] == pytest.approx(pd0["max_load_error"], rel=1e-9)
+    assert ilc1["max_load_error"] < 0.5 * ilc0["max_load_error"]
+    for r in rows:
+        for key in COLUMNS:
+            assert key in r
+        assert r["max_load_error"] >= r["rms_load_error"] > 0
+        assert r["energy"] > 0 and r["peak_power"] > 0 and r["wall_time"] > 0
+    table = format_table(rows).splitlines()
+    assert len(table) == 1 + 4
+    assert "max e_P [m]" in table[0] and "slack" in table[0]
+    assert table[1].startswith("pd") and table[3].startswith("ilc")
+
+
+def test_cli_writes_csv_json_png(tmp_path, capsys):
+    out = tmp_path / "bench"
+    main(["base=pd", "pd-paper", "--episodes", "2", "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert "base" in printed and "pd-paper" in printed
+    lines = (tmp_path / "bench.csv").read_text().strip().splitlines()
+    assert lines[0].split(",") == COLUMNS and len(lines) == 5
+    data = json.loads((tmp_path / "bench.json").read_text())
+    assert len(data["episodes"]) == 4 and len(data["episodes"][0]["max_joint_error"]) == 6
+    assert data["meta"]["command"].startswith("python -m baselines.benchmark")
+    assert (tmp_path / "bench.png").stat().st_size > 1000
+
+
+def test_user_controller_by_import_path(user_module):
+    rows = run_benchmark(
+        parse_specs([f"half={user_module}:HalfGainPD", f"{user_module}:GravityOnly", "pd"]), episodes=1
+    )
+    half, grav, pd = rows
+    assert half["controller"] == "half" and grav["controller"] == f"{user_module}:GravityOnly"
+    assert half["max_load_error"] > pd["max_load_error"]  # weaker gains track worse
+    assert np.isfinite(grav["max_load_error"])
+    env = gym.make("CPMMC-v0")
+    ctrl = make_controller(f"{user_module}:HalfGainPD", env)
+    assert type(ctrl).__name__ == "HalfGainPD"
+
+
+def test_bad_specs_fail_clearly(user_module):
+    env = gym.make("CPMMC-v0")
+    with pytest.raises(ValueError, match="unknown controller"):
+        make_controller("nonsense", env)
+    with pytest.raises(ValueError, match="cannot import module"):
+        load_class("no_such_module_xyz:Foo")
+    with pytest.raises(ValueError, match="has no attribute"):
+        load_class(f"{user_module}:Missing")
+    with pytest.raises(ValueError, match="episodes"):
+        run_benchmark(parse_specs(["pd"]), episodes=0)
+    assert parse_specs(["pd", "pd"]) == [("pd", "pd"), ("pd#2", "pd")]
