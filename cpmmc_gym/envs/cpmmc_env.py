@@ -11,6 +11,9 @@ from gymnasium import logger
 
 from ..metrics import trial_metrics
 from . import transition as tr
+from .transition import (
+    S_CLIPPED, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_TRACK, S_REWARD, S_SLACK,
+)
 from .trial import TrialSetup
 
 
@@ -43,9 +46,12 @@ class CPMMCEnv(gym.Env):
     2e5 N m, 2e5 N, 2e6 N (``action_limits``).  Out-of-bound actions are
     clipped and ``info["action_clipped"]`` says so; non-finite or wrongly
     shaped actions raise ``ValueError``.  The space is physical and not
-    normalised to [-1, 1] (SB3's checker warns about this): RL agents should
-    act through ``cpmmc_gym.wrappers.ResidualActionWrapper``, whose space is
-    [-1, 1].
+    normalised to [-1, 1], deliberately: a controller (PD, ILC) acts in
+    newtons, and the limits differ by orders of magnitude between joints.
+    Gymnasium's and SB3's env checkers both recommend a normalised action
+    space; that recommendation is their only warning on this env.  RL agents
+    should act through ``cpmmc_gym.wrappers.ResidualActionWrapper``, whose
+    space is [-1, 1].
 
     ## Observation Space
 
@@ -64,7 +70,23 @@ class CPMMCEnv(gym.Env):
 
     The observation is taken *after* the step, against the reference at the
     new step index.  ``observation_noise_std`` adds seeded Gaussian noise to
-    what the agent sees (``info`` keeps the true values).
+    what the agent sees (``info`` keeps the true values).  Leaving the bounds
+    ends the episode (``"state_out_of_bounds"``); the returned observation is
+    clipped to them, so it is always in the space and finite.
+
+    ## Info
+
+    At every step: ``trial`` j, ``k``, ``t`` [s]; the state ``q``, ``qdot``,
+    ``load_position`` and the desired ``q_desired``, ``qdot_desired``,
+    ``qddot_desired``, ``load_reference`` at step k; ``load_error`` [m];
+    for the step just taken ``tau_applied`` (after clipping),
+    ``action_clipped``, ``tau_disturbance`` (at its start),
+    ``cable_tensions``, ``lateral_forces`` [N], ``actuator_powers`` [W];
+    the reward terms; the safety terms ``slack``, ``cost``,
+    ``constraint_tension_margin``, ``constraint_lateral_force``; and
+    ``termination_reason``.  The arrays are read-only and never shared
+    between two calls (they are views of the trial's own log).  ``reset``
+    returns the state, the desired state, ``trial``, ``k`` and ``t``.
 
     ## Rewards
 
@@ -94,9 +116,19 @@ class CPMMCEnv(gym.Env):
     ``"infeasible_geometry"`` / ``"singular_geometry"`` (no hanging
     configuration, collinear tips, load in the tips' plane),
     ``"non_finite_state"``, ``"load_error_limit"`` (|P - P_d| above
-    ``max_load_error``), ``"load_below_ground"``, ``"state_out_of_bounds"``.
-    On the last step ``info["trial_log"]`` holds the whole trial's arrays and
-    ``info["trial_metrics"]`` its summary (``cpmmc_gym.metrics.trial_metrics``).
+    ``max_load_error``), ``"load_below_ground"`` (Z < 0),
+    ``"state_out_of_bounds"`` (the observation left its bounds).  When the
+    step left the model's validity (the three geometry/finiteness reasons),
+    the env rejects it and reports the last valid state, the one at the
+    start of the step, so that nothing returned is NaN; the other reasons
+    report the state reached.  ``info["cost"]`` and the constraint terms are
+    there on every step for constrained RL.  On the last step
+    ``info["trial_log"]`` holds the whole trial's arrays
+    (:meth:`trial_log`) and ``info["trial_metrics"]`` its summary
+    (``cpmmc_gym.metrics.trial_metrics``: per-joint max position and
+    velocity errors, max and RMS load error, max lateral force per crane,
+    max tension, max |power| per actuator, energy used, slack events).
+    Stepping after the end warns and does nothing.
 
     ## Arguments
 
@@ -115,10 +147,12 @@ class CPMMCEnv(gym.Env):
     | `disturbance_noise_std` | float or array | 0.0 | seeded non-repetitive noise on top [N m, N] |
     | `reference` | CartesianPath | helix (eq. 97) | desired load path (`cpmmc_gym.trajectory`) |
     | `reward_weights` | dict | `{"tracking": 1, "effort": 0.1, "lateral": 0.1}` | reward weights |
+    | `tracking_scale` | float | 0.25 | length scale of the tracking term [m] |
+    | `lateral_scale` | float | 1000.0 | force scale of the lateral term [N] |
     | `min_tension` | float | 0.0 | slack threshold [N] |
     | `terminate_on_slack` | bool | True | end the episode on slack (else count it in the log) |
     | `max_load_error` | float | 2.0 | termination bound on |P - P_d| [m] |
-    | `observation_noise_std` | float or array | 0.0 | Gaussian noise on the observation |
+    | `observation_noise_std` | float or array | 0.0 | seeded Gaussian noise on the observation (scalar or per entry) |
     | `action_limits` | dict or array | see above | keys `slewing`, `winch`, `cylinder` |
     | `params` | CPMMCParams | Table 1 | full parameter set (mass and luffing come from the two arguments above) |
     | `record_log` | bool | True | keep the trial log (off: faster, no `trial_log`) |
@@ -140,48 +174,46 @@ class CPMMCEnv(gym.Env):
         s = self.setup
         self.model = s.model
         self.reference = s.joint_reference
-        self.dof = self.model.dof
+        self.dof = d = self.model.dof
         self.dt = s.dt
         self.n_steps = s.n_steps
         self.action_space = spaces.Box(-s.action_limit.astype(np.float32), s.action_limit.astype(np.float32), dtype=np.float32)
-        self.observation_space = spaces.Box(s.obs_low.astype(np.float32), s.obs_high.astype(np.float32), dtype=np.float32)
+        self.observation_space = spaces.Box(s.obs_low_f32, s.obs_high_f32, dtype=np.float32)
         self.observation_structure = dict(s.layout)
         self._p = self.model.params.vector()
         self._actuated = self.model.params.luffing == "actuated"
-        self._rows = 2 * s.n_substeps
+        self._mass = float(s.params.payload_mass)
+        self._n_obs = 4 * d + 7
+        self._state = np.array(s.initial_state)  # rows q, q_dot; updated in place by the kernel
+        self._scratch = tr.make_scratch(d)
+        # the kernel's per-env constants, bound once (reference, mass, parameters, settings, bounds, scratch)
+        self._kernel_constants = (
+            s.ref_table, self._mass, self._p, self._actuated, s.settings, s.action_limit, s.obs_low, s.obs_high,
+            self._scratch,
+        )
+        self._min_tension = s.min_tension
+        self._dist = s.disturbance_table
+        self._obs_noise = bool(np.any(s.observation_noise_std > 0))
+        self._times = s.times.tolist()
+        self._action_shape = (d,)
+        # record columns (see transition.py): state record q | qdot | P, step record tau | ... | scalars
+        self._w_state = 2 * d + 3
+        self._w_step = 3 * d + 6 + tr.N_SCALARS
+        self._sc = s.step_layout["scalars"]
+        self._sl_q, self._sl_qd, self._sl_P = slice(0, d), slice(d, 2 * d), slice(2 * d, 2 * d + 3)
+        self._sl_tau, self._sl_dist = slice(0, d), slice(d, 2 * d)
+        self._sl_qdd, self._sl_Pd = slice(2 * d, 3 * d), slice(3 * d, 3 * d + 3)
+        self._sl_ten, self._sl_lat, self._sl_pow = slice(2 * d, 2 * d + 3), slice(2 * d + 3, 2 * d + 6), slice(2 * d + 6, 3 * d + 6)
         self._trial = -1
         self._k = 0
         self._done = True
-        self._q = np.empty(self.dof)
-        self._qdot = np.empty(self.dof)
-        self._obs = np.zeros(4 * self.dof + 7)
-        self._scalars = np.zeros(tr.N_SCALARS)
-        self._tensions = np.zeros(3)
-        self._lateral = np.zeros(3)
-        self._power = np.zeros(self.dof)
-        self._P_start = np.zeros(3)
-        self._P = np.zeros(3)
-        self._dist = s.disturbance_table
         self._termination_reason = None
+        self._last_obs = s.initial_observation.copy()
+        self._rec_state = s.initial_state_record  # latest state record (read-only)
+        self._log_state = None  # (K + 1, 2 d + 3) per trial, fresh at every reset
+        self._log_step = None  # (K, 3 d + 6 + N_SCALARS)
+        self._desired = None  # this trial's read-only copy of setup.desired_table
         self._renderer = None
-        K = self.n_steps
-        d = self.dof
-        self._log = {
-            "t": s.times,
-            "q": np.zeros((K + 1, d)),
-            "qdot": np.zeros((K + 1, d)),
-            "q_desired": self.reference.q,
-            "qdot_desired": self.reference.q_dot,
-            "load_position": np.zeros((K + 1, 3)),
-            "load_reference": self.reference.P,
-            "tau": np.zeros((K, d)),
-            "tau_disturbance": np.zeros((K, d)),
-            "cable_tensions": np.zeros((K, 3)),
-            "lateral_forces": np.zeros((K, 3)),
-            "actuator_powers": np.zeros((K, d)),
-            "slack": np.zeros(K, dtype=bool),
-            "reward": np.zeros(K),
-        }
 
     # ------------------------------------------------------------------ API
     @property
@@ -197,7 +229,7 @@ class CPMMCEnv(gym.Env):
             raise ValueError(f"reset options must be among ['trial'], got {sorted(unknown)}")
         if "trial" in options:
             j = options["trial"]
-            if not (isinstance(j, (int, np.integer)) and j >= 0):
+            if not (isinstance(j, (int, np.integer)) and not isinstance(j, bool) and j >= 0):
                 raise ValueError(f"options['trial'] must be an integer >= 0, got {j!r}")
             self._trial = int(j)
         elif seed is not None:
@@ -206,154 +238,187 @@ class CPMMCEnv(gym.Env):
             self._trial += 1
         s = self.setup
         self._dist = s.disturbance_for_trial(self.np_random)
-        ref = self.reference
-        self._q[:] = ref.q[0]
-        self._qdot[:] = ref.q_dot[0]
+        self._state[:] = s.initial_state
         self._k = 0
         self._done = False
         self._termination_reason = None
-        tr.observe_kernel(self._q, self._qdot, self._p, self._actuated, ref.q[0], ref.q_dot[0],
-                          ref.P[0], ref.P_dot[0], 0.0, self._obs, self._P)
+        # Fresh arrays every trial: the (read-only) views handed out in info are
+        # never shared between two calls, and stay valid after the trial.
+        self._desired = np.array(s.desired_table)
+        self._desired.flags.writeable = False
         if self.record_log:
-            self._log["q"][0] = self._q
-            self._log["qdot"][0] = self._qdot
-            self._log["load_position"][0] = self._P
+            self._log_state = np.empty((self.n_steps + 1, self._w_state))
+            self._log_step = np.empty((self.n_steps, self._w_step))
+            self._log_state[0] = s.initial_state_record
+            self._log_state_ro = self._log_state.view()
+            self._log_state_ro.flags.writeable = False
+            self._log_step_ro = self._log_step.view()
+            self._log_step_ro.flags.writeable = False
+            self._rec_state = self._log_state_ro[0]
+        else:
+            self._rec_state = s.initial_state_record.copy()
+        rs = self._rec_state
+        des = self._desired[0]
         info = {
             "trial": self._trial,
             "t": 0.0,
             "k": 0,
-            "q": self._q.copy(),
-            "qdot": self._qdot.copy(),
-            "q_desired": ref.q[0].copy(),
-            "qdot_desired": ref.q_dot[0].copy(),
-            "qddot_desired": ref.q_ddot[0].copy(),
-            "load_position": self._P.copy(),
-            "load_reference": ref.P[0].copy(),
-            "load_error": 0.0,
+            "q": rs[self._sl_q],
+            "qdot": rs[self._sl_qd],
+            "q_desired": des[self._sl_q],
+            "qdot_desired": des[self._sl_qd],
+            "qddot_desired": des[self._sl_qdd],
+            "load_position": rs[self._sl_P],
+            "load_reference": des[self._sl_Pd],
+            "load_error": float(np.linalg.norm(des[self._sl_Pd] - rs[self._sl_P])),
             "termination_reason": None,
         }
+        self._last_obs = self._observation(s.initial_observation.copy())
         if self.render_mode == "human":
             self.render()
-        return self._observation(), info
+        return self._last_obs, info
 
     def step(self, action):
-        tau = self._validate_action(action)
+        a = action
+        if not (
+            type(a) is np.ndarray and a.shape == self._action_shape and a.dtype.char in "fd" and a.flags.c_contiguous
+        ):
+            a = self._validate_action(action)
         if self._done:
+            self._validate_action(action)  # bad actions are rejected even here
             logger.warn(
                 "You are calling 'step()' even though this environment has already returned terminated = True "
                 "or truncated = True. Call 'reset()' first; this step does nothing."
             )
-            return self._observation(), 0.0, self._termination_reason is not None, self._termination_reason is None, {
+            return self._last_obs.copy(), 0.0, self._termination_reason is not None, self._termination_reason is None, {
                 "termination_reason": self._termination_reason
             }
-        s = self.setup
-        ref = self.reference
         k = self._k
-        clipped = np.clip(tau, -s.action_limit, s.action_limit)
-        was_clipped = bool((clipped != tau).any())
-        dist = self._dist[self._rows * k : self._rows * (k + 1) + 1]
-        q_before = self._q.copy() if self.record_log else None
-        qdot_before = self._qdot.copy() if self.record_log else None
-        tr.transition_kernel(
-            self._q, self._qdot, clipped, dist, s.params.payload_mass, self._p, self._actuated, s.dt, s.n_substeps,
-            ref.q[k + 1], ref.q_dot[k + 1], ref.P[k + 1], ref.P_dot[k + 1], s.phase[k + 1],
-            s.action_limit, s.settings, s.obs_low, s.obs_high,
-            self._obs, self._scalars, self._tensions, self._lateral, self._power, self._P_start, self._P,
-        )
-        sc = self._scalars
-        code = int(sc[tr.S_CODE])
-        self._k = k + 1
-        terminated = code != 0
-        truncated = (not terminated) and self._k >= self.n_steps
-        reward = float(sc[tr.S_REWARD])
         if self.record_log:
-            log = self._log
-            log["tau"][k] = clipped
-            log["tau_disturbance"][k] = dist[0]
-            log["cable_tensions"][k] = self._tensions
-            log["lateral_forces"][k] = self._lateral
-            log["actuator_powers"][k] = self._power
-            log["slack"][k] = sc[tr.S_SLACK] > 0
-            log["reward"][k] = reward
-            if terminated and code < tr.CABLE_SLACK:
-                # invalid state: the log ends with the last valid one
-                log["q"][k + 1] = q_before
-                log["qdot"][k + 1] = qdot_before
-                log["load_position"][k + 1] = self._P_start
-            else:
-                log["q"][k + 1] = self._q
-                log["qdot"][k + 1] = self._qdot
-                log["load_position"][k + 1] = self._P
-        kk = self._k
+            rs_w, rp_w = self._log_state[k + 1], self._log_step[k]
+        else:
+            rs_w, rp_w = np.empty(self._w_state), np.empty(self._w_step)
+        obs = np.empty(self._n_obs, dtype=np.float32)
+        code = tr.transition_kernel(self._state, a, k, self._dist, *self._kernel_constants, obs, rs_w, rp_w)
+        if code < 0:
+            raise ValueError(f"action must be finite [N m, N]; got {np.asarray(action).tolist()}")
+        if self.record_log:
+            rs, rp = self._log_state_ro[k + 1], self._log_step_ro[k]
+        else:
+            rs, rp = rs_w.view(), rp_w.view()
+            rs.flags.writeable = False
+            rp.flags.writeable = False
+        self._rec_state = rs
+        if self._obs_noise:
+            obs = self._observation(obs)
+        self._last_obs = obs
+        kk = k + 1
+        self._k = kk
+        sc = rp_w[self._sc].tolist()
+        terminated = code != 0
+        truncated = (not terminated) and kk >= self.n_steps
+        reward = sc[S_REWARD]
+        des = self._desired[kk]
         info = {
             "trial": self._trial,
-            "t": float(s.times[kk]),
+            "t": self._times[kk],
             "k": kk,
-            "q": self._q.copy(),
-            "qdot": self._qdot.copy(),
-            "q_desired": ref.q[kk].copy(),
-            "qdot_desired": ref.q_dot[kk].copy(),
-            "qddot_desired": ref.q_ddot[kk].copy(),
-            "load_position": self._P.copy(),
-            "load_reference": ref.P[kk].copy(),
-            "load_error": float(sc[tr.S_LOAD_ERROR]),
-            "tau_applied": clipped,
-            "tau_disturbance": dist[0].copy(),
-            "action_clipped": was_clipped,
-            "cable_tensions": self._tensions.copy(),
-            "lateral_forces": self._lateral.copy(),
-            "actuator_powers": self._power.copy(),
-            "reward_tracking": float(sc[tr.S_R_TRACK]),
-            "reward_effort": float(sc[tr.S_R_EFFORT]),
-            "reward_lateral": float(sc[tr.S_R_LATERAL]),
-            "slack": bool(sc[tr.S_SLACK] > 0),
-            "cost": float(sc[tr.S_SLACK]),
-            "constraint_tension_margin": float(sc[tr.S_MIN_TENSION] - s.min_tension),
-            "constraint_lateral_force": float(np.abs(self._lateral).max()),
+            "q": rs[self._sl_q],
+            "qdot": rs[self._sl_qd],
+            "q_desired": des[self._sl_q],
+            "qdot_desired": des[self._sl_qd],
+            "qddot_desired": des[self._sl_qdd],
+            "load_position": rs[self._sl_P],
+            "load_reference": des[self._sl_Pd],
+            "load_error": sc[S_LOAD_ERROR],
+            "tau_applied": rp[self._sl_tau],
+            "tau_disturbance": rp[self._sl_dist],
+            "action_clipped": sc[S_CLIPPED] > 0.0,
+            "cable_tensions": rp[self._sl_ten],
+            "lateral_forces": rp[self._sl_lat],
+            "actuator_powers": rp[self._sl_pow],
+            "reward_tracking": sc[S_R_TRACK],
+            "reward_effort": sc[S_R_EFFORT],
+            "reward_lateral": sc[S_R_LATERAL],
+            "slack": sc[S_SLACK] > 0.0,
+            "cost": sc[S_SLACK],
+            "constraint_tension_margin": sc[S_MIN_TENSION] - self._min_tension,
+            "constraint_lateral_force": sc[S_MAX_LATERAL],
             "termination_reason": None,
         }
         if terminated or truncated:
             self._done = True
-            self._termination_reason = s.termination_reason(code)
+            self._termination_reason = self.setup.termination_reason(code)
             info["termination_reason"] = self._termination_reason
             if self.record_log:
                 info["trial_log"] = self.trial_log()
-                info["trial_metrics"] = trial_metrics(info["trial_log"], s.dt)
+                info["trial_metrics"] = trial_metrics(info["trial_log"], self.dt)
         if self.render_mode == "human":
             self.render()
-        return self._observation(), reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info
 
     def trial_log(self) -> dict:
-        """Copies of the current trial's log arrays, up to the last step taken."""
+        """Copies of the current trial's log arrays, up to the last step taken.
+
+        Keys: ``t`` (K+1,) [s]; ``q``, ``qdot``, ``q_desired``, ``qdot_desired``
+        (K+1, dof); ``load_position``, ``load_reference`` (K+1, 3) [m];
+        ``tau`` (applied, after clipping), ``tau_disturbance``,
+        ``actuator_powers`` (K, dof); ``cable_tensions``, ``lateral_forces``
+        (K, 3) [N]; ``slack`` (K,) bool; ``reward`` (K,); and
+        ``termination_reason``, ``trial``, ``payload_mass``.  Row k of the
+        step arrays is the step from t_k to t_{k+1}.  After an invalid-state
+        termination the last state row is the last valid state.
+        """
         if not self.record_log:
             raise RuntimeError("trial_log() needs record_log=True")
+        if self._log_state is None:
+            raise RuntimeError("trial_log() needs a reset() first")
         k = self._k
-        out = {}
-        for key, a in self._log.items():
-            n = k if a.shape[0] == self.n_steps else k + 1
-            out[key] = np.array(a[:n])
-        out["termination_reason"] = self._termination_reason
-        out["trial"] = self._trial
-        out["payload_mass"] = self.setup.params.payload_mass
-        return out
+        ls = self._log_state[: k + 1]
+        lp = self._log_step[:k]
+        ref = self.reference
+        sl = self.setup.state_layout
+        st = self.setup.step_layout
+        sc = lp[:, st["scalars"]]
+        return {
+            "t": self.setup.times[: k + 1].copy(),
+            "q": ls[:, sl["q"]].copy(),
+            "qdot": ls[:, sl["qdot"]].copy(),
+            "q_desired": ref.q[: k + 1].copy(),
+            "qdot_desired": ref.q_dot[: k + 1].copy(),
+            "load_position": ls[:, sl["load_position"]].copy(),
+            "load_reference": ref.P[: k + 1].copy(),
+            "tau": lp[:, st["tau"]].copy(),
+            "tau_disturbance": lp[:, st["tau_disturbance"]].copy(),
+            "cable_tensions": lp[:, st["cable_tensions"]].copy(),
+            "lateral_forces": lp[:, st["lateral_forces"]].copy(),
+            "actuator_powers": lp[:, st["actuator_powers"]].copy(),
+            "slack": sc[:, tr.S_SLACK] > 0.0,
+            "reward": sc[:, tr.S_REWARD].copy(),
+            "termination_reason": self._termination_reason,
+            "trial": self._trial,
+            "payload_mass": self.setup.params.payload_mass,
+        }
 
     # ------------------------------------------------------------ internals
     def _validate_action(self, action) -> np.ndarray:
+        if isinstance(action, (str, bytes)):
+            raise ValueError(f"action must be a numeric array of shape ({self.dof},) [N m, N], got {action!r}")
         try:
             tau = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be a numeric array of shape ({self.dof},)") from exc
+            raise ValueError(f"action must be a numeric array of shape ({self.dof},) [N m, N], got {action!r}") from exc
         if tau.shape != (self.dof,):
             raise ValueError(f"action must have shape ({self.dof},) [N m, N], got {tau.shape}")
         if not np.isfinite(tau).all():
-            raise ValueError(f"action must be finite; got {tau.tolist()}")
-        return tau
+            raise ValueError(f"action must be finite [N m, N]; got {tau.tolist()}")
+        return np.ascontiguousarray(tau)
 
-    def _observation(self) -> np.ndarray:
-        obs = self._obs.astype(np.float32)
-        std = self.setup.observation_noise_std
-        if std.size and np.any(std > 0):
-            obs = obs + (self.np_random.standard_normal(obs.shape) * std).astype(np.float32)
+    def _observation(self, obs: np.ndarray) -> np.ndarray:
+        """``obs`` plus the configured seeded observation noise (in place), kept within the bounds."""
+        if self._obs_noise:
+            std = self.setup.observation_noise_std
+            obs += (self.np_random.standard_normal(obs.shape) * std).astype(np.float32)
             np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
         return obs
 
@@ -369,7 +434,8 @@ class CPMMCEnv(gym.Env):
             from .render import CPMMCRenderer
 
             self._renderer = CPMMCRenderer(self.model, self.reference, self.render_mode)
-        return self._renderer.draw(self._q, self._P, self._k * self.dt)
+        P = np.asarray(self._rec_state[self._sl_P])
+        return self._renderer.draw(self._state[0].copy(), P, self._k * self.dt)
 
     def close(self):
         if self._renderer is not None:

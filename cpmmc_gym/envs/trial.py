@@ -92,10 +92,17 @@ class TrialSetup:
         self.max_load_error = _positive("max_load_error", self.max_load_error)
         if not (isinstance(self.min_tension, (int, float)) and math.isfinite(self.min_tension)):
             raise ValueError(f"min_tension must be a finite number [N], got {self.min_tension!r}")
-        obs_std = np.asarray(self.observation_noise_std, dtype=float)
-        if obs_std.ndim > 1 or not (np.isfinite(obs_std).all() and (obs_std >= 0).all()):
-            raise ValueError("observation_noise_std must be a finite scalar or per-entry vector >= 0")
-        self.observation_noise_std = obs_std
+        n_obs = 4 * dof + 7
+        try:
+            obs_std = np.asarray(self.observation_noise_std, dtype=float)
+        except (TypeError, ValueError):
+            obs_std = np.array([np.nan])
+        if obs_std.ndim > 1 or obs_std.size not in (1, n_obs) or not (np.isfinite(obs_std).all() and (obs_std >= 0).all()):
+            raise ValueError(
+                f"observation_noise_std must be a finite scalar or a ({n_obs},) vector >= 0, "
+                f"got {self.observation_noise_std!r}"
+            )
+        self.observation_noise_std = obs_std.reshape(-1) if obs_std.ndim else obs_std
         # reward
         w = dict(DEFAULT_REWARD_WEIGHTS)
         if self.reward_weights is not None:
@@ -129,6 +136,12 @@ class TrialSetup:
         self.times = np.arange(self.n_steps + 1) * self.dt
         self.joint_reference = JointReference.from_path(self.model, path, self.times)
         self.phase = np.ascontiguousarray(self.times / self.duration)
+        jr = self.joint_reference
+        self.ref_table = np.ascontiguousarray(np.hstack([jr.q, jr.q_dot, jr.P, jr.P_dot, self.phase[:, None]]))
+        self.ref_table.setflags(write=False)
+        # what info reports of the reference: q_d, q_d_dot, q_d_ddot, P_d (copied once per trial by the env)
+        self.desired_table = np.ascontiguousarray(np.hstack([jr.q, jr.q_dot, jr.q_ddot, jr.P]))
+        self.desired_table.setflags(write=False)
         # repetitive disturbance, sampled once on the RK4 stage grid
         if isinstance(self.disturbance, str):
             if self.disturbance == "paper":
@@ -157,9 +170,26 @@ class TrialSetup:
         s[tr.C_MIN_TENSION] = self.min_tension
         s[tr.C_MAX_LOAD_ERROR] = self.max_load_error
         s[tr.C_TERMINATE_ON_SLACK] = 1.0 if self.terminate_on_slack else 0.0
+        s[tr.C_DT] = self.dt
+        s[tr.C_N_SUBSTEPS] = self.n_substeps
         self.settings = s
         self.layout = tr.observation_layout(dof)
+        self.state_layout = tr.state_record_layout(dof)
+        self.step_layout = tr.step_record_layout(dof)
         self.obs_low, self.obs_high = self._observation_bounds(dof)
+        self.obs_low_f32 = self.obs_low.astype(np.float32)
+        self.obs_high_f32 = self.obs_high.astype(np.float32)
+        # the initial state, the same in every trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0)
+        self.initial_state = np.ascontiguousarray(np.stack([jr.q[0], jr.q_dot[0]]))
+        obs0 = np.empty(n_obs)
+        P0 = np.empty(3)
+        st = tr.observe_kernel(jr.q[0], jr.q_dot[0], self.params.vector(), dof == 9, self.ref_table[0], obs0, P0)
+        if st != 0 or not (np.all(obs0 >= self.obs_low) and np.all(obs0 <= self.obs_high)):
+            raise ValueError(f"the reference's initial state is not a valid configuration (status {st})")
+        self.initial_observation = obs0.astype(np.float32)
+        self.initial_state_record = np.concatenate([jr.q[0], jr.q_dot[0], P0])
+        for a in (self.initial_state, self.initial_observation, self.initial_state_record):
+            a.setflags(write=False)
 
     @property
     def has_noise(self) -> bool:

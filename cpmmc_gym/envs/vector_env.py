@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -34,7 +35,14 @@ class CPMMCVectorEnv(VectorEnv):
     ``cable_tensions``, ``lateral_forces``, ``reward_tracking``,
     ``reward_effort``, ``reward_lateral``, ``cost``, ``action_clipped``,
     ``episode_max_load_error`` (running max over the episode) and
-    ``termination_reason`` (object array, None while running).
+    ``termination_reason`` (object array, None while running).  On the step
+    that resets an env its entries describe the new trial's initial state
+    (k = 0, no forces: tensions, lateral forces and rewards are 0).
+
+    Randomness (payload masses drawn from ``payload_mass_range``, the
+    non-repetitive disturbance noise, the observation noise) comes from the
+    vector env's ``np_random``, so a seeded vector env is reproducible, but its
+    noise is not that of N separately seeded single envs.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -47,7 +55,7 @@ class CPMMCVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **kwargs: Any,
     ):
-        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
+        if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if render_mode is not None:
             raise ValueError("CPMMCVectorEnv does not render; use CPMMCEnv(render_mode=...)")
@@ -58,20 +66,22 @@ class CPMMCVectorEnv(VectorEnv):
         self.model = s.model
         self.reference = s.joint_reference
         self.dof = self.model.dof
+        self.dt = s.dt
         self.n_steps = s.n_steps
         self.single_action_space = spaces.Box(
             -s.action_limit.astype(np.float32), s.action_limit.astype(np.float32), dtype=np.float32
         )
-        self.single_observation_space = spaces.Box(
-            s.obs_low.astype(np.float32), s.obs_high.astype(np.float32), dtype=np.float32
-        )
+        self.single_observation_space = spaces.Box(s.obs_low_f32, s.obs_high_f32, dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.observation_structure = dict(s.layout)
         if payload_mass_range is not None and payload_masses is not None:
             raise ValueError("give payload_mass_range or payload_masses, not both")
         if payload_mass_range is not None:
-            lo, hi = (float(x) for x in payload_mass_range)
+            try:
+                lo, hi = (float(x) for x in payload_mass_range)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"payload_mass_range must be (low, high) [kg], got {payload_mass_range!r}") from exc
             if not (np.isfinite([lo, hi]).all() and 0 < lo <= hi):
                 raise ValueError(f"payload_mass_range must be (low, high) with 0 < low <= high [kg], got {payload_mass_range!r}")
             self._mass_range = (lo, hi)
@@ -87,23 +97,25 @@ class CPMMCVectorEnv(VectorEnv):
         self._p = self.model.params.vector()
         self._actuated = self.model.params.luffing == "actuated"
         N, d = self.num_envs, self.dof
-        self._rows = 2 * s.n_substeps
-        self._stage = np.arange(self._rows + 1)
-        self._q = np.zeros((N, d))
-        self._qdot = np.zeros((N, d))
-        self._obs = np.zeros((N, 4 * d + 7))
-        self._scalars = np.zeros((N, tr.N_SCALARS))
-        self._tensions = np.zeros((N, 3))
-        self._lateral = np.zeros((N, 3))
-        self._power = np.zeros((N, d))
-        self._P_start = np.zeros((N, 3))
-        self._P = np.zeros((N, 3))
+        self._n_obs = 4 * d + 7
+        self._w_state = 2 * d + 3
+        self._w_step = 3 * d + 6 + tr.N_SCALARS
+        self._sc0 = s.step_layout["scalars"].start
+        self._state = np.repeat(s.initial_state[None], N, axis=0)  # (N, 2, dof)
+        self._obs = np.repeat(s.initial_observation[None], N, axis=0)
+        self._rec_state = np.repeat(s.initial_state_record[None], N, axis=0)
+        self._rec_step = np.zeros((N, self._w_step))
+        self._codes = np.zeros(N, dtype=np.int64)
         self._k = np.zeros(N, dtype=np.int64)
         self._trial = np.full(N, -1, dtype=np.int64)
         self._max_err = np.zeros(N)
         self._prev_done = np.zeros(N, dtype=bool)
-        self._tables = None  # per-env disturbance tables when noise is on
+        self._obs_noise = bool(np.any(s.observation_noise_std > 0))
+        # disturbance tables: one shared table, or one per env when noise is on
+        self._dist = s.disturbance_table[None]
+        self._dist_index = np.zeros(N, dtype=np.int64)
         self._reasons = np.full(N, None, dtype=object)
+        self._load_error0 = float(np.linalg.norm(self.reference.P[0] - s.initial_state_record[2 * d :]))
 
     # ------------------------------------------------------------------ API
     @property
@@ -119,106 +131,127 @@ class CPMMCVectorEnv(VectorEnv):
             raise ValueError(f"reset options must be among ['trial'], got {sorted(unknown)}")
         if "trial" in options:
             j = options["trial"]
-            if not (isinstance(j, (int, np.integer)) and j >= 0):
+            if not (isinstance(j, (int, np.integer)) and not isinstance(j, bool) and j >= 0):
                 raise ValueError(f"options['trial'] must be an integer >= 0, got {j!r}")
             self._trial[:] = j - 1
         elif seed is not None:
             self._trial[:] = -1  # a seeded reset starts a new experiment at trial 0
-        self._reset_envs(np.ones(self.num_envs, dtype=bool))
+        N = self.num_envs
+        self._obs = np.empty((N, self._n_obs), dtype=np.float32)  # fresh: never alias a returned array
+        self._rec_state = np.empty((N, self._w_state))
+        self._rec_step = np.empty((N, self._w_step))
+        self._reset_envs(np.ones(N, dtype=bool), fresh=True)
         self._prev_done[:] = False
-        return self._obs.astype(np.float32), self._infos()
+        return self._observations(), self._infos()
 
-    def _reset_envs(self, mask: np.ndarray) -> None:
+    def _reset_envs(self, mask: np.ndarray, fresh: bool = False) -> None:
+        """Start the next trial in the envs of ``mask``: initial state, k = 0, new noise and masses.
+
+        ``self._obs`` and the records then hold the new trials' initial values.
+        Unless ``fresh`` (buffers not yet handed out), they are copied first,
+        so that arrays already returned to the user never change.
+        """
         s = self.setup
-        ref = self.reference
         idx = np.flatnonzero(mask)
         if idx.size == 0:
             return
+        if not fresh:
+            self._obs = self._obs.copy()
+            self._rec_state = self._rec_state.copy()
+            self._rec_step = self._rec_step.copy()
         self._trial[idx] += 1
         self._k[idx] = 0
         self._max_err[idx] = 0.0
         self._reasons[idx] = None
-        self._q[idx] = ref.q[0]
-        self._qdot[idx] = ref.q_dot[0]
-        self._P[idx] = ref.P[0]
-        self._obs[idx] = 0.0
-        lay = s.layout
-        self._obs[np.ix_(idx, np.arange(lay["q"].start, lay["q"].stop))] = ref.q[0]
-        self._obs[np.ix_(idx, np.arange(lay["qdot"].start, lay["qdot"].stop))] = ref.q_dot[0]
+        self._state[idx] = s.initial_state
+        self._obs[idx] = s.initial_observation
+        self._rec_state[idx] = s.initial_state_record
+        self._rec_step[idx] = 0.0
+        self._rec_step[idx, self._sc0 + tr.S_LOAD_ERROR] = self._load_error0
         if self._mass_range is not None:
             self._mass[idx] = self.np_random.uniform(*self._mass_range, size=idx.size)
         if s.has_noise:
-            if self._tables is None:
-                self._tables = np.repeat(s.disturbance_table[None], self.num_envs, axis=0)
+            if self._dist.shape[0] != self.num_envs:
+                self._dist = np.repeat(s.disturbance_table[None], self.num_envs, axis=0)
+                self._dist_index = np.arange(self.num_envs, dtype=np.int64)
             for i in idx:
-                self._tables[i] = s.disturbance_for_trial(self.np_random)
+                self._dist[i] = s.disturbance_for_trial(self.np_random)
 
     def step(self, actions):
         s = self.setup
-        ref = self.reference
-        try:
-            tau = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"actions must be a numeric array of shape ({self.num_envs}, {self.dof})") from exc
-        if tau.shape != (self.num_envs, self.dof):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.dof}) [N m, N], got {tau.shape}")
+        tau = actions
+        N, d = self.num_envs, self.dof
+        if not (
+            type(tau) is np.ndarray and tau.shape == (N, d) and tau.dtype.char in "fd" and tau.flags.c_contiguous
+        ):
+            if isinstance(tau, (str, bytes)):
+                raise ValueError(f"actions must be a numeric array of shape ({N}, {d}), got {tau!r}")
+            try:
+                tau = np.ascontiguousarray(np.asarray(actions, dtype=np.float64))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"actions must be a numeric array of shape ({N}, {d}) [N m, N]") from exc
+            if tau.shape != (N, d):
+                raise ValueError(f"actions must have shape ({N}, {d}) [N m, N], got {tau.shape}")
         if not np.isfinite(tau).all():
-            raise ValueError("actions must be finite")
-        clipped = np.clip(tau, -s.action_limit, s.action_limit)
-        was_clipped = (clipped != tau).any(axis=1)
-        k = self._k
-        rows = k[:, None] * self._rows + self._stage[None, :]
-        if self._tables is None:
-            dist = s.disturbance_table[rows]
-        else:
-            dist = self._tables[np.arange(self.num_envs)[:, None], rows]
-        k1 = np.minimum(k + 1, self.n_steps)
+            bad = np.flatnonzero(~np.isfinite(tau).all(axis=1))
+            raise ValueError(f"actions must be finite [N m, N]; not finite in env(s) {bad.tolist()}")
+        # NEXT_STEP autoreset: envs that ended on the previous step restart now, their action ignored.
+        reset_mask = self._prev_done
+        active = ~reset_mask
+        self._rec_state = np.empty((N, self._w_state))
+        self._rec_step = np.empty((N, self._w_step))
+        self._obs = np.empty((N, self._n_obs), dtype=np.float32)
         tr.transition_batch(
-            self._q, self._qdot, clipped, dist, self._mass, self._p, self._actuated, s.dt, s.n_substeps,
-            ref.q[k1], ref.q_dot[k1], ref.P[k1], ref.P_dot[k1], s.phase[k1],
-            s.action_limit, s.settings, s.obs_low, s.obs_high,
-            self._obs, self._scalars, self._tensions, self._lateral, self._power, self._P_start, self._P,
+            self._state, tau, self._k, active, self._dist, self._dist_index, s.ref_table, self._mass,
+            self._p, self._actuated, s.settings, s.action_limit, s.obs_low, s.obs_high,
+            self._obs, self._rec_state, self._rec_step, self._codes, 4 * numba.get_num_threads(),
         )
-        sc = self._scalars
-        codes = sc[:, tr.S_CODE].astype(np.int64)
-        self._k = k1
-        rewards = sc[:, tr.S_REWARD].copy()
+        codes = self._codes
+        self._k += active
+        rewards = self._rec_step[:, self._sc0 + tr.S_REWARD].copy()
         terminated = codes != 0
-        truncated = (~terminated) & (k1 >= self.n_steps)
-        err = sc[:, tr.S_LOAD_ERROR]
-        self._max_err = np.where(np.isfinite(err), np.maximum(self._max_err, err), self._max_err)
+        truncated = active & ~terminated & (self._k >= self.n_steps)
+        err = self._rec_step[:, self._sc0 + tr.S_LOAD_ERROR]
+        np.maximum(self._max_err, err, out=self._max_err, where=active & np.isfinite(err))
         for i in np.flatnonzero(terminated):
             self._reasons[i] = s.termination_reason(codes[i])
-        # NEXT_STEP autoreset: envs that ended on the previous step restart now.
-        reset_mask = self._prev_done
         if reset_mask.any():
-            self._reset_envs(reset_mask)
+            self._reset_envs(reset_mask, fresh=True)
             rewards[reset_mask] = 0.0
-            terminated[reset_mask] = False
-            truncated[reset_mask] = False
-            was_clipped[reset_mask] = False
         self._prev_done = terminated | truncated
-        infos = self._infos()
-        infos["action_clipped"] = was_clipped
-        infos["_action_clipped"] = np.ones(self.num_envs, dtype=bool)
-        return self._obs.astype(np.float32), rewards, terminated, truncated, infos
+        return self._observations(), rewards, terminated, truncated, self._infos()
+
+    @property
+    def states(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the current (q, q_dot), each (N, dof)."""
+        return self._state[:, 0].copy(), self._state[:, 1].copy()
+
+    def _observations(self) -> np.ndarray:
+        if not self._obs_noise:
+            return self._obs
+        std = self.setup.observation_noise_std
+        obs = self._obs + (self.np_random.standard_normal(self._obs.shape) * std).astype(np.float32)
+        np.clip(obs, self.single_observation_space.low, self.single_observation_space.high, out=obs)
+        return obs
 
     def _infos(self) -> dict:
         s = self.setup
-        sc = self._scalars
+        sc = self._rec_step[:, self._sc0 : self._sc0 + tr.N_SCALARS]
+        stl = s.step_layout
         ones = np.ones(self.num_envs, dtype=bool)
         info = {
             "trial": self._trial.copy(),
             "t": self._k * s.dt,
             "k": self._k.copy(),
             "payload_mass": self._mass.copy(),
-            "load_error": sc[:, tr.S_LOAD_ERROR].copy(),
-            "cable_tensions": self._tensions.copy(),
-            "lateral_forces": self._lateral.copy(),
-            "reward_tracking": sc[:, tr.S_R_TRACK].copy(),
-            "reward_effort": sc[:, tr.S_R_EFFORT].copy(),
-            "reward_lateral": sc[:, tr.S_R_LATERAL].copy(),
-            "cost": sc[:, tr.S_SLACK].copy(),
+            "load_error": sc[:, tr.S_LOAD_ERROR],
+            "cable_tensions": self._rec_step[:, stl["cable_tensions"]],
+            "lateral_forces": self._rec_step[:, stl["lateral_forces"]],
+            "reward_tracking": sc[:, tr.S_R_TRACK],
+            "reward_effort": sc[:, tr.S_R_EFFORT],
+            "reward_lateral": sc[:, tr.S_R_LATERAL],
+            "cost": sc[:, tr.S_SLACK],
+            "action_clipped": sc[:, tr.S_CLIPPED] > 0.0,
             "episode_max_load_error": self._max_err.copy(),
             "termination_reason": self._reasons.copy(),
         }

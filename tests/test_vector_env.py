@@ -1,0 +1,235 @@
+"""The native vector env: one batched kernel call per step, Gymnasium NEXT_STEP
+autoreset, per-env payload masses, and the same numbers as N single envs."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from cpmmc_gym.envs import CPMMCEnv, CPMMCVectorEnv
+from cpmmc_gym.envs import transition as tr
+
+
+def make_vec(n, **kwargs):
+    return gym.make_vec("CPMMC-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def pd_gains(model, reference, omega=2.0, gain_mass=3000.0):
+    """Plant-scaled PD gains (K_p = omega^2 I, K_d = 2 omega I, I = diag M(q_d(0)) for gain_mass)."""
+    inertia = np.diag(model.mass_matrix(reference.q[0], payload_mass=gain_mass))
+    return omega**2 * inertia, 2.0 * omega * inertia
+
+
+def pd_action(obs, k, G, kp, kd, lay):
+    """Deterministic PD with gravity feedforward G[k] along q_d, from the observation only."""
+    return G[k] + kp * obs[lay["joint_error"]] + kd * obs[lay["joint_velocity_error"]]
+
+
+def test_make_vec_returns_the_native_batched_env():
+    venv = make_vec(3)
+    assert isinstance(venv, CPMMCVectorEnv) or isinstance(venv.unwrapped, CPMMCVectorEnv)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert venv.num_envs == 3
+    assert venv.action_space.shape == (3, 6) and venv.observation_space.shape == (3, 31)
+    assert venv.single_observation_space == CPMMCEnv().observation_space
+    obs, infos = venv.reset(seed=0)
+    assert obs.dtype == np.float32 and venv.observation_space.contains(obs)
+    for key in ("trial", "k", "payload_mass", "load_error", "cable_tensions", "termination_reason"):
+        assert key in infos and infos["_" + key].all()
+
+
+def test_one_batched_kernel_call_per_step(monkeypatch):
+    venv = make_vec(8)
+    venv.reset(seed=0)
+    calls = []
+    original = tr.transition_batch
+
+    def counting(*args):
+        calls.append(args[0].shape[0])
+        return original(*args)
+
+    monkeypatch.setattr(tr, "transition_batch", counting)
+    G = venv.model.gravity_vector(venv.reference.q[0])
+    for _ in range(5):
+        venv.step(np.tile(G, (8, 1)))
+    assert calls == [8] * 5
+
+
+def test_vector_env_equals_single_envs_side_by_side_across_autoresets():
+    """Different masses per env, a PD action from each env's own observation; the
+    heavier loads hit load_error_limit early, the 3 t one runs to truncation, and
+    all are compared step by step across several autoresets."""
+    masses = np.array([3000.0, 7000.0, 10000.0, 5000.0])
+    kw = dict(duration=0.5, max_load_error=0.22)
+    N = len(masses)
+    venv = make_vec(N, payload_masses=masses, **kw)
+    singles = [CPMMCEnv(payload_mass=m, **kw) for m in masses]
+    lay = venv.observation_structure
+    kp, kd = pd_gains(venv.model, venv.reference)
+    G = [venv.model.gravity_vector(venv.reference.q, payload_mass=m) for m in masses]
+    np.testing.assert_allclose(G[1], singles[1].model.gravity_vector(singles[1].reference.q))
+
+    v_obs, v_info = venv.reset(seed=0)
+    s_obs, s_info = zip(*(e.reset(seed=0) for e in singles))
+    s_obs, s_info = list(s_obs), list(s_info)
+    s_done = [False] * N
+    np.testing.assert_array_equal(v_obs, np.array(s_obs))
+    reasons, resets = set(), 0
+    for _ in range(130):
+        actions = np.array([pd_action(v_obs[i], v_info["k"][i], G[i], kp, kd, lay) for i in range(N)])
+        v_obs, v_rew, v_term, v_trunc, v_info = venv.step(actions)
+        for i, env in enumerate(singles):
+            if s_done[i]:  # NEXT_STEP autoreset: this step resets env i, its action is ignored
+                s_obs[i], s_info[i] = env.reset()
+                rew, term, trunc = 0.0, False, False
+                s_done[i] = False
+                resets += 1
+            else:
+                a = pd_action(s_obs[i], s_info[i]["k"], G[i], kp, kd, lay)
+                np.testing.assert_array_equal(a, actions[i])
+                s_obs[i], rew, term, trunc, s_info[i] = env.step(a)
+                s_done[i] = term or trunc
+                if s_done[i]:
+                    reasons.add(s_info[i]["termination_reason"])
+            np.testing.assert_allclose(v_obs[i], s_obs[i], rtol=1e-6, atol=1e-9)
+            assert v_rew[i] == pytest.approx(rew, rel=1e-12, abs=1e-12)
+            assert (bool(v_term[i]), bool(v_trunc[i])) == (term, trunc)
+            assert v_info["k"][i] == s_info[i]["k"] and v_info["trial"][i] == s_info[i]["trial"]
+            assert v_info["payload_mass"][i] == masses[i]
+            assert v_info["load_error"][i] == pytest.approx(s_info[i]["load_error"], rel=1e-9, abs=1e-12)
+            if not (v_info["k"][i] == 0):
+                np.testing.assert_allclose(v_info["cable_tensions"][i], s_info[i]["cable_tensions"], rtol=1e-9)
+                assert v_info["action_clipped"][i] == s_info[i]["action_clipped"]
+            assert v_info["termination_reason"][i] == s_info[i]["termination_reason"]
+    # the comparison really covered terminations, truncations and autoresets
+    assert reasons == {None, "load_error_limit"} and resets >= 2 * N
+
+
+def test_autoreset_is_next_step():
+    venv = make_vec(2, duration=0.03)
+    obs0, _ = venv.reset(seed=0)
+    G = venv.model.gravity_vector(venv.reference.q[0])
+    A = np.tile(G, (2, 1))
+    for k in range(3):
+        obs, rew, term, trunc, infos = venv.step(A)
+    assert trunc.all() and not term.any() and (infos["k"] == 3).all()
+    kept_obs, kept_obs_copy = obs, obs.copy()
+    kept_tension, kept_tension_copy = infos["cable_tensions"], infos["cable_tensions"].copy()
+    # the next step resets, whatever the (finite) action: initial observation, reward 0, flags False
+    obs, rew, term, trunc, infos = venv.step(np.full((2, 6), 1e9))
+    np.testing.assert_array_equal(kept_obs, kept_obs_copy)  # returned data is never reused
+    np.testing.assert_array_equal(kept_tension, kept_tension_copy)
+    assert not np.shares_memory(obs, kept_obs)
+    np.testing.assert_array_equal(obs, obs0)
+    assert (rew == 0).all() and not term.any() and not trunc.any()
+    assert (infos["k"] == 0).all() and (infos["trial"] == 1).all() and not infos["action_clipped"].any()
+    assert (infos["cable_tensions"] == 0).all() and infos["load_error"].max() < 1e-12
+    obs, rew, term, trunc, infos = venv.step(A)
+    assert (infos["k"] == 1).all() and np.isfinite(rew).all() and (rew != 0).all()
+
+
+def test_trial_indices_and_reset_options():
+    venv = make_vec(3, duration=0.02)
+    assert (venv.reset(seed=0)[1]["trial"] == 0).all()
+    assert (venv.reset(options={"trial": 4})[1]["trial"] == 4).all()
+    assert (venv.reset()[1]["trial"] == 5).all()
+    assert (venv.reset(seed=1)[1]["trial"] == 0).all()
+    with pytest.raises(ValueError, match="trial"):
+        venv.reset(options={"trial": -2})
+
+
+def test_payload_mass_range_randomises_reproducibly_and_matches_fixed_masses():
+    kw = dict(duration=0.05, disturbance="none")
+    venv = make_vec(6, payload_mass_range=(2000.0, 10000.0), **kw)
+    _, infos = venv.reset(seed=1)
+    m0 = infos["payload_mass"].copy()
+    assert ((m0 >= 2000) & (m0 <= 10000)).all() and np.unique(m0).size == 6
+    np.testing.assert_array_equal(m0, venv.unwrapped.payload_masses)
+    again = make_vec(6, payload_mass_range=(2000.0, 10000.0), **kw)
+    np.testing.assert_array_equal(again.reset(seed=1)[1]["payload_mass"], m0)
+    assert not np.array_equal(again.reset(seed=2)[1]["payload_mass"], m0)
+    # the drawn masses act on the plant: same as fixed per-env masses, and heavier loads sag more
+    fixed = make_vec(6, payload_masses=m0, **kw)
+    fixed.reset(seed=0)
+    G = venv.model.gravity_vector(venv.reference.q[0], payload_mass=3000.0)
+    A = np.tile(G, (6, 1))
+    for _ in range(5):
+        o_r, *_ = venv.step(A)
+        o_f, *_, i_f = fixed.step(A)
+    np.testing.assert_array_equal(o_r, o_f)
+    lay = venv.observation_structure
+    sag = o_r[:, lay["load_error"]][:, 2]  # P_d - P along Z: the load falls behind the climbing path
+    order = np.argsort(m0)
+    assert (np.diff(sag[order]) > 0).all()  # strictly more sag for heavier loads (less lift per mass)
+    # every autoreset draws the env's mass again
+    for _ in range(5):
+        _, _, _, trunc, infos = venv.step(A)
+        if infos["k"].max() == 0:
+            break
+    assert not np.array_equal(infos["payload_mass"], m0)
+
+
+def test_vector_noise_is_seeded_and_independent_between_envs():
+    kw = dict(duration=0.05, disturbance_noise_std=500.0, observation_noise_std=1e-3)
+
+    def run(seed):
+        venv = make_vec(3, **kw)
+        obs, _ = venv.reset(seed=seed)
+        G = venv.model.gravity_vector(venv.reference.q[0])
+        out = [obs]
+        for _ in range(4):
+            out.append(venv.step(np.tile(G, (3, 1)))[0])
+        return np.array(out)
+
+    a, b, c = run(3), run(3), run(4)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert not np.array_equal(a[-1, 0], a[-1, 1])  # each env has its own noise
+
+
+@pytest.mark.parametrize(
+    "actions, match",
+    [
+        (np.zeros((3, 6)), r"shape \(2, 6\)"),
+        (np.zeros(6), r"shape \(2, 6\)"),
+        (np.array([[0.0] * 6, [np.nan] + [0.0] * 5]), r"finite.*\[1\]"),
+        ("push", "numeric"),
+    ],
+)
+def test_bad_vector_actions_are_rejected(actions, match):
+    venv = make_vec(2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        venv.step(actions)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(num_envs=0), "num_envs"),
+        (dict(num_envs=2, payload_masses=[3000.0]), "payload_masses"),
+        (dict(num_envs=2, payload_masses=[3000.0, -1.0]), "payload_masses"),
+        (dict(num_envs=2, payload_mass_range=(5000.0, 1000.0)), "payload_mass_range"),
+        (dict(num_envs=2, payload_mass_range=(1000.0, 2000.0), payload_masses=[1.0, 2.0]), "not both"),
+        (dict(num_envs=2, payload_mass=-5.0), "payload_mass"),
+        (dict(num_envs=2, render_mode="rgb_array"), "render"),
+    ],
+)
+def test_bad_vector_kwargs_are_rejected(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        CPMMCVectorEnv(**kwargs)
+
+
+def test_actuated_vector_env_matches_single():
+    venv = make_vec(2, luffing="actuated", duration=0.1)
+    single = CPMMCEnv(luffing="actuated", duration=0.1)
+    v_obs, _ = venv.reset(seed=0)
+    s_obs, _ = single.reset(seed=0)
+    G = single.model.gravity_vector(single.reference.q[0])
+    for _ in range(10):
+        v_obs, v_rew, *_ = venv.step(np.tile(G, (2, 1)))
+        s_obs, s_rew, *_ = single.step(G)
+        np.testing.assert_allclose(v_obs[1], s_obs, rtol=1e-6, atol=1e-9)
+        assert v_rew[0] == pytest.approx(s_rew, rel=1e-12)
