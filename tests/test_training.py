@@ -153,3 +153,25 @@ def test_ppo_tiny_run(tmp_path):
     assert result["timesteps"] >= 128
     model, cfg = load_policy(tmp_path / "ppo" / "final")
     assert cfg["algorithm"] == "ppo"
+
+
+def test_ilc_base_from_a_saved_memory(tmp_path):
+    from cpmmc_gym.controllers.ilc import RobustILC
+    from cpmmc_gym.runner import run_trials
+    from training.train_residual import main
+
+    env = gym.make("CPMMC-v0", terminate_on_slack=False)
+    ilc = RobustILC.from_env(env)
+    run_trials(env, ilc, 2, seed=0)
+    mem = tmp_path / "ilc.npz"
+    ilc.save(mem)
+    result = main(["--algo", "sac", "--base", "ilc", "--ilc-memory", str(mem), "--total-steps", "120", "--n-envs",
+                   "2", "--learning-starts", "60", "--batch-size", "16", "--net-arch", "8", "--eval-freq", "100000",
+                   "--out", str(tmp_path / "run"), "--no-progress", "--no-tensorboard", "--verbose", "0"])
+    assert result["base"] == "ilc"
+    # the frozen ILC under a saved policy replays its memory: same as the memory alone when the policy is zero
+    env2 = gym.make("CPMMC-v0", terminate_on_slack=False)
+    ctrl = load_residual_controller(tmp_path / "run" / "final", env2)
+    assert type(ctrl.base).__name__ == "RobustILC" and ctrl.base.frozen
+    with pytest.raises(ValueError, match="ilc-memory"):
+        make_train_env("native", 2, base="ilc")

@@ -13,7 +13,26 @@ from cpmmc_gym.controllers.residual import ResidualController, residual_scale
 
 from .common import evaluate_controller, make_base, summary
 
-__all__ = ["TqdmCallback", "EpisodeStatsCallback", "PaperTrialEvalCallback", "evaluation_score"]
+__all__ = ["TqdmCallback", "EpisodeStatsCallback", "PaperTrialEvalCallback", "TimeLimitCallback", "evaluation_score"]
+
+
+class TimeLimitCallback(BaseCallback):
+    """Stop training after ``minutes`` of wall time (a safety net on a shared machine; None: no limit)."""
+
+    def __init__(self, minutes: float | None):
+        super().__init__()
+        self.limit = None if minutes is None else 60.0 * float(minutes)
+        self.t0 = None
+        self.stopped_early = False
+
+    def _on_training_start(self) -> None:
+        self.t0 = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if self.limit is not None and time.perf_counter() - self.t0 > self.limit:
+            self.stopped_early = True
+            return False
+        return True
 
 
 class TqdmCallback(BaseCallback):

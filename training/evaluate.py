@@ -105,6 +105,43 @@ def write(rows: list[dict], out: str | Path, meta: dict | None = None) -> None:
         f.write(markdown_table(rows) + "\n")
 
 
+def plot_learning_curve(run_dir: str | Path, out: str | Path, pd_rows: list[dict] | None = None) -> Path:
+    """PNG of a run's periodic evaluations (``evaluations.csv``): max load error and slack steps vs timesteps.
+
+    ``pd_rows`` (rows of :func:`sweep` for PD) draws PD's level per load as dashed lines.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(Path(run_dir) / "evaluations.csv") as f:
+        ev = list(csv.DictReader(f))
+    masses = sorted({float(r["payload_mass"]) for r in ev})
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    for m in masses:
+        rs = [r for r in ev if float(r["payload_mass"]) == m]
+        t = [int(r["timesteps"]) for r in rs]
+        (line,) = a1.plot(t, [float(r["max_load_error"]) for r in rs], marker=".", label=f"residual, {m / 1000:g} t")
+        a2.plot(t, [int(float(r["slack_events"])) for r in rs], marker=".", color=line.get_color())
+        for r in pd_rows or []:
+            if r["payload_mass"] == m and r["controller"] == "PD":
+                a1.axhline(r["max_load_error"], ls="--", color=line.get_color(), alpha=0.6, label=f"PD, {m / 1000:g} t")
+    a1.set_yscale("log")
+    a1.set_xlabel("training timesteps")
+    a1.set_ylabel("max load error, paper trial [m]")
+    a1.grid(True, alpha=0.3)
+    a1.legend(fontsize=8)
+    a2.set_xlabel("training timesteps")
+    a2.set_ylabel("slack steps, paper trial")
+    a2.grid(True, alpha=0.3)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m training.evaluate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -115,6 +152,8 @@ def main(argv=None):
     p.add_argument("--no-pd", action="store_true")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="write <out>.csv, <out>.json and <out>.md")
+    p.add_argument("--curve", default=None, metavar="RUN_DIR",
+                   help="also plot RUN_DIR/evaluations.csv (the training's learning curve) to <out>_curve.png")
     args = p.parse_args(argv)
     set_threads(1, 1)
     policies = {}
@@ -134,6 +173,9 @@ def main(argv=None):
                 "policies": policies, "eval_time_s": time.perf_counter() - t0}
         write(rows, args.out, meta)
         print(f"wrote {args.out}.csv/.json/.md")
+        if args.curve:
+            png = plot_learning_curve(args.curve, f"{args.out}_curve.png", [r for r in rows if r["controller"] == "PD"])
+            print(f"wrote {png}")
     return rows
 
 

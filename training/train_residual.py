@@ -89,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-freq", type=int, default=20_000, help="timesteps between evaluations")
     p.add_argument("--eval-masses", type=float, nargs="+", default=[3000.0],
                    help=f"loads [kg] of the periodic evaluation (the sweep is {list(PAPER_MASSES)})")
+    p.add_argument("--time-limit", type=float, default=None, help="stop after this many minutes of training")
     p.add_argument("--checkpoint-freq", type=int, default=100_000)
     p.add_argument("--out", default=None, help="run directory (default runs/<algo>_<base>_s<seed>)")
     p.add_argument("--learning-rate", type=float, default=None)
@@ -149,7 +150,7 @@ def main(argv=None) -> dict:
 
     from cpmmc_gym.wrappers import ObservationScaler
 
-    from .callbacks import EpisodeStatsCallback, PaperTrialEvalCallback, TqdmCallback
+    from .callbacks import EpisodeStatsCallback, PaperTrialEvalCallback, TimeLimitCallback, TqdmCallback
 
     run_dir = Path(args.out or f"runs/{args.algo}_{args.base}_s{args.seed}")
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -199,7 +200,8 @@ def main(argv=None) -> dict:
                                        verbose=args.verbose)
     ckpt = CheckpointCallback(max(args.checkpoint_freq // args.n_envs, 1), str(run_dir / "checkpoints"),
                               name_prefix=f"{args.algo}_{args.base}")
-    callbacks = CallbackList([progress, EpisodeStatsCallback(), evaluator, ckpt])
+    limiter = TimeLimitCallback(args.time_limit)
+    callbacks = CallbackList([progress, EpisodeStatsCallback(), evaluator, ckpt, limiter])
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.total_steps, callback=callbacks, log_interval=1 if args.algo == "ppo" else 10)
     train_time = time.perf_counter() - t0
@@ -211,6 +213,7 @@ def main(argv=None) -> dict:
         "timesteps": int(model.num_timesteps),
         "best_score": evaluator.best_score,
         "best_timesteps": evaluator.best_step,
+        "stopped_by_time_limit": limiter.stopped_early,
         "final_evaluation": [r for r in evaluator.history if r["timesteps"] == evaluator.history[-1]["timesteps"]],
     }
     with open(run_dir / "summary.json", "w") as f:

@@ -21,13 +21,14 @@ from .base import Controller
 __all__ = ["ResidualController", "default_residual_scale", "plant_residual_scale", "residual_scale", "residual_torque"]
 
 #: Slewing entry of :func:`plant_residual_scale` [N m].  The slewing inertia
-#: (boom and turret, ~3.5e4 kg m^2 at 70 deg) does not depend on the load, and
-#: the inverse-dynamics torque along the paper's helix beyond gravity peaks at
-#: ~7.8e3 N m, so 1e4 N m covers it.
+#: (boom and turret, ~2.2e4 kg m^2 at the default 75 deg) does not depend on
+#: the load, and the inverse-dynamics torque along the paper's helix beyond
+#: gravity peaks at ~4.8e3 N m (7.8e3 N m at 70 deg), so 1e4 N m covers it.
 PLANT_SLEWING_SCALE = 1.0e4
 #: Winch entry of :func:`plant_residual_scale`, as a fraction of the load's
 #: weight m g: the inertial winch force along the helix beyond gravity peaks
-#: at ~0.45 m g (1.3e4 N for 3 t), so 0.5 m g covers it.
+#: at ~0.37 m g (1.1e4 N for 3 t at 75 deg; 0.45 m g at 70 deg), so 0.5 m g
+#: covers it.
 PLANT_WINCH_FRACTION = 0.5
 #: Cylinder entry of both scales [N].
 CYLINDER_SCALE = 5.0e4
