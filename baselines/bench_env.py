@@ -35,6 +35,8 @@ import gymnasium as gym
 import numba
 import numpy as np
 
+from cpmmc_gym.envs.trial import TrialSetup
+
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
 from cpmmc_gym.envs import transition as tr
 
@@ -171,7 +173,8 @@ def main(argv=None) -> dict:
     print()
     for name, value in ratios.items():
         print(f"{name:<52} {value:6.2f}x")
-    print(f"\nphysics alone (transition kernel, RK4 with 2 sub-steps = 8 dynamics evaluations): "
+    n_sub = TrialSetup.n_substeps
+    print(f"\nphysics alone (transition kernel, RK4 with {n_sub} sub-step(s) = {4 * n_sub} dynamics evaluations): "
           f"{kernel * 1e6:.2f} us per env-step")
     print(f"machine bound on the vector ratio: {threads} threads x {1e6 / cp:.1f} us / {kernel * 1e6:.1f} us "
           f"= {bound:.1f}x")

@@ -32,11 +32,13 @@ import time
 
 import numpy as np
 
+from cpmmc_gym.envs.trial import TrialSetup
+
 TARGET_IDP_RATIO = 3.0
 TARGET_BATCH_RATIO = 20.0
 BATCH = 1024
 DT = 0.01
-N_SUBSTEPS = 2
+N_SUBSTEPS = TrialSetup.n_substeps  # the env's default
 
 
 def _time_per_call(fn, n: int) -> float:

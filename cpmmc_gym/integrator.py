@@ -7,9 +7,11 @@ split into ``n_substeps`` equal RK4 steps.  The disturbance is *sampled*, not
 held: the caller passes its values at every RK4 stage time, i.e. at the
 2 * n_substeps + 1 half-sub-step instants of the control step, so a
 disturbance of 20 rad/s (eq. 98) is integrated to fourth order as well.
-RK4 is explicit and cheap (four dynamics evaluations per sub-step); with the
-env's default 10 ms step and 2 sub-steps its error over a 4 s trial is far
-below a millimetre (``tests/test_integrator.py``).
+RK4 is explicit and cheap (four dynamics evaluations per sub-step).  The
+plant is not stiff (no springs; the fastest content is the 20 rad/s
+disturbance and the closed loop), so the env's default is one RK4 step per
+10 ms control step: over a 4 s trial it stays within nanometres of a run with
+16 sub-steps (``tests/test_env_accuracy.py``).
 """
 
 from __future__ import annotations
@@ -20,7 +22,6 @@ import numpy as np
 from numba import njit, prange
 
 from ._jit import JIT_OPTIONS
-
 from .dynamics import forward_dynamics_kernel, make_scratch
 from .kinematics import NON_FINITE, OK
 

@@ -340,7 +340,7 @@ class CPMMCModel:
         qdot,
         tau,
         dt: float,
-        n_substeps: int = 2,
+        n_substeps: int = 1,
         disturbance: np.ndarray | Callable[[float], np.ndarray] | None = None,
         t0: float = 0.0,
         payload_mass=None,

@@ -110,8 +110,9 @@ def test_default_env_is_the_papers_case_study():
     t = np.arange(401) * 0.01
     np.testing.assert_allclose(env.reference.t, t, atol=1e-12)
     np.testing.assert_allclose(env.reference.P, helix_eq97(t), atol=1e-12)
-    # repetitive disturbance: eq. 98 at every RK4 stage time (2 sub-steps -> 4 stages per step)
-    stage_t = np.arange(4 * 400 + 1) * 0.0025
+    # repetitive disturbance: eq. 98 at every RK4 stage time (2 n_substeps half-steps per control step)
+    stages = 2 * s.n_substeps
+    stage_t = np.arange(stages * 400 + 1) * (0.01 / stages)
     np.testing.assert_allclose(s.disturbance_table, disturbance_eq98(stage_t), atol=1e-9)
     # initial state q(0) = IK(P_d(0)), q_dot(0) = q_d_dot(0): the load sits on the path, moving with it
     _, info = env.reset(seed=0)
@@ -229,7 +230,7 @@ def test_env_step_equals_the_models_integrator():
         q, qdot, k = info["q"].copy(), info["qdot"].copy(), info["k"]
         tau = act(obs, k)
         obs, _, _, _, info = env.step(tau)
-    q_next, qdot_next = env.model.step(q, qdot, tau, 0.01, 2, disturbance=lambda t: disturbance_eq98([t])[0], t0=k * 0.01)
+    q_next, qdot_next = env.model.step(q, qdot, tau, 0.01, env.setup.n_substeps, disturbance=lambda t: disturbance_eq98([t])[0], t0=k * 0.01)
     np.testing.assert_allclose(info["q"], q_next, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(info["qdot"], qdot_next, rtol=1e-10, atol=1e-12)
 

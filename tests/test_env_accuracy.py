@@ -1,4 +1,4 @@
-"""Accuracy of the env's default integration (dt = 0.01 s, 2 RK4 sub-steps).
+"""Accuracy of the env's default integration (dt = 0.01 s, its default RK4 sub-steps).
 
 The same closed loop (plant-scaled PD with gravity feedforward, zero-order
 hold at the control step) is run over the full 4 s trial with the default
@@ -31,10 +31,11 @@ def closed_loop_trial(**kwargs):
 
 def test_default_substeps_are_within_1mm_of_16x_finer_integration():
     coarse, metrics = closed_loop_trial()
-    fine, _ = closed_loop_trial(n_substeps=32)
+    default = CPMMCEnv().setup.n_substeps
+    fine, _ = closed_loop_trial(n_substeps=16 * default)
     assert coarse["load_position"].shape == (401, 3)
     diff = np.linalg.norm(coarse["load_position"] - fine["load_position"], axis=1).max()
-    print(f"max |P(2 sub-steps) - P(32 sub-steps)| over the trial: {diff:.3e} m")
+    print(f"max |P(default sub-steps) - P(16x finer)| over the trial: {diff:.3e} m")
     assert diff < 1e-3
     # the comparison is not trivial: the loop really moves and errs
     assert metrics["max_load_error"] > 0.05

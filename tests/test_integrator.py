@@ -152,7 +152,7 @@ def test_raw_kernel_equals_public_step(model, configs, rng):
     q = configs[0].copy()
     v = np.zeros(model.dof)
     tau = model.gravity_vector(q) + 1000.0
-    q_expect, v_expect = model.step(q, v, tau, dt=0.01)
+    q_expect, v_expect = model.step(q, v, tau, dt=0.01, n_substeps=2)
     rk4_step_kernel(q, v, tau, dist, model.payload_mass, p, act, 0.01, 2, q, v)
     np.testing.assert_array_equal(q, q_expect)
     np.testing.assert_array_equal(v, v_expect)
@@ -164,8 +164,8 @@ def test_disturbance_forms_agree(model, configs):
     tau = model.gravity_vector(q)
     d = np.linspace(-500.0, 500.0, model.dof)
     # a constant disturbance is the same as adding it to tau
-    a = model.step(q, qd, tau, dt=0.05, disturbance=np.tile(d, (5, 1)))
-    b = model.step(q, qd, tau + d, dt=0.05)
+    a = model.step(q, qd, tau, dt=0.05, n_substeps=2, disturbance=np.tile(d, (5, 1)))
+    b = model.step(q, qd, tau + d, dt=0.05, n_substeps=2)
     np.testing.assert_allclose(a[0], b[0], rtol=1e-14, atol=1e-14)
     np.testing.assert_allclose(a[1], b[1], rtol=1e-13, atol=1e-13)
     # a callable is sampled at t0 + k dt / (2 n)

@@ -142,7 +142,7 @@ class CPMMCEnv(gym.Env):
     | `luffing` | str | `"fixed"` | `"fixed"` (6 inputs, the paper's case) or `"actuated"` (9 inputs) |
     | `duration` | float | 4.0 | trial length T [s] (one helix revolution); the paper gives none |
     | `dt` | float | 0.01 | control step [s] |
-    | `n_substeps` | int | 2 | RK4 sub-steps per control step |
+    | `n_substeps` | int | 1 | RK4 steps per control step (1 is within nanometres of 16; `tests/test_env_accuracy.py`) |
     | `disturbance` | str or callable | `"paper"` | `"paper"` (eq. 98), `"none"`, or `f(t: (K,)) -> (K, dof)` |
     | `disturbance_noise_std` | float or array | 0.0 | seeded non-repetitive noise on top [N m, N] |
     | `reference` | CartesianPath | helix (eq. 97) | desired load path (`cpmmc_gym.trajectory`) |

@@ -55,7 +55,7 @@ class TrialSetup:
     luffing: str = "fixed"
     duration: float = 4.0
     dt: float = 0.01
-    n_substeps: int = 2
+    n_substeps: int = 1
     disturbance: str | Callable = "paper"
     disturbance_noise_std: float | np.ndarray = 0.0
     reference: CartesianPath | None = None
