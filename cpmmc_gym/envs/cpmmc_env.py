@@ -14,7 +14,7 @@ from . import transition as tr
 from .transition import (
     S_CLIPPED, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_TRACK, S_REWARD, S_SLACK,
 )
-from .trial import TrialSetup
+from .trial import TrialSetup, requested_trial
 
 
 class CPMMCEnv(gym.Env):
@@ -223,19 +223,8 @@ class CPMMCEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"trial"}
-        if unknown:
-            raise ValueError(f"reset options must be among ['trial'], got {sorted(unknown)}")
-        if "trial" in options:
-            j = options["trial"]
-            if not (isinstance(j, (int, np.integer)) and not isinstance(j, bool) and j >= 0):
-                raise ValueError(f"options['trial'] must be an integer >= 0, got {j!r}")
-            self._trial = int(j)
-        elif seed is not None:
-            self._trial = 0  # a seeded reset starts a new, reproducible experiment
-        else:
-            self._trial += 1
+        j = requested_trial(options, seed)
+        self._trial = self._trial + 1 if j is None else j
         s = self.setup
         self._dist = s.disturbance_for_trial(self.np_random)
         self._state[:] = s.initial_state
@@ -259,20 +248,8 @@ class CPMMCEnv(gym.Env):
             self._rec_state = s.initial_state_record.copy()
         rs = self._rec_state
         des = self._desired[0]
-        info = {
-            "trial": self._trial,
-            "t": 0.0,
-            "k": 0,
-            "q": rs[self._sl_q],
-            "qdot": rs[self._sl_qd],
-            "q_desired": des[self._sl_q],
-            "qdot_desired": des[self._sl_qd],
-            "qddot_desired": des[self._sl_qdd],
-            "load_position": rs[self._sl_P],
-            "load_reference": des[self._sl_Pd],
-            "load_error": float(np.linalg.norm(des[self._sl_Pd] - rs[self._sl_P])),
-            "termination_reason": None,
-        }
+        info = self._state_info(0, 0.0, rs, des, float(np.linalg.norm(des[self._sl_Pd] - rs[self._sl_P])))
+        info["termination_reason"] = None
         self._last_obs = self._observation(s.initial_observation.copy())
         if self.render_mode == "human":
             self.render()
@@ -319,18 +296,8 @@ class CPMMCEnv(gym.Env):
         truncated = (not terminated) and kk >= self.n_steps
         reward = sc[S_REWARD]
         des = self._desired[kk]
-        info = {
-            "trial": self._trial,
-            "t": self._times[kk],
-            "k": kk,
-            "q": rs[self._sl_q],
-            "qdot": rs[self._sl_qd],
-            "q_desired": des[self._sl_q],
-            "qdot_desired": des[self._sl_qd],
-            "qddot_desired": des[self._sl_qdd],
-            "load_position": rs[self._sl_P],
-            "load_reference": des[self._sl_Pd],
-            "load_error": sc[S_LOAD_ERROR],
+        info = self._state_info(kk, self._times[kk], rs, des, sc[S_LOAD_ERROR])
+        info.update({
             "tau_applied": rp[self._sl_tau],
             "tau_disturbance": rp[self._sl_dist],
             "action_clipped": sc[S_CLIPPED] > 0.0,
@@ -345,7 +312,7 @@ class CPMMCEnv(gym.Env):
             "constraint_tension_margin": sc[S_MIN_TENSION] - self._min_tension,
             "constraint_lateral_force": sc[S_MAX_LATERAL],
             "termination_reason": None,
-        }
+        })
         if terminated or truncated:
             self._done = True
             self._termination_reason = self.setup.termination_reason(code)
@@ -356,6 +323,22 @@ class CPMMCEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
+
+    def _state_info(self, k, t, rs, des, load_error) -> dict:
+        """The info entries of a state: trial, time, step, true and desired state (read-only views)."""
+        return {
+            "trial": self._trial,
+            "t": t,
+            "k": k,
+            "q": rs[self._sl_q],
+            "qdot": rs[self._sl_qd],
+            "q_desired": des[self._sl_q],
+            "qdot_desired": des[self._sl_qd],
+            "qddot_desired": des[self._sl_qdd],
+            "load_position": rs[self._sl_P],
+            "load_reference": des[self._sl_Pd],
+            "load_error": load_error,
+        }
 
     def trial_log(self) -> dict:
         """Copies of the current trial's log arrays, up to the last step taken.

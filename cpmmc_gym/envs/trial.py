@@ -41,6 +41,24 @@ TERMINATION_REASONS = {
 }
 
 
+def requested_trial(options: dict | None, seed: int | None) -> int | None:
+    """The trial index a ``reset`` asks for, shared by the single and the vector env.
+
+    ``options={"trial": j}`` sets it explicitly; a seeded reset starts a new,
+    reproducible experiment at trial 0; otherwise None (the next trial).
+    """
+    options = options or {}
+    unknown = set(options) - {"trial"}
+    if unknown:
+        raise ValueError(f"reset options must be among ['trial'], got {sorted(unknown)}")
+    if "trial" in options:
+        j = options["trial"]
+        if not (isinstance(j, (int, np.integer)) and not isinstance(j, bool) and j >= 0):
+            raise ValueError(f"options['trial'] must be an integer >= 0, got {j!r}")
+        return int(j)
+    return 0 if seed is not None else None
+
+
 def _positive(name, value, upper=math.inf):
     if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value) and 0 < value < upper):
         raise ValueError(f"{name} must be a finite number in (0, {upper}), got {value!r}")

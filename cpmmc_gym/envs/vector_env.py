@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import transition as tr
-from .trial import TrialSetup
+from .trial import TrialSetup, requested_trial
 
 
 class CPMMCVectorEnv(VectorEnv):
@@ -125,17 +125,9 @@ class CPMMCVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"trial"}
-        if unknown:
-            raise ValueError(f"reset options must be among ['trial'], got {sorted(unknown)}")
-        if "trial" in options:
-            j = options["trial"]
-            if not (isinstance(j, (int, np.integer)) and not isinstance(j, bool) and j >= 0):
-                raise ValueError(f"options['trial'] must be an integer >= 0, got {j!r}")
-            self._trial[:] = j - 1
-        elif seed is not None:
-            self._trial[:] = -1  # a seeded reset starts a new experiment at trial 0
+        j = requested_trial(options, seed)
+        if j is not None:
+            self._trial[:] = j - 1  # _reset_envs moves every env on to trial j
         N = self.num_envs
         self._obs = np.empty((N, self._n_obs), dtype=np.float32)  # fresh: never alias a returned array
         self._rec_state = np.empty((N, self._w_state))
