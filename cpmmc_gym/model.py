@@ -124,6 +124,15 @@ class CPMMCModel:
             raise ValueError(f"payload_mass must be a finite positive scalar or shape ({n},) array [kg]")
         return np.ascontiguousarray(m, dtype=np.float64)
 
+    def _state_and_force(self, q, qdot, tau):
+        """Validated (N, dof) q, qdot, tau of one shape, and the batched flag of q."""
+        q2, b = _as_batch(q, "q", self.dof)
+        v2, _ = _as_batch(qdot, "qdot", self.dof)
+        t2, _ = _as_batch(tau, "tau", self.dof)
+        if not (v2.shape == q2.shape == t2.shape):
+            raise ValueError(f"q, qdot and tau must share one shape, got {q2.shape}, {v2.shape}, {t2.shape}")
+        return q2, v2, t2, b
+
     @staticmethod
     def _out(a: np.ndarray, batched: bool) -> np.ndarray:
         return a if batched else a[0]
@@ -268,11 +277,7 @@ class CPMMCModel:
 
     def forward_dynamics(self, q, qdot, tau, payload_mass=None) -> np.ndarray:
         """q_ddot = M^{-1} (tau - C q_dot - G). (dof,) or (N, dof)."""
-        q2, b = _as_batch(q, "q", self.dof)
-        v2, _ = _as_batch(qdot, "qdot", self.dof)
-        t2, _ = _as_batch(tau, "tau", self.dof)
-        if not (v2.shape == q2.shape == t2.shape):
-            raise ValueError(f"q, qdot and tau must share one shape, got {q2.shape}, {v2.shape}, {t2.shape}")
+        q2, v2, t2, b = self._state_and_force(q, qdot, tau)
         n = q2.shape[0]
         m = self._mass(payload_mass, n)
         a = np.empty_like(q2)
@@ -370,11 +375,7 @@ class CPMMCModel:
             raise ValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
         if not (isinstance(n_substeps, (int, np.integer)) and n_substeps >= 1):
             raise ValueError(f"n_substeps must be an integer >= 1, got {n_substeps!r}")
-        q2, b = _as_batch(q, "q", self.dof)
-        v2, _ = _as_batch(qdot, "qdot", self.dof)
-        t2, _ = _as_batch(tau, "tau", self.dof)
-        if not (v2.shape == q2.shape == t2.shape):
-            raise ValueError(f"q, qdot and tau must share one shape, got {q2.shape}, {v2.shape}, {t2.shape}")
+        q2, v2, t2, b = self._state_and_force(q, qdot, tau)
         n = q2.shape[0]
         rows = 2 * n_substeps + 1
         if disturbance is None:
