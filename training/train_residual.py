@@ -75,6 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="draw each training episode's payload uniformly in [LOW, HIGH] kg")
     p.add_argument("--scale", choices=("plant", "default"), default="plant",
                    help="size of a unit residual action: plant_residual_scale (winch ~ m g) or default_residual_scale")
+    p.add_argument("--slewing-scale", type=float, default=None,
+                   help="slewing entry [N m] of the plant scale (default 1e4): smaller keeps the booms on the load")
     p.add_argument("--slack-penalty", type=float, default=0.0, help="reward penalty per slack step (training only)")
     p.add_argument("--margin-penalty", type=float, default=0.0,
                    help="reward penalty margin_penalty * clip(1 - T_min/T_0, 0, 1) (training only)")
@@ -93,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-freq", type=int, default=100_000)
     p.add_argument("--out", default=None, help="run directory (default runs/<algo>_<base>_s<seed>)")
     p.add_argument("--learning-rate", type=float, default=None)
+    p.add_argument("--lr-schedule", choices=("constant", "linear"), default="constant",
+                   help="linear: decay the learning rate to 0 over the run (steadier late training)")
     p.add_argument("--batch-size", type=int, default=None)
     p.add_argument("--gradient-steps", type=int, default=None, help="SAC/TD3 gradient steps per vector step")
     p.add_argument("--learning-starts", type=int, default=None)
@@ -121,6 +125,13 @@ def make_model(args, env, run_dir: Path):
     if getattr(args, "ent_coef", None) is not None and algo == "sac":
         hp["ent_coef"] = args.ent_coef
     net_arch = hp.pop("net_arch")
+    record = {k: v for k, v in hp.items() if k != "action_noise"}
+    if getattr(args, "lr_schedule", "constant") == "linear":
+        from stable_baselines3.common.utils import LinearSchedule
+
+        lr0 = float(hp["learning_rate"])
+        hp["learning_rate"] = LinearSchedule(lr0, 0.0, 1.0)
+        record["learning_rate"] = f"linear {lr0:g} -> 0"
     policy_kwargs = {"net_arch": net_arch}
     cls = _algo_class(algo)
     common = dict(seed=args.seed, verbose=0, device="cpu",
@@ -136,7 +147,6 @@ def make_model(args, env, run_dir: Path):
         d = env.action_space.shape[0]
         hp["action_noise"] = NormalActionNoise(np.zeros(d), sigma * np.ones(d))
     model = cls("MlpPolicy", env, policy_kwargs=policy_kwargs, **hp, **common)
-    record = {k: v for k, v in hp.items() if k != "action_noise"}
     record["net_arch"] = net_arch
     return model, record
 
@@ -161,7 +171,12 @@ def main(argv=None) -> dict:
         env_kwargs["tracking_scale"] = args.tracking_scale
     if args.reward_weights is not None:
         env_kwargs["reward_weights"] = args.reward_weights
-    env = make_train_env(args.vec, args.n_envs, args.base, args.ilc_memory, args.scale, args.mass, args.mass_range,
+    scale = args.scale
+    if args.slewing_scale is not None:
+        if args.scale != "plant":
+            raise SystemExit("--slewing-scale applies to --scale plant")
+        scale = {"kind": "plant", "slewing": args.slewing_scale}
+    env = make_train_env(args.vec, args.n_envs, args.base, args.ilc_memory, scale, args.mass, args.mass_range,
                          args.seed, args.slack_penalty, env_kwargs, args.margin_penalty, args.tension_margin)
     import gymnasium as gym
 
@@ -176,7 +191,7 @@ def main(argv=None) -> dict:
         "base": args.base,
         "ilc_memory": args.ilc_memory,
         "gains": "plant",
-        "scale": args.scale,
+        "scale": scale,
         "obs_scaler": scaler.to_dict(),
         "seed": args.seed,
         "total_steps": args.total_steps,

@@ -179,10 +179,11 @@ class ResidualVecEnv(VecEnv):
         ``"pd"``: :class:`BatchedPD` (plant-scaled gains, gravity
         feedforward, for each env's load); ``"none"``: :class:`NoBase`; a
         callable ``factory(mass) -> Controller``: :class:`PerEnvBase`.
-    scale : {"plant", "default"} or (dof,) array
+    scale : {"plant", "default"}, dict or (dof,) array
         Size of a unit residual action; ``"plant"`` is
         :func:`~cpmmc_gym.controllers.residual.plant_residual_scale` of each
-        env's current load.
+        env's current load, a dict ``{"kind": "plant", "slewing": ...,
+        "winch_fraction": ...}`` the same with other entries.
     obs_scaler : ObservationScaler, "physical" or None
         Normalisation of the observations handed to the agent (``"physical"``:
         :meth:`ObservationScaler.from_env`); the base always sees raw ones.
@@ -238,7 +239,15 @@ class ResidualVecEnv(VecEnv):
             self.base = PerEnvBase(N, base, u.reference, self.dt)
         else:
             raise ValueError(f"base must be 'pd', 'none' or a factory(mass) -> Controller, got {base!r}")
-        if isinstance(scale, str):
+        self._plant_kw = {}
+        if isinstance(scale, dict):
+            spec = dict(scale)
+            if spec.pop("kind", "plant") != "plant":
+                raise ValueError(f"a scale dict must be of kind 'plant', got {scale!r}")
+            self._scale_mode = "plant"
+            self._plant_kw = spec
+            self._fixed_scale = default_residual_scale(d)
+        elif isinstance(scale, str):
             if scale not in ("plant", "default"):
                 raise ValueError(f"scale must be 'plant', 'default' or an array, got {scale!r}")
             self._scale_mode = scale
@@ -276,7 +285,7 @@ class ResidualVecEnv(VecEnv):
         masses = u.payload_masses
         self.base.reset(idx, masses, u._trial)
         if self._scale_mode == "plant":
-            self.scale[idx] = plant_residual_scale(dof=self.dof, payload_mass=masses[idx])
+            self.scale[idx] = plant_residual_scale(dof=self.dof, payload_mass=masses[idx], **self._plant_kw)
         self._ep_ret[idx] = 0.0
         self._ep_len[idx] = 0
         self._ep_slack[idx] = 0

@@ -43,7 +43,8 @@ def default_residual_scale(dof: int) -> np.ndarray:
     return np.array([2.0e4] * 3 + [1.0e4] * 3 + [CYLINDER_SCALE] * (dof - 6))
 
 
-def plant_residual_scale(model=None, *, dof: int | None = None, payload_mass: float | None = None) -> np.ndarray:
+def plant_residual_scale(model=None, *, dof: int | None = None, payload_mass: float | None = None,
+                         slewing: float = PLANT_SLEWING_SCALE, winch_fraction: float = PLANT_WINCH_FRACTION) -> np.ndarray:
     """Plant-scaled size of a unit residual action, shape (dof,) [N m, N].
 
     Slewing :data:`PLANT_SLEWING_SCALE` N m, winches
@@ -57,6 +58,8 @@ def plant_residual_scale(model=None, *, dof: int | None = None, payload_mass: fl
     dof, payload_mass : optional
         Override (or replace, without a model) the model's; ``payload_mass``
         may be an array (N,), giving an (N, dof) batch.
+    slewing, winch_fraction : float
+        The slewing entry [N m] and the winch entry as a fraction of m g.
     """
     g = 9.81
     if model is not None:
@@ -68,16 +71,29 @@ def plant_residual_scale(model=None, *, dof: int | None = None, payload_mass: fl
     m = np.asarray(payload_mass, dtype=float)
     if not (np.isfinite(m).all() and (m > 0).all()):
         raise ValueError(f"payload_mass must be finite and > 0 [kg], got {payload_mass!r}")
-    winch = PLANT_WINCH_FRACTION * g * m
-    parts = [np.full(m.shape + (3,), PLANT_SLEWING_SCALE), np.repeat(winch[..., None], 3, axis=-1)]
+    if not (np.isfinite(slewing) and slewing >= 0 and np.isfinite(winch_fraction) and winch_fraction >= 0):
+        raise ValueError(f"slewing and winch_fraction must be finite and >= 0, got {slewing!r}, {winch_fraction!r}")
+    winch = float(winch_fraction) * g * m
+    parts = [np.full(m.shape + (3,), float(slewing)), np.repeat(winch[..., None], 3, axis=-1)]
     if dof > 6:
         parts.append(np.full(m.shape + (dof - 6,), CYLINDER_SCALE))
     return np.concatenate(parts, axis=-1)
 
 
 def residual_scale(scale, model) -> np.ndarray:
-    """Resolve a ``scale`` argument: None or ``"default"``, ``"plant"``, or an array (broadcast to (dof,))."""
+    """Resolve a ``scale`` argument for ``model``'s load.
+
+    None or ``"default"``: :func:`default_residual_scale`; ``"plant"``:
+    :func:`plant_residual_scale`; a dict ``{"kind": "plant", "slewing": ...,
+    "winch_fraction": ...}``: :func:`plant_residual_scale` with those
+    entries; an array: broadcast to (dof,).
+    """
     dof = model.dof
+    if isinstance(scale, dict):
+        spec = dict(scale)
+        if spec.pop("kind", "plant") != "plant" or not set(spec) <= {"slewing", "winch_fraction"}:
+            raise ValueError(f"a scale dict is {{'kind': 'plant', 'slewing': N m, 'winch_fraction': -}}, got {scale!r}")
+        return plant_residual_scale(model, **spec)
     if scale is None or (isinstance(scale, str) and scale == "default"):
         return default_residual_scale(dof)
     if isinstance(scale, str):
