@@ -128,3 +128,12 @@ def test_observation_scaler_is_order_one_on_the_pd_trial_and_round_trips():
     np.testing.assert_array_equal(sc2(obs), sc(obs))
     with pytest.raises(ValueError):
         ObservationScaler([0.0, 1.0], [1.0, 0.0])
+
+
+def test_plant_scale_with_custom_entries():
+    m = make_env(payload_mass=5000.0).unwrapped.model
+    s = residual_scale({"kind": "plant", "slewing": 2000.0}, m)
+    np.testing.assert_allclose(s, [2000.0] * 3 + [0.5 * 9.81 * 5000.0] * 3)
+    np.testing.assert_allclose(residual_scale({"kind": "plant", "winch_fraction": 0.1}, m)[3:], 0.1 * 9.81 * 5000.0)
+    with pytest.raises(ValueError, match="scale dict"):
+        residual_scale({"kind": "plant", "bogus": 1.0}, m)
