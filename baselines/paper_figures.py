@@ -21,6 +21,25 @@ def _trial_colors(n):
     return plt.cm.viridis(np.linspace(0.0, 0.9, max(n, 1)))
 
 
+def _no_minor_labels(ax) -> None:
+    """Log axes: plain labels (0.02, not 2x10^-2, which crowds the axis label), minor ticks at 2 and 5 only."""
+    import math
+
+    from matplotlib.ticker import FuncFormatter
+
+    def plain(v, _pos):
+        return f"{v:g}" if v > 0 else ""
+
+    def minor(v, _pos):
+        if v <= 0:
+            return ""
+        m = v / 10 ** math.floor(math.log10(v) + 1e-9)
+        return f"{v:g}" if abs(m - 2) < 1e-6 or abs(m - 5) < 1e-6 else ""
+
+    ax.yaxis.set_major_formatter(FuncFormatter(plain))
+    ax.yaxis.set_minor_formatter(FuncFormatter(minor))
+
+
 def _save(fig, path: Path, **adjust) -> str:
     # fixed margins: tight_layout costs ~0.2 s a figure
     margins = dict(left=0.08, right=0.98, bottom=0.13, top=0.88, wspace=0.28, hspace=0.3)
@@ -50,7 +69,7 @@ def joint_tracking(logs, title, path):
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=6, ncol=2)
-    fig.suptitle(f"Joint tracking per ILC trial, 3 t - {title}", fontsize=10)
+    fig.suptitle(f"Joint tracking per ILC trial, 3 t (cf. Figs. 6-11) - {title}", fontsize=10)
     return _save(fig, path)
 
 
@@ -72,8 +91,9 @@ def max_errors_per_trial(summary, key, title, ylabel, path, paper=None):
         ax.set_ylabel(unit)
         ax.set_title(name, fontsize=9)
         ax.legend(fontsize=6, ncol=2)
+        _no_minor_labels(ax)
     fig.suptitle(f"{title}", fontsize=10)
-    return _save(fig, path)
+    return _save(fig, path, top=0.85)
 
 
 def load_path(logs, compare, title, path):
@@ -99,7 +119,7 @@ def load_path(logs, compare, title, path):
         a.set_xlabel("X [m]")
         a.set_ylabel("Y [m]")
         a.set_zlabel("Z [m]")
-    fig.suptitle(f"Load path, 3 t - {title}", fontsize=10)
+    fig.suptitle(f"Load path, 3 t (cf. Figs. 22-23) - {title}", fontsize=10)
     return _save(fig, path, left=0.0, right=0.93, bottom=0.05, top=0.9, wspace=0.15)
 
 
@@ -116,11 +136,11 @@ def lateral_forces(logs, compare, title, path):
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=7)
     axes[0].set_ylabel("lateral force [N]")
-    fig.suptitle(f"Lateral forces on the cranes, 3 t - {title}", fontsize=10)
-    return _save(fig, path)
+    fig.suptitle(f"Lateral forces on the cranes, 3 t (cf. Figs. 24-25) - {title}", fontsize=10)
+    return _save(fig, path, top=0.85)
 
 
-def light_vs_heavy(logs_light, logs_heavy, compare, column, ylabel, what, title, path):
+def light_vs_heavy(logs_light, logs_heavy, compare, column, ylabel, what, title, path, zero_line=False, figs=""):
     """Figs. 26-31: cable forces (tensions) or slewing torques, 3 t vs 10 t, ILC trial ``compare``."""
     import matplotlib.pyplot as plt
 
@@ -130,12 +150,14 @@ def light_vs_heavy(logs_light, logs_heavy, compare, column, ylabel, what, title,
             trial = lg["ilc"][compare]
             y = column(trial)[:, i]
             ax.plot(trial["t"][: len(y)], y, color=c, lw=1, label=name)
+        if zero_line:
+            ax.axhline(0.0, color="0.4", ls=":", lw=0.8, label="slack below")
         ax.set_title(f"{what} {i + 1}", fontsize=9)
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=7)
     axes[0].set_ylabel(ylabel)
-    fig.suptitle(f"{what}s, robust ILC trial {compare}, 3 t vs 10 t - {title}", fontsize=10)
-    return _save(fig, path)
+    fig.suptitle(f"{what}s, robust ILC trial {compare}, 3 t vs 10 t ({figs}) - {title}", fontsize=10)
+    return _save(fig, path, top=0.85)
 
 
 def driving_power(logs, compare, title, path):
@@ -153,8 +175,8 @@ def driving_power(logs, compare, title, path):
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=6, ncol=2)
     axes[0].set_ylabel("power tau q_dot [kW]")
-    fig.suptitle(f"Driving power, 3 t - {title}", fontsize=10)
-    return _save(fig, path)
+    fig.suptitle(f"Driving power, 3 t (cf. Figs. 32-33, Table 2) - {title}", fontsize=10)
+    return _save(fig, path, top=0.85)
 
 
 def load_error_per_trial(summary_cfg, title, path):
@@ -169,8 +191,9 @@ def load_error_per_trial(summary_cfg, title, path):
     ax.set_xlabel("trial j")
     ax.set_ylabel("max |P - P_d| [m]")
     ax.legend(fontsize=7, ncol=2)
+    _no_minor_labels(ax)
     ax.set_title(f"Max load error per trial - {title}", fontsize=9)
-    return _save(fig, path)
+    return _save(fig, path, left=0.13)
 
 
 def load_error_vs_payload(summary_cfg, compare, paper_values, title, path):
@@ -187,8 +210,9 @@ def load_error_vs_payload(summary_cfg, compare, paper_values, title, path):
     ax.set_xlabel("payload [t]")
     ax.set_ylabel("max |P - P_d| [m]")
     ax.legend(fontsize=8)
-    ax.set_title(f"Max load error vs payload - {title}", fontsize=9)
-    return _save(fig, path)
+    _no_minor_labels(ax)
+    ax.set_title(f"Max load error vs payload (cf. Fig. 34) - {title}", fontsize=9)
+    return _save(fig, path, left=0.13)
 
 
 def make_all(all_logs: dict, summaries: dict, compare: int, out: Path) -> list[str]:
@@ -201,22 +225,24 @@ def make_all(all_logs: dict, summaries: dict, compare: int, out: Path) -> list[s
         light, heavy = logs["3000"], logs["10000"]
         s = summaries[cfg]
         f = lambda stem: out / f"{cfg}_{stem}.png"  # noqa: E731
+        angle = s["3000"].get("luffing_angle_deg")
+        label = f"{cfg} (theta = {angle:g} deg)" if angle is not None else cfg
         names += [
-            joint_tracking(light, cfg, f("joint_tracking")),
-            max_errors_per_trial(s["3000"], "max_joint_error", f"Max joint position errors per trial, 3 t - {cfg}",
+            joint_tracking(light, label, f("joint_tracking")),
+            max_errors_per_trial(s["3000"], "max_joint_error", f"Max joint position errors per trial, 3 t (cf. Figs. 12-13) - {label}",
                                  ("max |e| [m]", "max |e| [rad]"), f("max_joint_errors"),
                                  {"cables": PAPER["joint_error"][3:], "slewing": PAPER["joint_error"][:3]}),
-            max_errors_per_trial(s["3000"], "max_joint_velocity_error", f"Max joint velocity errors per trial, 3 t - {cfg}",
+            max_errors_per_trial(s["3000"], "max_joint_velocity_error", f"Max joint velocity errors per trial, 3 t (cf. Figs. 20-21) - {label}",
                                  ("max |e_dot| [m/s]", "max |e_dot| [rad/s]"), f("max_velocity_errors"),
                                  {"cables": PAPER["velocity_error_last"][3:], "slewing": PAPER["velocity_error_last"][:3]}),
-            load_path(light, compare, cfg, f("load_path")),
-            lateral_forces(light, compare, cfg, f("lateral_forces")),
+            load_path(light, compare, label, f("load_path")),
+            lateral_forces(light, compare, label, f("lateral_forces")),
             light_vs_heavy(light, heavy, compare, lambda lg: lg["cable_tensions"], "tension [N]", "Cable force",
-                           cfg, f("cable_forces")),
+                           label, f("cable_forces"), zero_line=True, figs="cf. Figs. 26-28"),
             light_vs_heavy(light, heavy, compare, lambda lg: lg["tau"][:, 0:3], "torque [N m]", "Slewing torque",
-                           cfg, f("slewing_torques")),
-            driving_power(light, compare, cfg, f("driving_power")),
-            load_error_per_trial(s, cfg, f("max_load_error_per_trial")),
-            load_error_vs_payload(s, compare, PAPER["load_error_vs_payload"], cfg, f("max_load_error_vs_payload")),
+                           label, f("slewing_torques"), figs="cf. Figs. 29-31"),
+            driving_power(light, compare, label, f("driving_power")),
+            load_error_per_trial(s, label, f("max_load_error_per_trial")),
+            load_error_vs_payload(s, compare, PAPER["load_error_vs_payload"], label, f("max_load_error_vs_payload")),
         ]
     return names

@@ -9,13 +9,18 @@ disturbance repeats, so every PD trial is the same) and the robust ILC for
 ``--trials`` trials.
 
 * ``paper``: the paper as printed -- eq. 99 gains, gravity feedforward as
-  T_{-1}, the env's default geometry (theta = 70 deg), and our readings of
+  T_{-1}, the env's default geometry (``CPMMCParams``), and our readings of
   what the paper leaves open (beta(j) = 1 + 0.2 j, E =
   :func:`~cpmmc_gym.controllers.default_robust_gain`, Lambda = 1).
 * ``plant``: a configuration in which the comparison means something for
   this plant -- gains scaled to the light-duty (3 t) plant at omega = 2 rad/s
-  and kept for 7 and 10 t, theta = 75 deg, the rest as ``paper``.  Why: see
-  :data:`CONFIGURATIONS` and the report.
+  and kept for 7 and 10 t, the rest (geometry included) as ``paper``.  Why:
+  see :data:`CONFIGURATIONS` and the report.
+
+Then (not in ``--quick``): a sensitivity table of ``plant`` over theta,
+omega and E; a slack study (:data:`SLACK_STUDY`: can any choice the paper
+leaves open keep every cable taut and still show the paper's claims?); and a
+long run (:data:`LONG_RUN`, 3 t, :data:`LONG_RUN_TRIALS` trials).
 
 Cables may go slack: every run uses ``terminate_on_slack=False`` and a large
 ``max_load_error`` so that trials complete (the rigid-cable model then lets a
@@ -23,7 +28,8 @@ cable push), and the slack steps are counted.
 
 Writes to ``--out``: ``metrics.json``, ``report.md`` (every figure the paper
 reports beside ours) and the PNG figures.  ``--quick`` is a tiny smoke run
-(0.2 s trials, one ILC trial, no sensitivity study) for the test suite.
+(0.2 s trials, one ILC trial, no sensitivity, slack or long-run study) for the
+test suite.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -55,15 +62,20 @@ class Configuration:
     """One controller set-up, used by both PD and ILC (they differ only by learning).
 
     ``gains``: ``"paper"`` (eq. 99) or ``"plant"`` (``plant_scaled_gains`` at
-    ``omega`` [rad/s] for the payload ``gain_payload_mass`` [kg], then kept
-    fixed for every load).  ``luffing_angle_deg``: None = the env's default.
-    ``robust_gain``: None = ``default_robust_gain``.
+    ``omega`` [rad/s] and damping ratio ``zeta`` for the payload
+    ``gain_payload_mass`` [kg], then kept fixed for every load).
+    ``luffing_angle_deg``: None = the env's default (``CPMMCParams``).
+    ``robust_gain``: None = ``default_robust_gain``.  ``feedforward``: T_{-1}
+    and PD's bias, one of ``FEEDFORWARD_KINDS`` or ``"gravity_exact_start"``
+    (a diagnostic, not a reading of the paper: gravity, but the exact inverse
+    dynamics at step 0, the one step the law can never learn).
     """
 
     name: str
     title: str
     gains: str
     omega: float = 2.0
+    zeta: float = 1.0
     gain_payload_mass: float | None = LIGHT
     luffing_angle_deg: float | None = None
     feedforward: str = "gravity"
@@ -80,53 +92,84 @@ class Configuration:
             kw["params"] = CPMMCParams(luffing_angle=math.radians(self.luffing_angle_deg))
         return kw
 
+    def _ff(self) -> str:
+        return "gravity" if self.feedforward == EXACT_START else self.feedforward
+
+    def _patch(self, ctrl, env):
+        if self.feedforward == EXACT_START:
+            ctrl.feedforward = _ExactStart(env.unwrapped.model, ctrl.feedforward)
+        return ctrl
+
     def pd(self, env):
         from cpmmc_gym.controllers import PDController
 
-        return PDController.from_env(
-            env, gains=self.gains, feedforward=self.feedforward, omega=self.omega, gain_payload_mass=self.gain_payload_mass
-        )
+        return self._patch(PDController.from_env(
+            env, gains=self.gains, feedforward=self._ff(), omega=self.omega, zeta=self.zeta,
+            gain_payload_mass=self.gain_payload_mass,
+        ), env)
 
     def ilc(self, env):
         from cpmmc_gym.controllers import RobustILC
 
-        return RobustILC.from_env(
-            env, gains=self.gains, omega=self.omega, gain_payload_mass=self.gain_payload_mass,
-            feedforward=self.feedforward, beta=self.beta_slope, robust_gain=self.robust_gain, lam=self.lam,
-        )
+        return self._patch(RobustILC.from_env(
+            env, gains=self.gains, omega=self.omega, zeta=self.zeta, gain_payload_mass=self.gain_payload_mass,
+            feedforward=self._ff(), beta=self.beta_slope, robust_gain=self.robust_gain, lam=self.lam,
+        ), env)
+
+
+#: Diagnostic feedforward of the slack study (not a reading of the paper).
+EXACT_START = "gravity_exact_start"
+
+
+class _ExactStart:
+    """Gravity feedforward, except the exact inverse dynamics at step k = 0.
+
+    With the same initial state every trial, e_j(0) = e_dot_j(0) = y_j(0) = 0,
+    so T_j(0) = T_{-1}(0): step 0 is never learnt.  This feedforward removes
+    that one unlearnable step, to test whether it is what slackens the cables.
+    """
+
+    kind = EXACT_START
+
+    def __init__(self, model, gravity):
+        from cpmmc_gym.controllers.feedforward import Feedforward
+
+        self._gravity = gravity
+        self._exact = Feedforward(model, "inverse_dynamics")
+
+    def __call__(self, info):
+        return self._exact(info) if int(info["k"]) == 0 else self._gravity(info)
 
 
 CONFIGURATIONS = {
     "paper": Configuration(
         name="paper",
-        title="Paper as printed (eq. 99 gains, gravity T_{-1}, theta = 70 deg)",
+        title="Paper as printed (eq. 99 gains, gravity T_{-1}, the env's default geometry)",
         gains="paper",
         why=(
             "The paper's law and gains exactly. Open points read as: T_{-1} = G(q_d) (gravity along the "
             "reference, so PD = ILC's trial 0), beta(j) = 1 + 0.2 j, E = 20 N m / 10 N (a tenth of the eq. 98 "
-            "disturbance amplitudes), Lambda = 1 (y = e_dot + e, eq. 84), theta = 70 deg (the env's default)."
+            "disturbance amplitudes), Lambda = 1 (y = e_dot + e, eq. 84), the luffing angle theta of the env's "
+            "default geometry (the paper gives none)."
         ),
     ),
     "plant": Configuration(
         name="plant",
-        title="Plant-scaled (omega = 2 rad/s gains tuned for 3 t, gravity T_{-1}, theta = 75 deg)",
+        title="Plant-scaled (omega = 2 rad/s gains tuned for 3 t, gravity T_{-1}, the env's default geometry)",
         gains="plant",
         omega=2.0,
         gain_payload_mass=LIGHT,
-        luffing_angle_deg=75.0,
         why=(
-            "Gains K_p = omega^2 I, K_d = 2 omega I with I the diagonal of M at the start of the helix for the "
-            "3 t load (values in the table above), omega = 2 rad/s: a loop several times faster than eq. 99's "
-            "on this plant, yet slow enough that PD alone leaves a large error (0.4 m) for the learning to "
-            "remove. The gains stay those of 3 t for 7 and 10 t, as in the paper (one set of gains "
-            "for the sweep); gains re-scaled per load would make the closed loop mass-independent and hide the "
-            "payload effect of Fig. 34. theta = 75 deg: at the env's 70 deg the helix's inverse dynamics needs "
-            "a negative (pushing) tension in cable 3 during its first 27 steps (0.27 s), so no controller could track it with "
-            "taut cables; at 75 deg the ideal tensions stay positive (>= 1.3 kN for 3 t). Gravity feedforward "
-            "(not inverse dynamics): with the exact model as T_{-1}, PD alone tracks to ~3 mm and there is "
-            "nothing left to learn but the disturbance. beta, E and Lambda as in 'paper'. omega = 2 rad/s is the "
-            "default of plant_scaled_gains and the value of MODEL.md's prototype, not a value searched for; the "
-            "sensitivity table shows which conclusions depend on it and on theta."
+            "Gains K_p = omega^2 I, K_d = 2 zeta omega I (zeta = 1) with I the diagonal of M at the start of "
+            "the helix for the 3 t load (values in the table above), omega = 2 rad/s: a loop several times "
+            "faster than eq. 99's on this plant, yet slow enough that PD alone leaves an error for the learning "
+            "to remove (table below). The gains stay those of 3 t for 7 and 10 t, as in the paper (one set of "
+            "gains for the sweep); gains re-scaled per load would make the closed loop mass-independent and hide "
+            "the payload effect of Fig. 34. Gravity feedforward as T_{-1}, not the exact inverse dynamics: with "
+            "it PD alone already tracks closely and there is little left to learn but the disturbance (slack "
+            "study, row `id`). Geometry, beta, E and Lambda as in 'paper'. omega = 2 rad/s is the default of "
+            "plant_scaled_gains and the value of MODEL.md's prototype, not a value searched for; the sensitivity "
+            "table shows which conclusions depend on it and on theta."
         ),
     ),
 }
@@ -179,6 +222,13 @@ def ideal_reference(env) -> dict:
         "negative_tension_until_s": float(ref.t[np.flatnonzero((T < 0).any(axis=1))[-1]]) if (T < 0).any() else 0.0,
         "max_power": np.abs(tau * ref.q_dot).max(axis=0).tolist(),
         "max_abs_torque": np.abs(tau).max(axis=0).tolist(),
+        # desired joint speeds [rad/s, m/s] and the load's climb rate [m/s]
+        "max_abs_qdot": np.abs(ref.q_dot).max(axis=0).tolist(),
+        "max_load_climb_rate": float(np.abs(ref.P_dot[:, 2]).max()),
+        # the helix's angular rate about its axis [rad/s]: |a_xy| / |v_xy| of a uniform circle
+        "helix_angular_rate": float(np.median(np.linalg.norm(ref.P_ddot[:, :2], axis=1)
+                                              / np.linalg.norm(ref.P_dot[:, :2], axis=1))),
+        "gravity": float(u.model.params.gravity),
     }
 
 
@@ -203,6 +253,7 @@ def run_configuration(cfg: Configuration, n_trials: int, seed: int, duration: fl
             "ilc": trial_summary(ilc_res),
             "slack_events": {"pd": pd_res.metrics["slack_events"], "ilc": [r.metrics["slack_events"] for r in ilc_res]},
             "ilc_trial0_minus_pd_max_abs_tau": d0,
+            "luffing_angle_deg": math.degrees(env.unwrapped.model.params.luffing_angle),
             "inverse_dynamics_reference": ideal_reference(env),
             "gains": {"kp": ilc.kp0.tolist(), "kd": ilc.kd0.tolist(), "robust_gain": ilc.robust_gain.tolist(),
                       "lam": ilc.lam.tolist()},
@@ -225,13 +276,16 @@ def _sensitivity_rows(cfg: Configuration, e_scale: float, n_trials, seed, durati
     for r in s.values():
         pd, il = r["pd"], r["ilc"]
         rows.append({
-            "luffing_angle_deg": cfg.luffing_angle_deg, "omega": cfg.omega, "robust_gain_scale": e_scale,
+            "luffing_angle_deg": r["luffing_angle_deg"], "omega": cfg.omega, "robust_gain_scale": e_scale,
             "payload_mass": r["payload_mass"],
             "pd_max_load_error": pd["max_load_error"], "ilc_max_load_error": il["max_load_error"][compare],
             "pd_max_lateral_force": max(pd["max_lateral_force"]),
             "ilc_max_lateral_force": max(il["max_lateral_force"][compare]),
             "pd_max_winch_power": pd["max_power"][3:6], "ilc_max_winch_power": il["max_power"][compare][3:6],
             "pd_slack_events": pd["slack_events"], "ilc_slack_events": il["slack_events"][compare],
+            "ideal_min_cable_tension": min(r["inverse_dynamics_reference"]["min_cable_tension"]),
+            "ideal_negative_tension_until_s": r["inverse_dynamics_reference"]["negative_tension_until_s"],
+            "ideal_negative_tension_steps": max(r["inverse_dynamics_reference"]["negative_tension_steps"]),
         })
     return rows
 
@@ -256,6 +310,104 @@ def run_sensitivity(n_trials: int, seed: int, duration: float, compare: int, bar
     for scale in SENSITIVITY_E_SCALES:
         cfg = replace(base, name=f"E{scale:g}", robust_gain=tuple(scale * default_robust_gain(6)))
         rows += _sensitivity_rows(cfg, scale, n_trials, seed, duration, compare, bar, (LIGHT,))
+    return rows
+
+
+#: Slack study: (key, what changes, kind, overrides of ``plant``), all payloads, the same trials as the
+#: main runs.  kind "law": a choice eqs. 82-84 leave open (beta, E, Lambda, T_{-1}, gains), a candidate for
+#: ``plant``; "diagnostic": outside those choices, run only to locate the cause of the slack, never adopted.
+SLACK_STUDY = (
+    ("beta0.02", "beta(j) = 1 + 0.02 j (slow learning)", "law", {"beta_slope": 0.02}),
+    ("beta1", "beta(j) = 1 + j (fast learning)", "law", {"beta_slope": 1.0}),
+    ("omega1", "omega = 1 rad/s", "law", {"omega": 1.0}),
+    ("omega4", "omega = 4 rad/s", "law", {"omega": 4.0}),
+    ("zeta2", "zeta = 2 (K_d doubled)", "law", {"zeta": 2.0}),
+    ("lam10", "Lambda = 10 1/s", "law", {"lam": 10.0}),
+    ("E10", "E x 10", "law", {"robust_gain_scale": 10.0}),
+    ("id", "T_{-1} = inverse dynamics along q_d", "law", {"feedforward": "inverse_dynamics"}),
+    ("id_beta1", "T_{-1} = inverse dynamics, beta(j) = 1 + j", "law",
+     {"feedforward": "inverse_dynamics", "beta_slope": 1.0}),
+    ("id_paper", "T_{-1} = inverse dynamics, eq. 99 gains", "law", {"feedforward": "inverse_dynamics", "gains": "paper"}),
+    ("exact_start", "gravity T_{-1} but exact inverse dynamics at step 0 only", "diagnostic",
+     {"feedforward": EXACT_START}),
+    ("theta85", "theta = 85 deg (geometry)", "diagnostic", {"luffing_angle_deg": 85.0}),
+)
+#: Long run: ``plant`` at 3 t for more trials than the paper shows, with these beta slopes / feedforwards.
+LONG_RUN_TRIALS = 30
+LONG_RUN = (
+    ("plant", "`plant` (beta(j) = 1 + 0.2 j)", {}),
+    ("beta_flat", "beta(j) = 1 + 1e-6 j (practically constant)", {"beta_slope": 1e-6}),
+    ("id", "T_{-1} = inverse dynamics, beta(j) = 1 + 0.2 j", {"feedforward": "inverse_dynamics"}),
+)
+
+
+def _variant(base: Configuration, key: str, overrides: dict) -> Configuration:
+    from dataclasses import replace
+
+    from cpmmc_gym.controllers import default_robust_gain
+
+    kw = dict(overrides)
+    scale = kw.pop("robust_gain_scale", None)
+    if scale is not None:
+        kw["robust_gain"] = tuple(scale * default_robust_gain(6))
+    return replace(base, name=key, **kw)
+
+
+def slack_row(key: str, label: str, kind: str, cfg_summary: dict, compare: int) -> dict:
+    """One row of the slack study: slack steps, minimum tensions, errors and the claims of one configuration."""
+    per = {}
+    for m, r in cfg_summary.items():
+        per[m] = {
+            "pd_slack": r["slack_events"]["pd"],
+            "ilc_slack": r["slack_events"]["ilc"],
+            "pd_min_tension": min(r["pd"]["min_cable_tension"]),
+            "ilc_min_tension": min(min(x) for x in r["ilc"]["min_cable_tension"]),
+            "pd_max_load_error": r["pd"]["max_load_error"],
+            "ilc_max_load_error": r["ilc"]["max_load_error"][compare],
+            "slack_interval_s": r["ilc"]["slack_interval_s"][compare],
+            "pd_winch_power": r["pd"]["max_power"][3:6],
+            "ilc_winch_power": r["ilc"]["max_power"][compare][3:6],
+            "ideal_min_tension": min(r["inverse_dynamics_reference"]["min_cable_tension"]),
+            "luffing_angle_deg": r["luffing_angle_deg"],
+        }
+    ch = checks(cfg_summary, compare)
+    flat = {}
+    for k, v in ch.items():
+        if isinstance(v, dict):
+            flat.update({f"{k}@{m}": b for m, b in v.items()})
+        else:
+            flat[k] = v
+    taut = all(p["pd_slack"] == 0 and not any(p["ilc_slack"]) for p in per.values())
+    return {"key": key, "label": label, "kind": kind, "payloads": per, "checks": ch,
+            "failed_checks": [k for k, b in flat.items() if not b], "n_checks": len(flat),
+            "all_taut": taut, "all_checks": all(flat.values())}
+
+
+def run_slack_study(plant_summary: dict, n_trials: int, seed: int, duration: float, compare: int, bar=None) -> list[dict]:
+    """Every :data:`SLACK_STUDY` variant of ``plant`` (the first row is ``plant`` itself, from its main run)."""
+    base = CONFIGURATIONS["plant"]
+    rows = [slack_row("plant", "`plant` as above", "law", plant_summary, compare)]
+    for key, label, kind, overrides in SLACK_STUDY:
+        s, _ = run_configuration(_variant(base, key, overrides), n_trials, seed, duration, bar)
+        rows.append(slack_row(key, label, kind, s, compare))
+    return rows
+
+
+def run_long(seed: int, duration: float, bar=None) -> list[dict]:
+    """:data:`LONG_RUN`: 3 t, :data:`LONG_RUN_TRIALS` ILC trials; per-trial max load error and slack steps."""
+    from cpmmc_gym.runner import run_trials
+
+    rows = []
+    for key, label, overrides in LONG_RUN:
+        cfg = _variant(CONFIGURATIONS["plant"], key, overrides)
+        env = _make_env(cfg, LIGHT, duration)
+        res = run_trials(env, cfg.ilc(env), LONG_RUN_TRIALS, seed=seed,
+                         progress=(lambda r: bar.update(1)) if bar is not None else None)
+        env.close()
+        rows.append({"key": key, "label": label, "payload_mass": LIGHT,
+                     "max_load_error": [r.metrics["max_load_error"] for r in res],
+                     "slack_events": [r.metrics["slack_events"] for r in res],
+                     "beta": [1.0 + cfg.beta_slope * j for j in range(len(res))]})
     return rows
 
 
@@ -311,16 +463,20 @@ def main(argv=None) -> int:
     from . import paper_figures, report
 
     per_cfg = len(PAYLOADS) * (n_trials + 1)
-    sens = 0 if args.quick else sensitivity_runs() * (n_trials + 1)
+    sens = 0 if args.quick else (sensitivity_runs() + len(SLACK_STUDY) * len(PAYLOADS)) * (n_trials + 1) + len(LONG_RUN) * LONG_RUN_TRIALS
     summaries, all_logs = {}, {}
     with tqdm(total=len(CONFIGURATIONS) * per_cfg + sens, unit="trial", desc="reproduce", file=sys.stdout) as bar:
         for name, cfg in CONFIGURATIONS.items():
             bar.set_postfix_str(name)
             summaries[name], all_logs[name] = run_configuration(cfg, n_trials, args.seed, duration, bar)
-        sensitivity = []
+        sensitivity, slack_study, long_run = [], [], []
         if not args.quick:
             bar.set_postfix_str("sensitivity")
             sensitivity = run_sensitivity(n_trials, args.seed, duration, compare, bar)
+            bar.set_postfix_str("slack study")
+            slack_study = run_slack_study(summaries["plant"], n_trials, args.seed, duration, compare, bar)
+            bar.set_postfix_str("long run")
+            long_run = run_long(args.seed, duration, bar)
     sim_time = time.perf_counter() - start
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -348,6 +504,9 @@ def main(argv=None) -> int:
             for name, cfg in CONFIGURATIONS.items()
         },
         "sensitivity": sensitivity,
+        "slack_study": slack_study,
+        "long_run": long_run,
+        "cpu_count": os.cpu_count(),
     }
     figures = paper_figures.make_all(all_logs, summaries, compare, args.out)
     wall = time.perf_counter() - start

@@ -74,3 +74,89 @@ def test_paper_values_cover_model_md():
 def test_too_few_trials_is_an_error(tmp_path):
     with pytest.raises(SystemExit):
         reproduce_paper.main(["--trials", "3", "--out", str(tmp_path)])
+
+
+def test_quick_run_uses_the_env_default_geometry(quick_run):
+    from cpmmc_gym import CPMMCParams
+    import math
+
+    out, metrics = quick_run
+    default = math.degrees(CPMMCParams().luffing_angle)
+    for cfg in metrics["configurations"].values():
+        assert cfg["settings"]["luffing_angle_deg"] is None  # no override: the env's default
+        for run in cfg["payloads"].values():
+            assert run["luffing_angle_deg"] == pytest.approx(default)
+    text = (out / "report.md").read_text()
+    assert f"| luffing_angle_deg | {default:g} (env default) | {default:g} (env default) |" in text
+    assert "70 (env default)" not in text and "env's 70" not in text and "env's default theta = 70" not in text
+
+
+def _summary(errs_by_mass, pd_err=1.0, il_lat=1.0, pd_lat=2.0, il_pow=1.0, pd_pow=2.0):
+    """A minimal configuration summary for checks(): ILC max load errors per trial for each payload."""
+    out = {}
+    for m, errs in errs_by_mass.items():
+        n = len(errs)
+        out[m] = {
+            "pd": {"max_load_error": pd_err, "max_lateral_force": [pd_lat] * 3, "max_power": [pd_pow] * 6},
+            "ilc": {"max_load_error": errs, "max_lateral_force": [[il_lat] * 3] * n, "max_power": [[il_pow] * 6] * n},
+        }
+    return out
+
+
+def test_checks_on_synthetic_summaries():
+    good = _summary({"3000": [1.0, 0.5, 0.1], "7000": [1.0, 0.6, 0.15], "10000": [1.0, 0.7, 0.19]})
+    ch = reproduce_paper.checks(good, 2)
+    assert all(ch["ilc_error_falls_every_trial"].values())
+    assert all(ch["ilc_error_at_compare_trial_at_most_pd_over_5"].values())
+    assert all(ch["ilc_lateral_force_below_pd"].values()) and all(ch["ilc_peak_winch_power_below_pd"].values())
+    assert ch["ilc_max_load_error_grows_with_payload"] is True
+    bad = _summary({"3000": [1.0, 1.1, 0.3], "7000": [1.0, 0.6, 0.2], "10000": [1.0, 0.7, 0.1]}, il_pow=3.0)
+    ch = reproduce_paper.checks(bad, 2)
+    assert ch["ilc_error_falls_every_trial"] == {"3000": False, "7000": True, "10000": True}
+    assert ch["ilc_error_at_compare_trial_at_most_pd_over_5"]["3000"] is False
+    assert not any(ch["ilc_peak_winch_power_below_pd"].values())
+    assert ch["ilc_max_load_error_grows_with_payload"] is False
+
+
+def _slack_row(key, kind, slack, ok):
+    per = {m: {"pd_slack": 0, "ilc_slack": [0, slack], "pd_min_tension": 1.0, "ilc_min_tension": -1.0 if slack else 1.0,
+               "pd_max_load_error": 0.4, "ilc_max_load_error": 0.01, "slack_interval_s": [0.1, 0.2] if slack else None,
+               "pd_winch_power": [2.0] * 3, "ilc_winch_power": [1.0] * 3, "ideal_min_tension": 1.0,
+               "luffing_angle_deg": 75.0} for m in ("3000", "7000", "10000")}
+    return {"key": key, "label": key, "kind": kind, "payloads": per, "checks": {},
+            "failed_checks": [] if ok else ["ilc_peak_winch_power_below_pd@3000"], "n_checks": 13,
+            "all_taut": slack == 0, "all_checks": ok}
+
+
+def test_slack_verdict_and_findings_follow_the_rows():
+    from baselines.report import slack_findings, slack_verdict
+
+    rows = [_slack_row("plant", "law", 5, True), _slack_row("id", "law", 0, False), _slack_row("theta85", "diagnostic", 0, True)]
+    v = slack_verdict(rows)
+    assert v["candidates"] == [] and v["taut_law"] == ["id"] and v["taut_diagnostic"] == ["theta85"]
+    metrics = {"slack_study": rows, "compare_trial": 1, "trials": 2}
+    text = "\n".join(slack_findings(metrics))
+    assert text.startswith("* **No.**") and "`id` (fails: winch power < PD (3 t))" in text
+    rows.append(_slack_row("good", "law", 0, True))
+    v = slack_verdict(rows)
+    assert v["candidates"] == ["good"]
+    assert "\n".join(slack_findings(metrics)).startswith("* **Yes**: `good`")
+
+
+def test_exact_start_feedforward_is_exact_at_step_0_only():
+    import gymnasium as gym
+    import numpy as np
+
+    cfg = reproduce_paper._variant(reproduce_paper.CONFIGURATIONS["plant"], "exact_start",
+                                   {"feedforward": reproduce_paper.EXACT_START})
+    env = gym.make("CPMMC-v0", disable_env_checker=True, **cfg.env_kwargs(3000.0, 0.05))
+    u = env.unwrapped
+    pd, ilc = cfg.pd(env), cfg.ilc(env)
+    ref = u.reference
+    for k in (0, 1):
+        info = {"k": k, "q_desired": ref.q[k], "qdot_desired": ref.q_dot[k], "qddot_desired": ref.q_ddot[k]}
+        want = (u.model.inverse_dynamics(ref.q[k], ref.q_dot[k], ref.q_ddot[k]) if k == 0
+                else u.model.gravity_vector(ref.q[k]))
+        np.testing.assert_allclose(pd.feedforward(info), want)
+        np.testing.assert_allclose(ilc.feedforward(info), want)
+    env.close()
