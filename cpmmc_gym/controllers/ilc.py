@@ -139,10 +139,12 @@ class RobustILC(Controller):
 
     *Start of a trial.*  With the same initial state in every trial,
     e_j(0) = e_dot_j(0) = y_j(0) = 0, so T_j(0) = T_{-1}(0) for every j: the
-    law cannot learn the torque of the first step.  Whatever T_{-1} misses at
-    t = 0 (with gravity feedforward, the inertial force of a reference that
-    starts in motion) is caught up by the learnt torque over the next steps,
-    a transient that can briefly slacken a cable (see results/paper/report.md).
+    law cannot learn the torque of the first step.  With gravity feedforward
+    T_{-1} misses the start-up inertial force of a reference that starts in
+    motion; the learnt correction of the first ~0.2 s then overshoots on the
+    cable whose ideal tension starts lowest, and can briefly slacken it.
+    Giving step 0 the exact inverse dynamics barely changes that slack, so
+    it is the learning transient, not step 0 itself (results/paper/report.md).
 
     *Trial index.*  ``begin_trial(j)`` receives the env's ``info["trial"]``:
     j = 0 starts a new experiment (memory cleared to T_{-1}); j equal to

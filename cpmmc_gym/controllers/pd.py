@@ -23,10 +23,11 @@ def paper_gains(dof: int) -> tuple[np.ndarray, np.ndarray]:
 def plant_scaled_gains(model, omega: float = 2.0, zeta: float = 1.0, payload_mass: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Gains scaled to the plant: K_p = omega^2 I_eff, K_d = 2 zeta omega I_eff per joint.
 
-    I_eff is the diagonal of M at the start of the default helix (for 3 t and
-    theta = 70 deg: slewing ~3.5e4 kg m^2, boom plus turret plus the load's
-    share; cables ~1.2e4 kg, the load seen through the cable Jacobian, ~3.9e4
-    kg for 10 t), so every joint gets closed-loop natural frequency ~omega.  Choice (not the
+    I_eff is the diagonal of M at the start of the default helix (theta =
+    75 deg: slewing 2.19e4 kg m^2, boom plus turret, the load adding nothing
+    to first order because each boom points at the load; cables 7.9e3-8.3e3
+    kg for 3 t and 2.6e4-2.8e4 kg for 10 t, the load seen through the cable
+    Jacobian), so every joint gets closed-loop natural frequency ~omega.  Choice (not the
     paper's): with the literal eq. 99 gains the loop is ~0.1-0.3 rad/s.
 
     Parameters
