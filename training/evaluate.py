@@ -85,7 +85,7 @@ def markdown_table(rows: list[dict]) -> str:
     lines = [head, "|" + "---|" * 8]
     for r in rows:
         lines.append(
-            f"| {r['controller']} | {r['payload_mass'] / 1000:.0f} | {r['max_load_error']:.3f} | "
+            f"| {r['controller']} | {r['payload_mass'] / 1000:g} | {r['max_load_error']:.3f} | "
             f"{r['rms_load_error']:.3f} | {r['slack_events']} | {r['max_lateral_force']:.0f} | "
             f"{r['max_cable_tension'] / 1000:.1f} | {r['peak_power'] / 1000:.1f} |"
         )
