@@ -8,9 +8,11 @@ implementation of the equations in :mod:`cpmmc_gym.kinematics`,
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from . import batch as _batch
 from .errors import InfeasibleConfigurationError, WorkspaceError
@@ -43,10 +45,19 @@ def _as_batch(x, name: str, width: int) -> tuple[np.ndarray, bool]:
         batched = True
     else:
         raise ValueError(f"{name} must have shape ({width},) or (N, {width}), got {a.shape}")
-    if not np.isfinite(a).all():
+    if not _all_finite(a):
         bad = np.argwhere(~np.isfinite(a))[0]
         raise ValueError(f"{name} must be finite; got {a[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
     return np.ascontiguousarray(a), batched
+
+
+@njit(cache=True)
+def _all_finite(a) -> bool:
+    """All entries finite (a compiled loop: cheaper than np.isfinite(a).all() on small arrays)."""
+    for x in a.flat:
+        if not math.isfinite(x):
+            return False
+    return True
 
 
 def _check_status(status: np.ndarray, what: str, batched: bool, error=InfeasibleConfigurationError) -> None:
@@ -89,6 +100,8 @@ class CPMMCModel:
             raise ValueError(f"params must be a CPMMCParams, got {type(self.params).__name__}")
         self._p = self.params.vector()
         self._actuated = self.params.luffing == "actuated"
+        self._default_mass = np.array([self.params.payload_mass])
+        self._zero_disturbance: dict[int, np.ndarray] = {}  # read-only zeros, by sample count
 
     # ------------------------------------------------------------------ basics
     @property
@@ -117,7 +130,7 @@ class CPMMCModel:
 
     def _mass(self, payload_mass, n: int) -> np.ndarray:
         if payload_mass is None:
-            return np.full(n, self.params.payload_mass)
+            return self._default_mass if n == 1 else np.full(n, self.params.payload_mass)
         m = np.asarray(payload_mass, dtype=np.float64)
         m = np.broadcast_to(m, (n,)) if m.ndim == 0 or m.shape == (n,) else None
         if m is None or not (np.isfinite(m).all() and (m > 0).all()):
@@ -371,7 +384,7 @@ class CPMMCModel:
             The step left the model's validity (no hanging configuration,
             singular geometry, non-finite state).
         """
-        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
         if not (isinstance(n_substeps, (int, np.integer)) and n_substeps >= 1):
             raise ValueError(f"n_substeps must be an integer >= 1, got {n_substeps!r}")
@@ -379,7 +392,9 @@ class CPMMCModel:
         n = q2.shape[0]
         rows = 2 * n_substeps + 1
         if disturbance is None:
-            dist = np.zeros((1, rows, self.dof))
+            dist = self._zero_disturbance.get(rows)
+            if dist is None:
+                dist = self._zero_disturbance.setdefault(rows, np.zeros((1, rows, self.dof)))
         elif callable(disturbance):
             times = t0 + np.arange(rows) * (dt / (2 * n_substeps))
             dist = np.asarray([disturbance(t) for t in times], dtype=np.float64)[None]
@@ -387,7 +402,7 @@ class CPMMCModel:
             dist = np.asarray(disturbance, dtype=np.float64)
             if dist.ndim == 2:
                 dist = dist[None]
-        if dist.shape[1:] != (rows, self.dof) or dist.shape[0] not in (1, n) or not np.isfinite(dist).all():
+        if dist.shape[1:] != (rows, self.dof) or dist.shape[0] not in (1, n) or not _all_finite(dist):
             raise ValueError(
                 f"disturbance must be finite with shape ({rows}, {self.dof}) or ({n}, {rows}, {self.dof}), "
                 f"got {dist.shape}"
@@ -399,7 +414,9 @@ class CPMMCModel:
         if n == 1:
             code = rk4_step_kernel(q2[0], v2[0], t2[0], dist[0], m[0], self._p, self._actuated,
                                    float(dt), int(n_substeps), qo[0], vo[0])
-            st = np.array([code])
+            if code != OK:
+                _check_status(np.array([code]), "step", b)
+            return self._out(qo, b), self._out(vo, b)
         else:
             st = np.empty(n, dtype=np.int64)
             rk4_step_batch(q2, v2, t2, dist, m, self._p, self._actuated, float(dt), int(n_substeps), qo, vo, st)
