@@ -140,7 +140,9 @@ class ResidualActionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         "default") or :func:`~cpmmc_gym.controllers.residual.plant_residual_scale`
         for the env's load ("plant").
     freeze_base : bool
-        Do not call the base's ``end_trial`` (an ILC memory stays fixed).
+        Do not call the base's ``end_trial`` (an ILC memory stays fixed).  A
+        base with a ``frozen`` attribute (``RobustILC``) is switched to it, so
+        that it replays its memory whatever trial index the env reports.
     """
 
     def __init__(self, env: gym.Env, base: Controller | None, scale=None, freeze_base: bool = False):
@@ -150,6 +152,8 @@ class ResidualActionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.base = base
         self.scale = residual_scale(scale, env.unwrapped.model)
         self.freeze_base = freeze_base
+        if freeze_base and hasattr(base, "frozen"):
+            base.frozen = True  # else a new experiment's trial 0 would clear the ILC's memory
         self.action_space = spaces.Box(-1.0, 1.0, (dof,), dtype=np.float32)
         self._obs = None
         self._info = None

@@ -137,3 +137,26 @@ def test_plant_scale_with_custom_entries():
     np.testing.assert_allclose(residual_scale({"kind": "plant", "winch_fraction": 0.1}, m)[3:], 0.1 * 9.81 * 5000.0)
     with pytest.raises(ValueError, match="scale dict"):
         residual_scale({"kind": "plant", "bogus": 1.0}, m)
+
+
+def test_freeze_base_keeps_a_learnt_ilc_memory_across_seeded_episodes():
+    """freeze_base=True: a learnt ILC replays its memory; a seeded reset (trial 0) must not clear it."""
+    from cpmmc_gym.controllers import RobustILC
+    from cpmmc_gym.runner import run_trials
+
+    learn_env = gym.make("CPMMC-v0", duration=0.3)
+    ilc = RobustILC.from_env(learn_env)
+    run_trials(learn_env, ilc, 3, seed=0)
+    memory = ilc.memory()[0].copy()
+    wrapped = ResidualActionWrapper(gym.make("CPMMC-v0", duration=0.3), ilc, freeze_base=True)
+    logs = []
+    for _ in range(2):
+        wrapped.reset(seed=0)
+        while True:
+            *_, terminated, truncated, info = wrapped.step(np.zeros(6))
+            if terminated or truncated:
+                break
+        logs.append(info["trial_log"]["tau"])
+    np.testing.assert_array_equal(ilc.memory()[0], memory)
+    np.testing.assert_array_equal(logs[0], logs[1])
+    assert ilc.trial == 3
