@@ -233,3 +233,24 @@ def test_actuated_vector_env_matches_single():
         s_obs, s_rew, *_ = single.step(G)
         np.testing.assert_allclose(v_obs[1], s_obs, rtol=1e-6, atol=1e-9)
         assert v_rew[0] == pytest.approx(s_rew, rel=1e-12)
+
+
+def test_reset_envs_restarts_the_masked_envs_now_and_cancels_their_autoreset():
+    import gymnasium as gym
+
+    venv = gym.make_vec("CPMMC-v0", num_envs=3, vectorization_mode="vector_entry_point", duration=0.03)
+    u = venv.unwrapped if hasattr(venv, "unwrapped") else venv
+    obs0, _ = venv.reset(seed=0)
+    hold = np.tile(u.model.gravity_vector(u.reference.q[0]), (3, 1))
+    for _ in range(2):
+        venv.step(hold)
+    assert (u.step_index == 2).all()
+    obs = u.reset_envs(np.array([True, False, True]))
+    np.testing.assert_array_equal(u.step_index, [0, 2, 0])
+    np.testing.assert_array_equal(u.trial_index, [1, 0, 1])
+    np.testing.assert_array_equal(obs[0], obs0[0])
+    _, _, _, trunc, _ = venv.step(hold)  # env 1 ends its 3-step trial; 0 and 2 go on
+    np.testing.assert_array_equal(trunc, [False, True, False])
+    np.testing.assert_array_equal(u.step_index, [1, 3, 1])
+    with pytest.raises(ValueError, match="mask"):
+        u.reset_envs(np.ones(2, dtype=bool))

@@ -16,7 +16,7 @@ SB3 expects the *same-step* autoreset convention (the step that ends an
 episode returns the first observation of the next one and puts the last one
 in ``infos[i]["terminal_observation"]``), while ``CPMMCVectorEnv`` uses
 Gymnasium's ``NEXT_STEP`` mode.  The adapter resets the finished envs at once
-through :meth:`CPMMCVectorEnv._reset_envs` (the env's own per-env reset, which
+through :meth:`CPMMCVectorEnv.reset_envs` (the env's own per-env reset, which
 also draws the next load mass), so no transition is lost or invented.
 """
 
@@ -283,7 +283,7 @@ class ResidualVecEnv(VecEnv):
     def _after_reset(self, idx: np.ndarray) -> None:
         u = self._u
         masses = u.payload_masses
-        self.base.reset(idx, masses, u._trial)
+        self.base.reset(idx, masses, u.trial_index)
         if self._scale_mode == "plant":
             self.scale[idx] = plant_residual_scale(dof=self.dof, payload_mass=masses[idx], **self._plant_kw)
         self._ep_ret[idx] = 0.0
@@ -308,7 +308,7 @@ class ResidualVecEnv(VecEnv):
 
     def step_wait(self):
         u = self._u
-        k = u._k.copy()
+        k = u.step_index
         a = np.clip(self._actions, -1.0, 1.0)
         tau = self.base(self._raw_obs, k) + self.scale * a
         obs, rew, term, trunc, infos = self.venv.step(tau)
@@ -347,9 +347,7 @@ class ResidualVecEnv(VecEnv):
             # same-step autoreset (SB3's convention): reset the finished envs now
             mask = np.zeros(self.num_envs, dtype=bool)
             mask[idx] = True
-            u._reset_envs(mask)
-            u._prev_done[mask] = False
-            raw[idx] = u._obs[idx].astype(np.float32)
+            raw[idx] = u.reset_envs(mask)[idx]
             self._after_reset(idx)
         self._raw_obs[:] = raw
         return self._agent_obs(raw), rew.astype(np.float32), done, out

@@ -136,6 +136,30 @@ class CPMMCVectorEnv(VectorEnv):
         self._prev_done[:] = False
         return self._observations(), self._infos()
 
+    @property
+    def step_index(self) -> np.ndarray:
+        """Each env's control step k (a copy), the index of its next reference row."""
+        return self._k.copy()
+
+    @property
+    def trial_index(self) -> np.ndarray:
+        """Each env's trial index j (a copy)."""
+        return self._trial.copy()
+
+    def reset_envs(self, mask) -> np.ndarray:
+        """Start the next trial now in the envs of ``mask`` (same-step reset).
+
+        For adapters with same-step autoreset semantics (stable-baselines3's
+        VecEnv): the masked envs restart at once and will not be reset again
+        by the next ``step``.  Returns a copy of every env's observation.
+        """
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"mask must be a boolean array of shape ({self.num_envs},), got {mask.shape}")
+        self._reset_envs(mask)
+        self._prev_done[mask] = False
+        return self._obs.astype(np.float32)
+
     def _reset_envs(self, mask: np.ndarray, fresh: bool = False) -> None:
         """Start the next trial in the envs of ``mask``: initial state, k = 0, new noise and masses.
 
