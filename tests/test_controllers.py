@@ -75,8 +75,13 @@ def test_pd_bad_arguments():
     env = make_env()
     with pytest.raises(ValueError, match="gains"):
         PDController.from_env(env, gains="nope")
-    with pytest.raises(ValueError, match="kp and kd"):
-        PDController(env.unwrapped.model, -1.0, 1.0, env.unwrapped.observation_structure)
+    model, layout = env.unwrapped.model, env.unwrapped.observation_structure
+    with pytest.raises(ValueError, match=r"kp must be finite and >= 0"):
+        PDController(model, -1.0, 1.0, layout)
+    with pytest.raises(ValueError, match=r"kd must be a scalar or an array of shape \(6,\)"):
+        PDController(model, 1.0, [1.0, 2.0], layout)
+    with pytest.raises(ValueError, match="observation_structure"):
+        PDController(model, 1.0, 1.0, {"q": slice(0, 6)})
     with pytest.raises(ValueError, match="feedforward"):
         Feedforward(env.unwrapped.model, "magic")
 

@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from .base import Controller, joint_errors
+from .base import Controller, check_layout, gain_vector, joint_errors
 from .feedforward import FEEDFORWARD_KINDS, Feedforward
 from .pd import paper_gains, plant_scaled_gains
 
@@ -61,17 +61,6 @@ def default_robust_gain(dof: int) -> np.ndarray:
     feedback terms, so the sign term cannot chatter the actuators.
     """
     return np.array([20.0] * 3 + [10.0] * 3 + [10.0] * (dof - 6))
-
-
-def _vector(name: str, value, dof: int, allow_zero: bool = True) -> np.ndarray:
-    try:
-        v = np.broadcast_to(np.asarray(value, dtype=float), (dof,)).copy()
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a scalar or an array of shape ({dof},), got {value!r}") from None
-    ok = np.isfinite(v).all() and ((v >= 0).all() if allow_zero else (v > 0).all())
-    if not ok:
-        raise ValueError(f"{name} must be finite and {'>= 0' if allow_zero else '> 0'}, got {v.tolist()}")
-    return v
 
 
 def _check_beta(beta: Callable[[int], float], n: int = 50) -> None:
@@ -169,10 +158,10 @@ class RobustILC(Controller):
         self.model = model
         self.dof = int(model.dof)
         d = self.dof
-        self.kp0 = _vector("kp0", kp0, d)
-        self.kd0 = _vector("kd0", kd0, d)
-        self.robust_gain = _vector("robust_gain", default_robust_gain(d) if robust_gain is None else robust_gain, d)
-        self.lam = _vector("lam", lam, d, allow_zero=False)
+        self.kp0 = gain_vector("kp0", kp0, d)
+        self.kd0 = gain_vector("kd0", kd0, d)
+        self.robust_gain = gain_vector("robust_gain", default_robust_gain(d) if robust_gain is None else robust_gain, d)
+        self.lam = gain_vector("lam", lam, d, allow_zero=False)
         if beta is None:
             beta = linear_beta()
         elif isinstance(beta, numbers.Real) and not isinstance(beta, bool):
@@ -184,11 +173,8 @@ class RobustILC(Controller):
         if feedforward not in FEEDFORWARD_KINDS:
             raise ValueError(f"feedforward must be one of {FEEDFORWARD_KINDS}, got {feedforward!r}")
         self.feedforward = Feedforward(model, feedforward)
-        self.action_limit = None if action_limit is None else _vector("action_limit", action_limit, d, allow_zero=False)
-        for key in ("joint_error", "joint_velocity_error"):
-            if key not in layout:
-                raise ValueError(f"layout must be the env's observation_structure with {key!r}")
-        self.layout = layout
+        self.action_limit = None if action_limit is None else gain_vector("action_limit", action_limit, d, allow_zero=False)
+        self.layout = check_layout(layout)
         self._e = layout["joint_error"]
         self._ed = layout["joint_velocity_error"]
         self.frozen = bool(frozen)
@@ -233,7 +219,9 @@ class RobustILC(Controller):
         if gains == "paper":
             return cls.from_paper(u.model, u.observation_structure, **kw)
         if gains == "plant":
-            kp, kd = plant_scaled_gains(u.model, omega=omega, zeta=zeta, payload_mass=gain_payload_mass)
+            kp, kd = plant_scaled_gains(
+                u.model, omega=omega, zeta=zeta, payload_mass=gain_payload_mass, q0=u.reference.q[0]
+            )
             return cls(u.model, kp, kd, u.observation_structure, **kw)
         raise ValueError(f"gains must be 'paper' or 'plant', got {gains!r}")
 

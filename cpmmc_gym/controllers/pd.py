@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Controller, joint_errors
+from .base import Controller, check_layout, gain_vector, joint_errors
 from .feedforward import Feedforward
 
 __all__ = ["PDController", "paper_gains", "plant_scaled_gains"]
@@ -20,15 +20,18 @@ def paper_gains(dof: int) -> tuple[np.ndarray, np.ndarray]:
     return kp, kp / 2.0
 
 
-def plant_scaled_gains(model, omega: float = 2.0, zeta: float = 1.0, payload_mass: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def plant_scaled_gains(
+    model, omega: float = 2.0, zeta: float = 1.0, payload_mass: float | None = None, q0=None
+) -> tuple[np.ndarray, np.ndarray]:
     """Gains scaled to the plant: K_p = omega^2 I_eff, K_d = 2 zeta omega I_eff per joint.
 
-    I_eff is the diagonal of M at the start of the default helix (theta =
+    I_eff is the diagonal of M at the pose ``q0`` (default: the start of the helix, theta =
     75 deg: slewing 2.19e4 kg m^2, boom plus turret, the load adding nothing
     to first order because each boom points at the load; cables 7.9e3-8.3e3
     kg for 3 t and 2.6e4-2.8e4 kg for 10 t, the load seen through the cable
     Jacobian), so every joint gets closed-loop natural frequency ~omega.  Choice (not the
-    paper's): with the literal eq. 99 gains the loop is ~0.1-0.3 rad/s.
+    paper's): with the literal eq. 99 gains the loop is 0.37 rad/s (slewing) and
+    0.44 rad/s (cables) for 3 t, against a 1.57 rad/s helix.
 
     Parameters
     ----------
@@ -41,13 +44,17 @@ def plant_scaled_gains(model, omega: float = 2.0, zeta: float = 1.0, payload_mas
         Payload [kg] the gains are tuned for; default the model's.  Pass the
         light-duty 3000 kg to run heavier loads with the same gains, as the
         paper does (one set of gains for the whole payload sweep).
+    q0 : (dof,) array, optional
+        Pose at which M is taken; ``from_env`` passes the env's q_d(0), so a
+        user reference gets gains tuned at its own start.
     """
     from ..trajectory import HelixPath
 
     for name, v in (("omega", omega), ("zeta", zeta)):
         if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-    q0 = model.inverse_kinematics(HelixPath().position(0.0))
+    if q0 is None:
+        q0 = model.inverse_kinematics(HelixPath().position(0.0))
     inertia = np.diag(model.mass_matrix(q0, payload_mass=payload_mass))
     return omega**2 * inertia, 2.0 * zeta * omega * inertia
 
@@ -75,11 +82,9 @@ class PDController(Controller):
     def __init__(self, model, kp, kd, layout: dict, feedforward: str = "gravity"):
         self.model = model
         self.dof = model.dof
-        self.kp = np.broadcast_to(np.asarray(kp, dtype=float), (self.dof,)).copy()
-        self.kd = np.broadcast_to(np.asarray(kd, dtype=float), (self.dof,)).copy()
-        if not (np.isfinite(self.kp).all() and np.isfinite(self.kd).all() and (self.kp >= 0).all() and (self.kd >= 0).all()):
-            raise ValueError("kp and kd must be finite and >= 0")
-        self.layout = layout
+        self.kp = gain_vector("kp", kp, self.dof)
+        self.kd = gain_vector("kd", kd, self.dof)
+        self.layout = check_layout(layout)
         self.feedforward = Feedforward(model, feedforward)
 
     @classmethod
@@ -108,7 +113,9 @@ class PDController(Controller):
         if gains == "paper":
             return cls.from_paper(u.model, u.observation_structure, feedforward)
         if gains == "plant":
-            kp, kd = plant_scaled_gains(u.model, omega=omega, zeta=zeta, payload_mass=gain_payload_mass)
+            kp, kd = plant_scaled_gains(
+                u.model, omega=omega, zeta=zeta, payload_mass=gain_payload_mass, q0=u.reference.q[0]
+            )
             return cls(u.model, kp, kd, u.observation_structure, feedforward)
         raise ValueError(f"gains must be 'paper' or 'plant', got {gains!r}")
 
