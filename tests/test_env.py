@@ -673,3 +673,19 @@ def test_import_and_stepping_without_render_imports_neither_matplotlib_nor_torch
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr
+
+
+def test_params_argument_is_used_and_explicit_mass_or_luffing_override_it():
+    import math
+
+    from cpmmc_gym import CPMMCParams
+
+    params = CPMMCParams(payload_mass=10000.0, luffing="actuated", luffing_angle=math.radians(72.0))
+    env = CPMMCEnv(params=params)
+    assert env.model.payload_mass == 10000.0 and env.dof == 9
+    assert env.model.params.luffing_angle == params.luffing_angle
+    env = CPMMCEnv(params=params, payload_mass=5000.0, luffing="fixed")
+    assert env.model.payload_mass == 5000.0 and env.dof == 6
+    assert env.model.params.luffing_angle == params.luffing_angle
+    default = CPMMCEnv()
+    assert default.model.payload_mass == 3000.0 and default.dof == 6

@@ -138,8 +138,8 @@ class CPMMCEnv(gym.Env):
 
     | Parameter | Type | Default | Description |
     |---|---|---|---|
-    | `payload_mass` | float | 3000.0 | load mass m [kg] |
-    | `luffing` | str | `"fixed"` | `"fixed"` (6 inputs, the paper's case) or `"actuated"` (9 inputs) |
+    | `payload_mass` | float | None (3000.0) | load mass m [kg]; None: `params.payload_mass` |
+    | `luffing` | str | None (`"fixed"`) | `"fixed"` (6 inputs, the paper's case) or `"actuated"` (9 inputs); None: `params.luffing` |
     | `duration` | float | 4.0 | trial length T [s] (one helix revolution); the paper gives none |
     | `dt` | float | 0.01 | control step [s] |
     | `n_substeps` | int | 1 | RK4 steps per control step (1 is within nanometres of 16; `tests/test_env_accuracy.py`) |
@@ -154,7 +154,7 @@ class CPMMCEnv(gym.Env):
     | `max_load_error` | float | 2.0 | termination bound on |P - P_d| [m] |
     | `observation_noise_std` | float or array | 0.0 | seeded Gaussian noise on the observation (scalar or per entry) |
     | `action_limits` | dict or array | see above | keys `slewing`, `winch`, `cylinder` |
-    | `params` | CPMMCParams | Table 1 | full parameter set (mass and luffing come from the two arguments above) |
+    | `params` | CPMMCParams | Table 1 | full parameter set; `payload_mass` and `luffing`, when given, override its two fields |
     | `record_log` | bool | True | keep the trial log (off: faster, no `trial_log`) |
     | `render_mode` | str | None | `"human"` or `"rgb_array"` |
 

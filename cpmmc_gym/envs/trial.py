@@ -69,8 +69,8 @@ def _positive(name, value, upper=math.inf):
 class TrialSetup:
     """Validated description of one repeated trial (see :class:`CPMMCEnv` for the arguments)."""
 
-    payload_mass: float = 3000.0
-    luffing: str = "fixed"
+    payload_mass: float | None = None
+    luffing: str | None = None
     duration: float = 4.0
     dt: float = 0.01
     n_substeps: int = 1
@@ -89,13 +89,22 @@ class TrialSetup:
     model: CPMMCModel = field(init=False)
 
     def __post_init__(self):
-        _positive("payload_mass", self.payload_mass)
+        # payload_mass and luffing default to params' values (Table 1: 3 t, fixed) ...
         if self.params is None:
-            self.params = CPMMCParams(payload_mass=float(self.payload_mass), luffing=self.luffing)
+            self.params = CPMMCParams()
         elif not isinstance(self.params, CPMMCParams):
-            raise ValueError("params must be a CPMMCParams")
-        else:
-            self.params = self.params.replace(payload_mass=float(self.payload_mass), luffing=self.luffing)
+            raise ValueError(f"params must be a CPMMCParams, got {type(self.params).__name__}")
+        # ... and, when given, must agree with params if both are set.
+        changes = {}
+        if self.payload_mass is not None:
+            _positive("payload_mass", self.payload_mass)
+            changes["payload_mass"] = float(self.payload_mass)
+        if self.luffing is not None:
+            changes["luffing"] = self.luffing
+        if changes:
+            self.params = self.params.replace(**changes)
+        self.payload_mass = self.params.payload_mass
+        self.luffing = self.params.luffing
         self.model = CPMMCModel(self.params)
         dof = self.model.dof
         self.duration = _positive("duration", self.duration, 3600.0)
