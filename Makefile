@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup reproduce demo test bench clean-cache
+.PHONY: setup reproduce test bench clean-cache
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -16,9 +16,6 @@ setup: $(STAMP)
 
 reproduce: $(STAMP)
 	$(PY) -m baselines.reproduce_paper
-
-demo: $(STAMP)
-	$(PY) -m baselines.demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -3,7 +3,7 @@
 Measured side by side, interleaved repeat by repeat (medians reported):
 
 (a) ``gym.make("InvertedDoublePendulum-v5").step`` (MuJoCo), reset when done;
-(b) one control step of the 6-input model (dt = 0.01 s, 2 RK4 sub-steps),
+(b) one control step of the 6-input model (dt = 0.01 s, the env's default RK4 sub-steps),
     (b1) called the way the env calls it: the per-state numba kernel
          :func:`cpmmc_gym.integrator.rk4_step_kernel` on preallocated arrays,
     (b2) through the public, validated :meth:`CPMMCModel.step` (one state);

@@ -102,7 +102,7 @@ class CPMMCParams:
         ``d`` [m], horizontal distance from each boom tip to the load, the
         second inverse-kinematics constraint of the 9-input model (eqs.
         32-35).  **Not given by the paper.**  Default 7.0 m: theta is then
-        74.5-79 deg along the helix (76 deg at the centroid), close to the
+        73.2-79.1 deg along the helix (76 deg at the centroid), close to the
         fixed-luffing default, and the helix's inverse dynamics keeps every
         cable above +1.0 kN (3 t); with d = 5 m (theta ~ 70 deg) a cable
         would have to push (-2.5 kN).

@@ -36,7 +36,8 @@ def test_default_substeps_are_within_1mm_of_16x_finer_integration():
     assert coarse["load_position"].shape == (401, 3)
     diff = np.linalg.norm(coarse["load_position"] - fine["load_position"], axis=1).max()
     print(f"max |P(default sub-steps) - P(16x finer)| over the trial: {diff:.3e} m")
-    assert diff < 1e-3
+    assert diff < 1e-3  # the bound
+    assert diff < 1e-7  # what RK4 at 10 ms actually achieves here (~1e-9 m): catches a regression long before 1 mm
     # the comparison is not trivial: the loop really moves and errs
     assert metrics["max_load_error"] > 0.05
     assert np.ptp(coarse["load_position"][:, 2]) > 7.0  # the load climbs 8 m

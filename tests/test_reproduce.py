@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import json
 import sys
 from pathlib import Path
@@ -66,9 +68,36 @@ def test_report_fills_every_row(quick_run):
     assert metrics["command"] in text and "seed 3" in text
 
 
-def test_paper_values_cover_model_md():
-    n = sum(len(v) for v in PAPER.values())
-    assert n == 6 + 12 + 6 + 12 + 12 + 3
+# MODEL.md section 8 as written there (a second, independent transcription of the paper's figures).
+MODEL_MD_SECTION_8 = """
+- ILC after 5 iterations, max joint errors: cables 0.027, 0.025, 0.024 m;
+  slewing 0.0046, 0.0038, 0.0015 rad (Figs. 12-13).
+- Max velocity errors fall from 0.9534, 0.8023, 0.7885 to 0.08912, 0.1233,
+  0.08507 m/s (cables) and from 0.0926, 0.1039, 0.0883 to 0.0092, 0.0131,
+  0.0122 rad/s (slewing) (Figs. 20-21).
+- Lateral forces on the three cranes, 3 t load, 5th iteration: PD 250.39,
+  348.76, 307.84 N; robust ILC 78.08, 47.56, 43.27 N (Figs. 24-25).
+- Max cable forces, 5th iteration: 7.301e4, 7.451e4, 7.058e4 N (10 t);
+  3.744e4, 3.171e4, 3.056e4 N (3 t). Max slewing torques: 3536, 2991, 3272 N m
+  (10 t); 2411, 2909, 3220 N m (3 t) (Figs. 26-31).
+- Max driving power (Table 2), winches 1-3 then slewing motors 1-3, kW:
+  robust ILC 28.88, 26.74, 30.76, 4.71, 6.10, 6.39; PD 45.85, 56.39, 38.71,
+  7.99, 6.65, 12.81.
+- Max load position error vs payload (Fig. 34): 0.0550, 0.1336, 0.2024 m for
+  3, 7, 10 t.
+"""
+
+
+def test_paper_values_match_model_md_section_8():
+    """Every number of the report's paper column is one MODEL.md s. 8 gives, and none is missing."""
+    labels = r"\(Figs?\. [0-9-]+\)|Table 2|winches 1-3|motors 1-3|5th iteration|after 5|3, 7, 10 t|(?<![\d.])(?:3|7|10) t\b"
+    text = re.sub(labels, "", MODEL_MD_SECTION_8)
+    quoted = sorted(float(x) for x in re.findall(r"(?<![\w.])\d+(?:\.\d+)?(?:e\d+)?", text))
+    ours = sorted(float(v) for values in PAPER.values() for v in values)
+    assert ours == quoted
+    # and in the right slots (the reading of Table 2 into our order: slewing first)
+    assert PAPER["power_ilc"][3:] == [28.88, 26.74, 30.76] and PAPER["power_pd"][:3] == [7.99, 6.65, 12.81]
+    assert PAPER["joint_error"][3:] == [0.027, 0.025, 0.024]
 
 
 def test_too_few_trials_is_an_error(tmp_path):

@@ -322,7 +322,8 @@ class RobustILC(Controller):
         numpy appends ``.npz`` to a ``path`` without it; :meth:`load` accepts either name.
 
         A callable ``beta`` that is not a :func:`linear_beta` cannot be
-        stored: ``ValueError`` (pass it again to :meth:`load`).
+        stored: its slope is saved as NaN and :meth:`load` then raises
+        ``ValueError`` unless the callable is passed again (``beta=...``).
         """
         slope = getattr(self.beta, "slope", None)
         known = np.flatnonzero(self._known)
