@@ -160,3 +160,31 @@ def test_freeze_base_keeps_a_learnt_ilc_memory_across_seeded_episodes():
     np.testing.assert_array_equal(ilc.memory()[0], memory)
     np.testing.assert_array_equal(logs[0], logs[1])
     assert ilc.trial == 3
+
+
+def test_pd_tables_affine_in_mass_equal_pd_controller():
+    from cpmmc_gym.controllers import PDTables, pd_tables
+
+    env = make_env()
+    u = env.unwrapped
+    tables = PDTables(u.model, u.reference.q)
+    masses = np.array([3000.0, 4321.5, 10000.0])
+    kp_b, kd_b, G_b = tables(masses)
+    assert kp_b.shape == (3, 6) and G_b.shape == (3,) + u.reference.q.shape
+    for i, m in enumerate(masses):
+        e = make_env(payload_mass=float(m))
+        pd = PDController.from_env(e)
+        np.testing.assert_allclose(kp_b[i], pd.kp, rtol=1e-12)
+        np.testing.assert_allclose(kd_b[i], pd.kd, rtol=1e-12)
+        G = e.unwrapped.model.gravity_vector(u.reference.q)
+        np.testing.assert_allclose(G_b[i], G, rtol=1e-12, atol=1e-8)
+        kp, kd, G1 = pd_tables(e.unwrapped.model, u.reference.q)  # the model's own mass
+        np.testing.assert_array_equal(kp, pd.kp)
+        np.testing.assert_array_equal(G1, G)
+    kp, kd, G = pd_tables(u.model, u.reference.q, gains="paper", feedforward="none", payload_mass=7000.0)
+    np.testing.assert_array_equal(kp, PDController.from_paper(u.model, u.observation_structure).kp)
+    assert not G.any()
+    with pytest.raises(ValueError):
+        tables(-1.0)
+    with pytest.raises(ValueError):
+        PDTables(u.model, u.reference.q, gains="huge")

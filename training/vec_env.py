@@ -31,7 +31,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
 from cpmmc_gym import CPMMCModel
-from cpmmc_gym.controllers.pd import plant_scaled_gains, paper_gains
+from cpmmc_gym.controllers.tables import PDTables
 from cpmmc_gym.controllers.residual import default_residual_scale, plant_residual_scale
 from cpmmc_gym.wrappers import ObservationScaler
 
@@ -68,17 +68,19 @@ class NoBase:
 class BatchedPD:
     """:class:`~cpmmc_gym.controllers.PDController` for N envs with N load masses, in one numpy expression.
 
-    tau = G_m(q_d[k]) + K_p(m) e + K_d(m) e_dot, with the gains and the gravity
-    table of each env's load computed at its reset exactly as
-    ``PDController.from_env`` does for a single env of that load (tested to
-    agree).
+    tau = G_m(q_d[k]) + K_p(m) e + K_d(m) e_dot, the gains and the gravity
+    table of each env's load taken at its reset from one
+    :class:`~cpmmc_gym.controllers.tables.PDTables` (affine in the mass, so a
+    new load costs a few vector ops), equal to ``PDController.from_env`` for
+    a single env of that load (tested).
 
     Parameters
     ----------
     params : CPMMCParams
         The vector env's parameters (the mass is replaced per env).
     reference : JointReference
-        The vector env's reference (``q`` (K+1, dof)).
+        The vector env's reference (``q`` (K+1, dof)); the plant gains are
+        taken at ``reference.q[0]``.
     layout : dict
         ``observation_structure``.
     gains : {"plant", "paper"}
@@ -86,38 +88,22 @@ class BatchedPD:
     """
 
     def __init__(self, num_envs: int, params, reference, layout: dict, gains: str = "plant", feedforward: str = "gravity"):
-        if gains not in ("plant", "paper"):
-            raise ValueError(f"gains must be 'plant' or 'paper', got {gains!r}")
-        if feedforward not in ("gravity", "none"):
-            raise ValueError(f"BatchedPD supports feedforward 'gravity' or 'none', got {feedforward!r}")
-        self.params = params
-        self.q_ref = np.asarray(reference.q, dtype=np.float64)
+        q_ref = np.asarray(reference.q, dtype=np.float64)
+        self.tables = PDTables(CPMMCModel(params), q_ref, gains=gains, feedforward=feedforward)
         self.gains = gains
         self.feedforward = feedforward
-        d = self.q_ref.shape[1]
+        d = q_ref.shape[1]
         self._e = layout["joint_error"]
         self._ed = layout["joint_velocity_error"]
         self.kp = np.zeros((num_envs, d))
         self.kd = np.zeros((num_envs, d))
-        self.G = np.zeros((num_envs,) + self.q_ref.shape)
-        self._cache: dict[float, tuple] = {}
+        self.G = np.zeros((num_envs,) + q_ref.shape)
         self._rows = np.arange(num_envs)
 
-    def _for_mass(self, m: float):
-        hit = self._cache.get(m)
-        if hit is None:
-            model = CPMMCModel(self.params.replace(payload_mass=float(m)))
-            kp, kd = plant_scaled_gains(model) if self.gains == "plant" else paper_gains(model.dof)
-            G = model.gravity_vector(self.q_ref) if self.feedforward == "gravity" else np.zeros_like(self.q_ref)
-            hit = (kp, kd, G)
-            if len(self._cache) > 64:
-                self._cache.clear()
-            self._cache[m] = hit
-        return hit
-
     def reset(self, idx: np.ndarray, masses: np.ndarray, trials: np.ndarray) -> None:
-        for i in idx:
-            self.kp[i], self.kd[i], self.G[i] = self._for_mass(float(masses[i]))
+        idx = np.asarray(idx)
+        if idx.size:
+            self.kp[idx], self.kd[idx], self.G[idx] = self.tables(np.asarray(masses, dtype=float)[idx])
 
     def __call__(self, obs: np.ndarray, k: np.ndarray) -> np.ndarray:
         o = obs.astype(np.float64)

@@ -4,7 +4,8 @@ from .base import Controller, joint_errors
 from .feedforward import FEEDFORWARD_KINDS, Feedforward
 from .ilc import RobustILC, default_robust_gain, linear_beta
 from .pd import PDController, paper_gains, plant_scaled_gains
-from .residual import ResidualController, default_residual_scale, residual_torque
+from .residual import ResidualController, default_residual_scale, plant_residual_scale, residual_scale, residual_torque
+from .tables import PDTables, pd_tables
 
 __all__ = [
     "Controller",
@@ -19,5 +20,9 @@ __all__ = [
     "plant_scaled_gains",
     "ResidualController",
     "default_residual_scale",
+    "plant_residual_scale",
+    "residual_scale",
     "residual_torque",
+    "PDTables",
+    "pd_tables",
 ]
