@@ -22,6 +22,7 @@ from .kinematics import (
     boom_tips_kernel,
     forward_kinematics_kernel,
     inverse_kinematics_kernel,
+    lateral_force_kernel,
     load_kinematics_kernel,
 )
 
@@ -72,3 +73,13 @@ def forward_dynamics_batch(q, qdot, tau, mass, p, actuated, qddot, status):
 def potential_energy_batch(q, P, mass, p, actuated, V):
     for n in range(q.shape[0]):
         V[n] = potential_energy_kernel(q[n], P[n], mass[n], p, actuated)
+
+
+@njit(**JIT_OPTIONS)
+def lateral_forces_batch(q, tensions, p, actuated, out, status):
+    tips = np.empty((3, 3))
+    P = np.empty(3)
+    for n in range(q.shape[0]):
+        status[n] = forward_kinematics_kernel(q[n], p, actuated, tips, P)
+        if status[n] == 0:
+            lateral_force_kernel(q[n], P, tips, tensions[n], p, out[n])

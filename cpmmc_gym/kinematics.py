@@ -237,6 +237,20 @@ def forward_kinematics_kernel(q, p, actuated, tips, out):
 
 
 @njit(**JIT_OPTIONS)
+def lateral_force_kernel(q, P, tips, tensions, p, out):
+    """Lateral force on each boom tip (MODEL.md s. 6, Figs. 24-25) into ``out`` (3,).
+
+    F_lat,i = T_i (P - A_i)/l_i . n_i with n_i = e_z x u_i, the component of
+    cable i's pull normal to boom i's vertical plane [N].
+    """
+    for i in range(3):
+        ang = p[IDX_PSI + i] + q[i]
+        rx = P[0] - tips[i, 0]
+        ry = P[1] - tips[i, 1]
+        out[i] = tensions[i] * (-rx * math.sin(ang) + ry * math.cos(ang)) / q[3 + i]
+
+
+@njit(**JIT_OPTIONS)
 def _inv3(a, out):
     """Inverse of a 3x3 matrix into ``out``; returns the determinant."""
     c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]

@@ -337,12 +337,12 @@ class CPMMCModel:
         """
         q2, b = _as_batch(q, "q", self.dof)
         T2, _ = _as_batch(tensions, "tensions", 3)
-        tips = self.boom_tips(q2)
-        P = self.forward_kinematics(q2)
-        ang = self._p[18:21][None, :] + q2[:, 0:3]
-        n = np.stack([-np.sin(ang), np.cos(ang)], axis=-1)  # (N, 3 cranes, xy)
-        r = P[:, None, :] - tips
-        lat = T2 * np.einsum("nik,nik->ni", r[..., :2], n) / q2[:, 3:6]
+        if T2.shape[0] != q2.shape[0]:
+            raise ValueError(f"tensions must have one row per state of q ({q2.shape[0]}), got {T2.shape}")
+        lat = np.empty((q2.shape[0], 3))
+        st = np.empty(q2.shape[0], dtype=np.int64)
+        _batch.lateral_forces_batch(q2, T2, self._p, self._actuated, lat, st)
+        _check_status(st, "lateral_forces at q", b)
         return self._out(lat, b)
 
     def actuator_powers(self, tau, qdot) -> np.ndarray:

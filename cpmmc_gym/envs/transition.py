@@ -34,8 +34,7 @@ from numba import njit, prange
 
 from .._jit import JIT_OPTIONS
 from ..integrator import rk4_step_kernel
-from ..kinematics import OK, WORK_ROWS, forward_kinematics_kernel, load_kinematics_kernel
-from ..params import IDX_PSI
+from ..kinematics import OK, WORK_ROWS, forward_kinematics_kernel, lateral_force_kernel, load_kinematics_kernel
 
 # Returned when the action is not finite: nothing was changed.
 INVALID_ACTION = -1
@@ -220,18 +219,15 @@ def transition_kernel(
             t_i = -(tau[3 + i] + d_k[s, 3 + i])
             if t_i < tmin:
                 tmin = t_i
+    for i in range(3):
+        rec_step[2 * dof + i] = -(tau[3 + i] + d_k[0, 3 + i])
+    lateral_force_kernel(q, P_start, tips, rec_step[2 * dof : 2 * dof + 3], p, rec_step[2 * dof + 3 : 2 * dof + 6])
     lat_sum = 0.0
     lat_max = 0.0
     for i in range(3):
-        t_i = -(tau[3 + i] + d_k[0, 3 + i])
-        rec_step[2 * dof + i] = t_i
-        ang = p[IDX_PSI + i] + q[i]
-        rx = P_start[0] - tips[i, 0]
-        ry = P_start[1] - tips[i, 1]
-        f_lat = t_i * (-rx * math.sin(ang) + ry * math.cos(ang)) / q[3 + i]
-        rec_step[2 * dof + 3 + i] = f_lat
-        lat_sum += abs(f_lat)
-        lat_max = max(lat_max, abs(f_lat))
+        f_lat = abs(rec_step[2 * dof + 3 + i])
+        lat_sum += f_lat
+        lat_max = max(lat_max, f_lat)
     slack = tmin < settings[C_MIN_TENSION]
     # --- integrate
     if code == OK:
