@@ -188,3 +188,31 @@ def test_pd_tables_affine_in_mass_equal_pd_controller():
         tables(-1.0)
     with pytest.raises(ValueError):
         PDTables(u.model, u.reference.q, gains="huge")
+
+
+def test_residual_controller_resolves_scale_specs():
+    env = make_env(payload_mass=5000.0)
+    m = env.unwrapped.model
+    pol = ZeroPolicy()
+    c = ResidualController(None, pol, 6, scale="plant", model=m)
+    np.testing.assert_array_equal(c.scale, plant_residual_scale(m))
+    c = ResidualController(None, pol, 6, scale={"kind": "plant", "winch_fraction": 0.1}, model=m)
+    np.testing.assert_allclose(c.scale[3:], 0.1 * m.params.gravity * 5000.0)
+    np.testing.assert_array_equal(ResidualController(None, pol, 6, scale="default").scale, default_residual_scale(6))
+    np.testing.assert_array_equal(ResidualController(None, pol, 6, scale=3.0).scale, np.full(6, 3.0))
+    with pytest.raises(ValueError, match="model"):
+        ResidualController(None, pol, 6, scale="plant")
+    with pytest.raises(ValueError):
+        ResidualController(None, pol, 6, scale=[np.nan] * 6)
+    with pytest.raises(ValueError):
+        residual_scale({"kind": "plant", "bogus": 1.0}, m)
+
+
+def test_plant_scale_uses_the_models_gravity():
+    from cpmmc_gym import CPMMCModel
+    from cpmmc_gym.params import CPMMCParams
+
+    moon = CPMMCModel(CPMMCParams(payload_mass=3000.0, gravity=1.62))
+    np.testing.assert_allclose(plant_residual_scale(moon)[3:], 0.5 * 1.62 * 3000.0)
+    np.testing.assert_allclose(residual_scale("plant", moon, payload_mass=np.array([1000.0, 2000.0]))[:, 3],
+                               [0.5 * 1.62 * 1000.0, 0.5 * 1.62 * 2000.0])

@@ -175,3 +175,15 @@ def test_ilc_base_from_a_saved_memory(tmp_path):
     assert type(ctrl.base).__name__ == "RobustILC" and ctrl.base.frozen
     with pytest.raises(ValueError, match="ilc-memory"):
         make_train_env("native", 2, base="ilc")
+
+
+def test_native_adapter_resolves_scale_like_the_wrapper():
+    from cpmmc_gym.controllers.residual import residual_scale
+
+    venv = ResidualVecEnv(2, base="none", scale={"kind": "plant", "slewing": 2000.0}, seed=0, payload_mass=5000.0)
+    venv.reset()
+    np.testing.assert_allclose(venv.scale[0], residual_scale({"kind": "plant", "slewing": 2000.0},
+                                                             gym.make("CPMMC-v0", payload_mass=5000.0).unwrapped.model))
+    for bad in ({"kind": "plant", "bogus": 1.0}, "huge", [np.inf] * 6, -1.0):
+        with pytest.raises(ValueError):
+            ResidualVecEnv(1, base="none", scale=bad)

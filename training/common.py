@@ -113,7 +113,7 @@ class ShapedReward(gym.Wrapper):
         obs, r, term, trunc, info = self.env.step(action)
         pen = shaping_penalty(info.get("cost", 0.0), np.min(info["cable_tensions"]),
                               self.env.unwrapped.model.payload_mass, self.slack_penalty, self.margin_penalty,
-                              self.tension_margin)
+                              self.tension_margin, g=self.env.unwrapped.model.params.gravity)
         return obs, float(r - pen), term, trunc, info
 
 

@@ -31,19 +31,24 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
 from cpmmc_gym import CPMMCModel
+from cpmmc_gym.params import CPMMCParams
 from cpmmc_gym.controllers.tables import PDTables
-from cpmmc_gym.controllers.residual import default_residual_scale, plant_residual_scale
+from cpmmc_gym.controllers.residual import is_plant_scale, residual_scale
 from cpmmc_gym.wrappers import ObservationScaler
 
 __all__ = ["ResidualVecEnv", "BatchedPD", "NoBase", "PerEnvBase", "shaping_penalty"]
 
 
 def shaping_penalty(cost, min_tension, payload_mass, slack_penalty: float, margin_penalty: float,
-                    tension_margin: float, g: float = 9.81):
+                    tension_margin: float, g: float | None = None):
     """Training-only reward penalty: slack_penalty * cost + margin_penalty * clip(1 - T_min / T_0, 0, 1).
 
-    T_0 = ``tension_margin`` * m g / 3 [N].  Works on scalars or (N,) arrays.
+    T_0 = ``tension_margin`` * m g / 3 [N], g the env's ``params.gravity``
+    (default: the :class:`~cpmmc_gym.params.CPMMCParams` default).  Works on
+    scalars or (N,) arrays.
     """
+    if g is None:
+        g = CPMMCParams.gravity
     pen = slack_penalty * np.asarray(cost, dtype=float)
     if margin_penalty:
         t0 = tension_margin * np.asarray(payload_mass, dtype=float) * g / 3.0
@@ -169,7 +174,9 @@ class ResidualVecEnv(VecEnv):
         Size of a unit residual action; ``"plant"`` is
         :func:`~cpmmc_gym.controllers.residual.plant_residual_scale` of each
         env's current load, a dict ``{"kind": "plant", "slewing": ...,
-        "winch_fraction": ...}`` the same with other entries.
+        "winch_fraction": ...}`` the same with other entries; resolved (and
+        validated) by :func:`~cpmmc_gym.controllers.residual.residual_scale`,
+        the resolver of ``ResidualActionWrapper`` and ``ResidualController``.
     obs_scaler : ObservationScaler, "physical" or None
         Normalisation of the observations handed to the agent (``"physical"``:
         :meth:`ObservationScaler.from_env`); the base always sees raw ones.
@@ -225,23 +232,11 @@ class ResidualVecEnv(VecEnv):
             self.base = PerEnvBase(N, base, u.reference, self.dt)
         else:
             raise ValueError(f"base must be 'pd', 'none' or a factory(mass) -> Controller, got {base!r}")
-        self._plant_kw = {}
-        if isinstance(scale, dict):
-            spec = dict(scale)
-            if spec.pop("kind", "plant") != "plant":
-                raise ValueError(f"a scale dict must be of kind 'plant', got {scale!r}")
-            self._scale_mode = "plant"
-            self._plant_kw = spec
-            self._fixed_scale = default_residual_scale(d)
-        elif isinstance(scale, str):
-            if scale not in ("plant", "default"):
-                raise ValueError(f"scale must be 'plant', 'default' or an array, got {scale!r}")
-            self._scale_mode = scale
-            self._fixed_scale = default_residual_scale(d)
-        else:
-            self._scale_mode = "fixed"
-            self._fixed_scale = np.broadcast_to(np.asarray(scale, float), (d,)).copy()
-        self.scale = np.tile(self._fixed_scale, (N, 1))
+        self.model = u.model
+        self._scale_spec = scale
+        self._plant_scale = is_plant_scale(scale)
+        # validated once here (same resolver as ResidualActionWrapper / ResidualController)
+        self.scale = np.tile(residual_scale(scale, self.model), (N, 1))
         if isinstance(obs_scaler, str):
             if obs_scaler != "physical":
                 raise ValueError(f"obs_scaler must be 'physical', an ObservationScaler or None, got {obs_scaler!r}")
@@ -270,8 +265,8 @@ class ResidualVecEnv(VecEnv):
         u = self._u
         masses = u.payload_masses
         self.base.reset(idx, masses, u.trial_index)
-        if self._scale_mode == "plant":
-            self.scale[idx] = plant_residual_scale(dof=self.dof, payload_mass=masses[idx], **self._plant_kw)
+        if self._plant_scale:
+            self.scale[idx] = residual_scale(self._scale_spec, self.model, payload_mass=masses[idx])
         self._ep_ret[idx] = 0.0
         self._ep_len[idx] = 0
         self._ep_slack[idx] = 0
@@ -301,7 +296,8 @@ class ResidualVecEnv(VecEnv):
         rew = np.asarray(rew, dtype=np.float64)
         cost = infos["cost"]
         rew = rew - shaping_penalty(cost, infos["cable_tensions"].min(axis=1), infos["payload_mass"],
-                                    self.slack_penalty, self.margin_penalty, self.tension_margin)
+                                    self.slack_penalty, self.margin_penalty, self.tension_margin,
+                                    g=self.model.params.gravity)
         self._ep_ret += rew
         self._ep_len += 1
         self._ep_slack += cost > 0

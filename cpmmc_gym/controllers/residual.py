@@ -18,7 +18,8 @@ import numpy as np
 
 from .base import Controller
 
-__all__ = ["ResidualController", "default_residual_scale", "plant_residual_scale", "residual_scale", "residual_torque"]
+__all__ = ["ResidualController", "default_residual_scale", "is_plant_scale", "plant_residual_scale", "residual_scale",
+           "residual_torque"]
 
 #: Slewing entry of :func:`plant_residual_scale` [N m].  The slewing inertia
 #: (boom and turret, ~2.2e4 kg m^2 at the default 75 deg) does not depend on
@@ -43,6 +44,15 @@ def default_residual_scale(dof: int) -> np.ndarray:
     return np.array([2.0e4] * 3 + [1.0e4] * 3 + [CYLINDER_SCALE] * (dof - 6))
 
 
+def _gravity(model=None) -> float:
+    """g [m/s^2]: the model's ``params.gravity``, else the :class:`~cpmmc_gym.params.CPMMCParams` default."""
+    if model is not None:
+        return float(model.params.gravity)
+    from ..params import CPMMCParams
+
+    return float(CPMMCParams.gravity)
+
+
 def plant_residual_scale(model=None, *, dof: int | None = None, payload_mass: float | None = None,
                          slewing: float = PLANT_SLEWING_SCALE, winch_fraction: float = PLANT_WINCH_FRACTION) -> np.ndarray:
     """Plant-scaled size of a unit residual action, shape (dof,) [N m, N].
@@ -54,18 +64,18 @@ def plant_residual_scale(model=None, *, dof: int | None = None, payload_mass: fl
     Parameters
     ----------
     model : CPMMCModel, optional
-        Gives ``dof``, the payload mass and g.
+        Gives ``dof``, the payload mass and g (``params.gravity``; without a
+        model, the :class:`~cpmmc_gym.params.CPMMCParams` default).
     dof, payload_mass : optional
         Override (or replace, without a model) the model's; ``payload_mass``
         may be an array (N,), giving an (N, dof) batch.
     slewing, winch_fraction : float
         The slewing entry [N m] and the winch entry as a fraction of m g.
     """
-    g = 9.81
+    g = _gravity(model)
     if model is not None:
         dof = model.dof if dof is None else dof
         payload_mass = model.payload_mass if payload_mass is None else payload_mass
-        g = float(getattr(model.params, "gravity", g))
     if dof is None or payload_mass is None:
         raise ValueError("plant_residual_scale needs a model, or dof and payload_mass")
     m = np.asarray(payload_mass, dtype=float)
@@ -80,30 +90,53 @@ def plant_residual_scale(model=None, *, dof: int | None = None, payload_mass: fl
     return np.concatenate(parts, axis=-1)
 
 
-def residual_scale(scale, model) -> np.ndarray:
-    """Resolve a ``scale`` argument for ``model``'s load.
+def is_plant_scale(scale) -> bool:
+    """True when ``scale`` depends on the load (``"plant"`` or a plant dict): re-resolve it for a new mass."""
+    return (isinstance(scale, str) and scale == "plant") or isinstance(scale, dict)
+
+
+def residual_scale(scale, model=None, *, dof: int | None = None, payload_mass=None) -> np.ndarray:
+    """Resolve a ``scale`` argument (the one resolver of the residual wrapper, controller and vector env).
 
     None or ``"default"``: :func:`default_residual_scale`; ``"plant"``:
     :func:`plant_residual_scale`; a dict ``{"kind": "plant", "slewing": ...,
     "winch_fraction": ...}``: :func:`plant_residual_scale` with those
-    entries; an array: broadcast to (dof,).
+    entries; an array: broadcast to (dof,), finite and >= 0.
+
+    Parameters
+    ----------
+    scale : see above
+    model : CPMMCModel, optional
+        Gives ``dof``, and for the plant kinds the payload mass and g;
+        required for ``"plant"`` and plant dicts.
+    dof : int, optional
+        Without a model (the fixed kinds only).
+    payload_mass : float or (N,) array, optional
+        Override the model's load for the plant kinds (an (N,) array gives
+        an (N, dof) batch); the fixed kinds ignore it and return (dof,).
     """
-    dof = model.dof
+    if model is not None:
+        dof = model.dof if dof is None else dof
+    if dof is None:
+        raise ValueError("residual_scale needs a model or dof")
     if isinstance(scale, dict):
         spec = dict(scale)
         if spec.pop("kind", "plant") != "plant" or not set(spec) <= {"slewing", "winch_fraction"}:
             raise ValueError(f"a scale dict is {{'kind': 'plant', 'slewing': N m, 'winch_fraction': -}}, got {scale!r}")
-        return plant_residual_scale(model, **spec)
-    if scale is None or (isinstance(scale, str) and scale == "default"):
+    elif isinstance(scale, str) and scale == "plant":
+        spec = {}
+    elif scale is None or (isinstance(scale, str) and scale == "default"):
         return default_residual_scale(dof)
-    if isinstance(scale, str):
-        if scale == "plant":
-            return plant_residual_scale(model)
-        raise ValueError(f"scale must be 'default', 'plant' or an array of shape ({dof},), got {scale!r}")
-    s = np.broadcast_to(np.asarray(scale, dtype=float), (dof,)).copy()
-    if not (np.isfinite(s).all() and (s >= 0).all()):
-        raise ValueError("scale must be finite and >= 0 [N m, N]")
-    return s
+    elif isinstance(scale, str):
+        raise ValueError(f"scale must be 'default', 'plant', a plant dict or an array of shape ({dof},), got {scale!r}")
+    else:
+        s = np.broadcast_to(np.asarray(scale, dtype=float), (dof,)).copy()
+        if not (np.isfinite(s).all() and (s >= 0).all()):
+            raise ValueError("scale must be finite and >= 0 [N m, N]")
+        return s
+    if model is None:
+        raise ValueError(f"scale {scale!r} depends on the load: residual_scale needs the model")
+    return plant_residual_scale(model, dof=dof, payload_mass=payload_mass, **spec)
 
 
 def residual_torque(base_tau: np.ndarray, action: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -130,21 +163,26 @@ class ResidualController(Controller):
         e.g. a stable-baselines3 model; actions in [-1, 1]^dof.
     dof : int
         Number of generalized forces.
-    scale : (dof,) array, optional
-        Physical size of a unit action (:func:`default_residual_scale`, or
-        :func:`plant_residual_scale` for the env's load).
+    scale : None, "default", "plant", plant dict or (dof,) array
+        Physical size of a unit action, resolved by :func:`residual_scale`
+        (``"plant"`` and plant dicts need ``model``).
     obs_transform : callable, optional
         Applied to the env's observation before ``policy.predict`` (e.g. the
         training run's :class:`cpmmc_gym.wrappers.ObservationScaler`).
     deterministic : bool
         Passed to ``policy.predict``.
+    model : CPMMCModel, optional
+        The env's model: the load and g of a ``"plant"`` scale.
     """
 
-    def __init__(self, base: Controller | None, policy, dof: int, scale=None, obs_transform=None, deterministic=True):
+    def __init__(self, base: Controller | None, policy, dof: int, scale=None, obs_transform=None, deterministic=True,
+                 model=None):
         self.base = base
         self.policy = policy
         self.dof = dof
-        self.scale = default_residual_scale(dof) if scale is None else np.broadcast_to(np.asarray(scale, float), (dof,)).copy()
+        if model is not None and model.dof != dof:
+            raise ValueError(f"model has {model.dof} inputs, dof is {dof}")
+        self.scale = residual_scale(scale, model, dof=dof)
         self.obs_transform = obs_transform
         self.deterministic = deterministic
 
