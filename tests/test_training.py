@@ -187,3 +187,22 @@ def test_native_adapter_resolves_scale_like_the_wrapper():
     for bad in ({"kind": "plant", "bogus": 1.0}, "huge", [np.inf] * 6, -1.0):
         with pytest.raises(ValueError):
             ResidualVecEnv(1, base="none", scale=bad)
+
+
+@pytest.mark.parametrize("vec", ["native", "dummy"])
+def test_training_obs_scaler_is_the_one_the_agent_sees(vec):
+    from training.common import training_obs_scaler
+
+    venv = make_train_env(vec, n_envs=2, payload_mass=3000.0, seed=0)
+    raw = gym.make("CPMMC-v0", **{"terminate_on_slack": True, "max_load_error": 1.0})
+    o, _ = raw.reset(seed=0)
+    scaler = training_obs_scaler(venv)
+    np.testing.assert_allclose(venv.reset()[0], scaler(o), atol=1e-6)
+    venv.close()
+
+
+def test_saved_policy_stores_the_training_scaler(tiny_run):
+    out, result = tiny_run
+    _, cfg = load_policy(out / "final")
+    env = make_train_env("native", n_envs=1, payload_mass=3000.0)
+    assert cfg["obs_scaler"] == env.obs_scaler.to_dict()

@@ -9,9 +9,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from cpmmc_gym.controllers.residual import ResidualController, residual_scale
-
-from .common import evaluate_controller, make_base, summary
+from .common import build_residual_controller, evaluate_controller, make_eval_env, summary
 
 __all__ = ["TqdmCallback", "EpisodeStatsCallback", "PaperTrialEvalCallback", "TimeLimitCallback", "evaluation_score"]
 
@@ -104,7 +102,8 @@ def evaluation_score(rows: list[dict]) -> float:
 class PaperTrialEvalCallback(BaseCallback):
     """Every ``eval_freq`` timesteps, run the deterministic paper trial for each load in ``masses``.
 
-    The policy acts through a :class:`ResidualController` exactly as at
+    The policy acts through the :class:`~cpmmc_gym.controllers.ResidualController`
+    of :func:`training.common.build_residual_controller`, exactly as at
     evaluation time (fresh single env, ``terminate_on_slack=False``, seed 0).
     Writes one row per evaluation and load to ``<run_dir>/evaluations.csv``,
     records ``eval/*`` in the SB3 logger, and saves the best policy (lowest
@@ -133,21 +132,14 @@ class PaperTrialEvalCallback(BaseCallback):
         self._next = self.eval_freq
 
     def evaluate(self) -> list[dict]:
-        import gymnasium as gym
-
-        from .common import EVAL_ENV_DEFAULTS
-
         rows = []
-        cfg = self.config
         for m in self.masses:
-            env = gym.make("CPMMC-v0", payload_mass=m, **EVAL_ENV_DEFAULTS)
-            ctrl = ResidualController(
-                make_base(cfg["base"], env, cfg.get("ilc_memory"), gains=cfg.get("gains", "plant")), self.model,
-                env.unwrapped.model.dof, scale=residual_scale(cfg["scale"], env.unwrapped.model),
-                obs_transform=self.obs_scaler,
-            )
-            env.close()
-            res = evaluate_controller(ctrl, payload_mass=m, seed=0)
+            env = make_eval_env(m)
+            try:
+                ctrl = build_residual_controller(self.model, self.config, env)
+                res = evaluate_controller(ctrl, seed=0, env=env)
+            finally:
+                env.close()
             row = {"timesteps": self.num_timesteps, "wall_time": time.perf_counter() - self._t0, "payload_mass": m}
             row.update(summary(res.metrics))
             row["total_reward"] = res.total_reward
@@ -192,8 +184,3 @@ class PaperTrialEvalCallback(BaseCallback):
         if not self.history or self.history[-1]["timesteps"] != self.num_timesteps:
             self._run()
 
-    @property
-    def obs_scaler(self):
-        from cpmmc_gym.wrappers import ObservationScaler
-
-        return ObservationScaler.from_dict(self.config["obs_scaler"])

@@ -4,7 +4,8 @@
 * :func:`make_base` -- the residual's base controller (``pd``, ``ilc``, ``none``);
 * :func:`make_train_env` -- the vectorised training env (native or SB3's);
 * :func:`save_policy` / :func:`load_policy` / :func:`load_residual_controller`
-  -- a trained policy is a directory ``model.zip`` + ``policy.json``;
+  (:func:`build_residual_controller`) -- a trained policy is a directory
+  ``model.zip`` + ``policy.json``;
 * :func:`evaluate_controller` -- one deterministic trial, its metrics.
 """
 
@@ -12,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ import numpy as np
 
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
 from cpmmc_gym.controllers.pd import PDController
-from cpmmc_gym.controllers.residual import ResidualController, residual_scale
+from cpmmc_gym.controllers.residual import ResidualController
 from cpmmc_gym.runner import run_trial
 from cpmmc_gym.wrappers import ObservationScaler, ResidualActionWrapper, ScaledObservation
 
@@ -35,6 +35,9 @@ __all__ = [
     "save_policy",
     "load_policy",
     "load_residual_controller",
+    "build_residual_controller",
+    "training_obs_scaler",
+    "make_eval_env",
     "evaluate_controller",
     "set_threads",
 ]
@@ -147,7 +150,8 @@ def _single_env_factory(rank: int, base: str, ilc_path, scale, mass, mass_range,
         if mass_range is not None:
             # SB3's vec envs cannot redraw the mass at reset; each env gets its own fixed draw.
             m = float(np.random.default_rng(None if seed is None else seed + 7919 * rank).uniform(*mass_range))
-        env = gym.make("CPMMC-v0", payload_mass=m, record_log=base == "ilc", **env_kwargs)
+        # no trial log: the base is frozen (its end_trial, the log's only reader, is never called)
+        env = gym.make("CPMMC-v0", payload_mass=m, record_log=False, **env_kwargs)
         env = ResidualActionWrapper(env, make_base(base, env, ilc_path), scale=scale, freeze_base=True)
         env = ShapedReward(env, **shaping)
         env = _EpisodeStats(env)
@@ -276,29 +280,59 @@ def load_policy(path: str | os.PathLike, model_file: str | None = None):
     return model, cfg
 
 
-def load_residual_controller(path, env, model_file: str | None = None, ilc_path=None) -> ResidualController:
-    """A :class:`ResidualController` for ``env`` from a saved policy: base, scale and normalisation as in training.
+def build_residual_controller(policy, config: dict, env, ilc_path=None) -> ResidualController:
+    """The :class:`ResidualController` of ``policy`` (an SB3 model) trained with ``config`` (``policy.json``), for ``env``.
 
-    The residual scale is recomputed for *this* env's load when the policy
-    was trained with ``scale="plant"``; the base is rebuilt for this env
-    (``ilc_path`` overrides the ILC memory file recorded at training).
+    Base, residual scale and observation normalisation as in training: the
+    base is rebuilt for this env (``ilc_path`` overrides the ILC memory file
+    recorded at training), a ``"plant"`` scale is resolved for *this* env's
+    load, and the observation scaler is the stored one.
     """
-    model, cfg = load_policy(path, model_file)
+    cfg = config
+    u = env.unwrapped
     base = make_base(cfg["base"], env, ilc_path or cfg.get("ilc_memory"), gains=cfg.get("gains", "plant"))
     scaler = ObservationScaler.from_dict(cfg["obs_scaler"]) if cfg.get("obs_scaler") else None
-    scale = residual_scale(cfg.get("scale", "plant"), env.unwrapped.model)
-    ctrl = ResidualController(base, model, env.unwrapped.model.dof, scale=scale, obs_transform=scaler)
+    ctrl = ResidualController(base, policy, u.model.dof, scale=cfg.get("scale", "plant"), obs_transform=scaler,
+                              model=u.model)
     ctrl.config = cfg
     return ctrl
 
 
+def load_residual_controller(path, env, model_file: str | None = None, ilc_path=None) -> ResidualController:
+    """A :class:`ResidualController` for ``env`` from a saved policy (:func:`load_policy` + :func:`build_residual_controller`)."""
+    model, cfg = load_policy(path, model_file)
+    return build_residual_controller(model, cfg, env, ilc_path=ilc_path)
+
+
+def training_obs_scaler(venv) -> ObservationScaler:
+    """The :class:`ObservationScaler` the agent of :func:`make_train_env`'s ``venv`` sees (saved in ``policy.json``)."""
+    scaler = getattr(venv, "obs_scaler", None)  # native ResidualVecEnv
+    if scaler is None:
+        scaler = venv.get_attr("scaler", [0])[0]  # ScaledObservation of an SB3 vec env's first env
+    if not isinstance(scaler, ObservationScaler):
+        raise TypeError(f"the training env has no ObservationScaler (got {type(scaler).__name__})")
+    return scaler
+
+
 # ------------------------------------------------------------ evaluation
-def evaluate_controller(controller, payload_mass: float = 3000.0, seed: int = 0, env_kwargs: dict | None = None,
-                        options: dict | None = None):
-    """One deterministic trial (the paper's, by default) of ``controller``; the :class:`~cpmmc_gym.runner.TrialResult`."""
+def make_eval_env(payload_mass: float = 3000.0, env_kwargs: dict | None = None):
+    """A ``CPMMC-v0`` env with :data:`EVAL_ENV_DEFAULTS` (updated by ``env_kwargs``)."""
     kw = dict(EVAL_ENV_DEFAULTS)
     kw.update(env_kwargs or {})
-    env = gym.make("CPMMC-v0", payload_mass=payload_mass, **kw)
+    return gym.make("CPMMC-v0", payload_mass=payload_mass, **kw)
+
+
+def evaluate_controller(controller, payload_mass: float = 3000.0, seed: int = 0, env_kwargs: dict | None = None,
+                        options: dict | None = None, env=None):
+    """One deterministic trial (the paper's, by default) of ``controller``; the :class:`~cpmmc_gym.runner.TrialResult`.
+
+    ``env``: run on this env (the one ``controller`` was built for; left
+    open) instead of a fresh :func:`make_eval_env` (``payload_mass``,
+    ``env_kwargs``; closed after the trial).
+    """
+    if env is not None:
+        return run_trial(env, controller, seed=seed, options=options)
+    env = make_eval_env(payload_mass, env_kwargs)
     try:
         return run_trial(env, controller, seed=seed, options=options)
     finally:
@@ -317,11 +351,3 @@ def summary(metrics: dict) -> dict:
         "energy": metrics["energy_used"],
     }
 
-
-class Timer:
-    def __enter__(self):
-        self.t0 = time.perf_counter()
-        return self
-
-    def __exit__(self, *exc):
-        self.elapsed = time.perf_counter() - self.t0

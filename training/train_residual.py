@@ -43,6 +43,7 @@ from .common import (
     make_train_env,
     save_policy,
     set_threads,
+    training_obs_scaler,
 )
 
 #: Per-algorithm defaults (overridable on the command line).  Chosen for a
@@ -158,8 +159,6 @@ def main(argv=None) -> dict:
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.logger import configure
 
-    from cpmmc_gym.wrappers import ObservationScaler
-
     from .callbacks import EpisodeStatsCallback, PaperTrialEvalCallback, TimeLimitCallback, TqdmCallback
 
     run_dir = Path(args.out or f"runs/{args.algo}_{args.base}_s{args.seed}")
@@ -178,11 +177,7 @@ def main(argv=None) -> dict:
         scale = {"kind": "plant", "slewing": args.slewing_scale}
     env = make_train_env(args.vec, args.n_envs, args.base, args.ilc_memory, scale, args.mass, args.mass_range,
                          args.seed, args.slack_penalty, env_kwargs, args.margin_penalty, args.tension_margin)
-    import gymnasium as gym
-
-    probe = gym.make("CPMMC-v0")
-    scaler = ObservationScaler.from_env(probe)
-    probe.close()
+    scaler = training_obs_scaler(env)  # the normalisation the agent is trained on, stored in policy.json
     model, hp = make_model(args, env, run_dir)
     fmt = ["csv"] + ([] if args.no_tensorboard else ["tensorboard"])
     model.set_logger(configure(str(run_dir), fmt))
