@@ -219,7 +219,7 @@ class CPMMCModel:
         if qdot is None:
             v2 = np.zeros_like(q2)
         else:
-            v2, bv = _as_batch(qdot, "qdot", self.dof)
+            v2, _ = _as_batch(qdot, "qdot", self.dof)
             if v2.shape != q2.shape:
                 raise ValueError(f"qdot must have the shape of q, {q2.shape}, got {v2.shape}")
         n = q2.shape[0]
@@ -417,9 +417,8 @@ class CPMMCModel:
             if code != OK:
                 _check_status(np.array([code]), "step", b)
             return self._out(qo, b), self._out(vo, b)
-        else:
-            st = np.empty(n, dtype=np.int64)
-            rk4_step_batch(q2, v2, t2, dist, m, self._p, self._actuated, float(dt), int(n_substeps), qo, vo, st)
+        st = np.empty(n, dtype=np.int64)
+        rk4_step_batch(q2, v2, t2, dist, m, self._p, self._actuated, float(dt), int(n_substeps), qo, vo, st)
         _check_status(st, "step", b)
         return self._out(qo, b), self._out(vo, b)
 

@@ -196,14 +196,16 @@ class CPMMCEnv(gym.Env):
         self._obs_noise = bool(np.any(s.observation_noise_std > 0))
         self._times = s.times.tolist()
         self._action_shape = (d,)
-        # record columns (see transition.py): state record q | qdot | P, step record tau | ... | scalars
-        self._w_state = 2 * d + 3
-        self._w_step = 3 * d + 6 + tr.N_SCALARS
-        self._sc = s.step_layout["scalars"]
-        self._sl_q, self._sl_qd, self._sl_P = slice(0, d), slice(d, 2 * d), slice(2 * d, 2 * d + 3)
-        self._sl_tau, self._sl_dist = slice(0, d), slice(d, 2 * d)
-        self._sl_qdd, self._sl_Pd = slice(2 * d, 3 * d), slice(3 * d, 3 * d + 3)
-        self._sl_ten, self._sl_lat, self._sl_pow = slice(2 * d, 2 * d + 3), slice(2 * d + 3, 2 * d + 6), slice(2 * d + 6, 3 * d + 6)
+        # record and reference columns, named in transition.py / trial.py
+        sl, st, de = s.state_layout, s.step_layout, s.desired_layout
+        self._w_state = sl["load_position"].stop
+        self._w_step = st["scalars"].stop
+        self._sc = st["scalars"]
+        self._sl_q, self._sl_qd, self._sl_P = sl["q"], sl["qdot"], sl["load_position"]
+        self._sl_tau, self._sl_dist = st["tau"], st["tau_disturbance"]
+        self._sl_ten, self._sl_lat, self._sl_pow = st["cable_tensions"], st["lateral_forces"], st["actuator_powers"]
+        self._sl_qdes, self._sl_qddes = de["q_desired"], de["qdot_desired"]
+        self._sl_qdd, self._sl_Pd = de["qddot_desired"], de["load_reference"]
         self._trial = -1
         self._k = 0
         self._done = True
@@ -332,8 +334,8 @@ class CPMMCEnv(gym.Env):
             "k": k,
             "q": rs[self._sl_q],
             "qdot": rs[self._sl_qd],
-            "q_desired": des[self._sl_q],
-            "qdot_desired": des[self._sl_qd],
+            "q_desired": des[self._sl_qdes],
+            "qdot_desired": des[self._sl_qddes],
             "qddot_desired": des[self._sl_qdd],
             "load_position": rs[self._sl_P],
             "load_reference": des[self._sl_Pd],

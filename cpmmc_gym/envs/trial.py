@@ -14,6 +14,8 @@ from typing import Callable
 import numpy as np
 
 from ..disturbances import NoDisturbance, PaperDisturbance, SmoothNoise, sample_on_grid
+from .. import kinematics as kin
+from ..dynamics import SINGULAR_MASS_MATRIX
 from ..model import CPMMCModel
 from ..params import CPMMCParams
 from ..trajectory import CartesianPath, HelixPath, JointReference
@@ -28,12 +30,12 @@ DEFAULT_ACTION_LIMITS = {"slewing": 2.0e5, "winch": 2.0e5, "cylinder": 2.0e6}
 DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "effort": 0.1, "lateral": 0.1}
 
 TERMINATION_REASONS = {
-    1: "infeasible_geometry",
-    2: "singular_geometry",
-    3: "singular_geometry",
-    4: "non_finite_state",
-    5: "infeasible_geometry",
-    6: "singular_geometry",
+    kin.NO_INTERSECTION: "infeasible_geometry",
+    kin.COLLINEAR_TIPS: "singular_geometry",
+    kin.LOAD_IN_TIP_PLANE: "singular_geometry",
+    kin.NON_FINITE: "non_finite_state",
+    kin.OUTSIDE_WORKSPACE: "infeasible_geometry",
+    SINGULAR_MASS_MATRIX: "singular_geometry",
     tr.CABLE_SLACK: "cable_slack",
     tr.LOAD_ERROR_LIMIT: "load_error_limit",
     tr.LOAD_BELOW_GROUND: "load_below_ground",
@@ -167,6 +169,12 @@ class TrialSetup:
         self.ref_table = np.ascontiguousarray(np.hstack([jr.q, jr.q_dot, jr.P, jr.P_dot, self.phase[:, None]]))
         self.ref_table.setflags(write=False)
         # what info reports of the reference: q_d, q_d_dot, q_d_ddot, P_d (copied once per trial by the env)
+        self.desired_layout = {
+            "q_desired": slice(0, dof),
+            "qdot_desired": slice(dof, 2 * dof),
+            "qddot_desired": slice(2 * dof, 3 * dof),
+            "load_reference": slice(3 * dof, 3 * dof + 3),
+        }
         self.desired_table = np.ascontiguousarray(np.hstack([jr.q, jr.q_dot, jr.q_ddot, jr.P]))
         self.desired_table.setflags(write=False)
         # repetitive disturbance, sampled once on the RK4 stage grid
@@ -181,7 +189,6 @@ class TrialSetup:
             d = self.disturbance
         else:
             raise ValueError(f"disturbance must be 'paper', 'none' or a callable, got {self.disturbance!r}")
-        self.disturbance_fn = d
         self.disturbance_table = sample_on_grid(d, self.n_steps, self.dt, self.n_substeps, dof)
         noise = np.asarray(self.disturbance_noise_std, dtype=float)
         if noise.ndim > 1 or noise.size not in (1, dof) or not (np.isfinite(noise).all() and (noise >= 0).all()):

@@ -98,8 +98,8 @@ class CPMMCVectorEnv(VectorEnv):
         self._actuated = self.model.params.luffing == "actuated"
         N, d = self.num_envs, self.dof
         self._n_obs = 4 * d + 7
-        self._w_state = 2 * d + 3
-        self._w_step = 3 * d + 6 + tr.N_SCALARS
+        self._w_state = s.state_layout["load_position"].stop
+        self._w_step = s.step_layout["scalars"].stop
         self._sc0 = s.step_layout["scalars"].start
         self._state = np.repeat(s.initial_state[None], N, axis=0)  # (N, 2, dof)
         self._obs = np.repeat(s.initial_observation[None], N, axis=0)
