@@ -122,10 +122,12 @@ class CPMMCModel:
 
     @property
     def coordinate_units(self) -> tuple[str, ...]:
+        """Units of q's entries (rad for slewing, m for cables and cylinders)."""
         return ("rad",) * 3 + ("m",) * (self.dof - 3)
 
     @property
     def force_units(self) -> tuple[str, ...]:
+        """Units of tau's entries (N m for slewing torques, N for winch and cylinder forces)."""
         return ("N m",) * 3 + ("N",) * (self.dof - 3)
 
     def _mass(self, payload_mass, n: int) -> np.ndarray:
@@ -256,7 +258,7 @@ class CPMMCModel:
         return self._out(acc, b)
 
     # --------------------------------------------------------------- dynamics
-    def dynamics_terms(self, q, qdot, payload_mass=None):
+    def dynamics_terms(self, q, qdot, payload_mass=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(M, C, G) at once: mass matrix, Christoffel Coriolis matrix, gravity vector."""
         q2, b = _as_batch(q, "q", self.dof)
         v2, _ = _as_batch(qdot, "qdot", self.dof)
@@ -309,7 +311,7 @@ class CPMMCModel:
         tau = np.einsum("nij,nj->ni", M, a2) + np.einsum("nij,nj->ni", C, v2) + G.reshape(-1, self.dof)
         return self._out(tau, b)
 
-    def energy(self, q, qdot, payload_mass=None) -> tuple:
+    def energy(self, q, qdot, payload_mass=None) -> tuple[float, float] | tuple[np.ndarray, np.ndarray]:
         """(kinetic, potential) energy [J]: K = 1/2 q_dot^T M q_dot, V = m g Z + sum m_L g l_g sin(theta)."""
         q2, b = _as_batch(q, "q", self.dof)
         v2, _ = _as_batch(qdot, "qdot", self.dof)

@@ -227,6 +227,7 @@ class TrialSetup:
 
     @property
     def has_noise(self) -> bool:
+        """Whether a seeded non-repetitive disturbance noise is added to each trial."""
         return bool(np.any(self.disturbance_noise_std > 0))
 
     def disturbance_for_trial(self, rng: np.random.Generator) -> np.ndarray:
@@ -255,4 +256,5 @@ class TrialSetup:
         return low, high
 
     def termination_reason(self, code: int) -> str | None:
+        """The ``info["termination_reason"]`` of a kernel code (None for 0, still running)."""
         return None if code == 0 else TERMINATION_REASONS.get(int(code), f"status_{int(code)}")
