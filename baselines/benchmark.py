@@ -53,6 +53,7 @@ import numpy as np
 
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
 from cpmmc_gym.controllers.pd import PDController
+from cpmmc_gym.metrics import headline
 from cpmmc_gym.runner import run_trial
 
 __all__ = ["make_controller", "run_benchmark", "format_table", "write_results", "plot_results", "main"]
@@ -130,26 +131,18 @@ def parse_specs(specs: list[str]) -> list[tuple[str, str]]:
 
 # ---------------------------------------------------------------- benchmark
 def episode_row(name: str, episode: int, res) -> dict:
+    """The :func:`cpmmc_gym.metrics.headline` numbers of one trial, with the per-joint / per-crane vectors."""
     m = res.metrics
-    e = np.asarray(m["max_joint_error"])
     return {
         "controller": name,
         "episode": episode,
         "trial": res.trial,
-        "max_load_error": m["max_load_error"],
-        "rms_load_error": m["rms_load_error"],
-        "max_slewing_error": float(e[:3].max()),
-        "max_cable_error": float(e[3:6].max()),
+        **headline(m),
         "max_joint_error": m["max_joint_error"],
-        "max_lateral_force": float(np.max(m["max_lateral_force"])),
         "max_lateral_forces": m["max_lateral_force"],
-        "max_cable_tension": float(np.max(m["max_cable_tension"])),
         "max_cable_tensions": m["max_cable_tension"],
         "min_cable_tensions": m["min_cable_tension"],
-        "peak_power": float(np.max(m["max_power"])),
         "max_power": m["max_power"],
-        "energy": m["energy_used"],
-        "slack_events": m["slack_events"],
         "termination_reason": res.termination_reason,
         "wall_time": res.wall_time,
     }

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["trial_metrics"]
+__all__ = ["trial_metrics", "headline"]
 
 
 def trial_metrics(log: dict, dt: float) -> dict:
@@ -50,3 +50,31 @@ def trial_metrics(log: dict, dt: float) -> dict:
         "energy_used": float(power.sum() * dt),
         "slack_events": int(np.count_nonzero(log["slack"])),
     }
+
+
+def headline(metrics: dict) -> dict:
+    """The headline numbers of a trial's :func:`trial_metrics` (scalars, for tables).
+
+    ``max_load_error``, ``rms_load_error`` [m]; ``max_slewing_error`` [rad],
+    ``max_cable_error`` [m] (and ``max_cylinder_error`` [m] with luffing
+    cylinders): the max joint errors by group; ``max_lateral_force`` [N] and
+    ``max_cable_tension`` [N] over the three cranes; ``peak_power`` [W] over
+    the actuators; ``energy`` [J]; ``slack_events``.
+    """
+    e = np.asarray(metrics["max_joint_error"], dtype=float)
+    out = {
+        "max_load_error": metrics["max_load_error"],
+        "rms_load_error": metrics["rms_load_error"],
+        "max_slewing_error": float(e[:3].max()),
+        "max_cable_error": float(e[3:6].max()),
+    }
+    if e.size > 6:
+        out["max_cylinder_error"] = float(e[6:].max())
+    out.update({
+        "max_lateral_force": float(np.max(metrics["max_lateral_force"])),
+        "max_cable_tension": float(np.max(metrics["max_cable_tension"])),
+        "peak_power": float(np.max(metrics["max_power"])),
+        "energy": metrics["energy_used"],
+        "slack_events": metrics["slack_events"],
+    })
+    return out

@@ -130,3 +130,19 @@ def test_bad_specs_fail_clearly(user_module):
     with pytest.raises(ValueError, match="episodes"):
         run_benchmark(parse_specs(["pd"]), episodes=0)
     assert parse_specs(["pd", "pd"]) == [("pd", "pd"), ("pd#2", "pd")]
+
+
+def test_episode_row_uses_the_shared_headline_numbers():
+    from baselines.benchmark import episode_row
+    from cpmmc_gym.controllers import PDController
+    from cpmmc_gym.metrics import headline
+    from cpmmc_gym.runner import run_trial
+
+    env = gym.make("CPMMC-v0", terminate_on_slack=False)
+    res = run_trial(env, PDController.from_env(env), seed=0)
+    h = headline(res.metrics)
+    row = episode_row("pd", 0, res)
+    assert {k: row[k] for k in h} == h
+    e = np.asarray(res.metrics["max_joint_error"])
+    assert h["max_slewing_error"] == e[:3].max() and h["max_cable_error"] == e[3:6].max()
+    assert h["peak_power"] == max(res.metrics["max_power"]) and "max_cylinder_error" not in h

@@ -9,7 +9,9 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from .common import build_residual_controller, evaluate_controller, make_eval_env, summary
+from cpmmc_gym.metrics import headline
+
+from .common import build_residual_controller, evaluate_controller, make_eval_env
 
 __all__ = ["TqdmCallback", "EpisodeStatsCallback", "PaperTrialEvalCallback", "TimeLimitCallback", "evaluation_score"]
 
@@ -141,7 +143,7 @@ class PaperTrialEvalCallback(BaseCallback):
             finally:
                 env.close()
             row = {"timesteps": self.num_timesteps, "wall_time": time.perf_counter() - self._t0, "payload_mass": m}
-            row.update(summary(res.metrics))
+            row.update(headline(res.metrics))
             row["total_reward"] = res.total_reward
             rows.append(row)
         return rows

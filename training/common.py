@@ -338,16 +338,3 @@ def evaluate_controller(controller, payload_mass: float = 3000.0, seed: int = 0,
     finally:
         env.close()
 
-
-def summary(metrics: dict) -> dict:
-    """The headline numbers of a trial's metrics (for tables)."""
-    return {
-        "max_load_error": metrics["max_load_error"],
-        "rms_load_error": metrics["rms_load_error"],
-        "slack_events": metrics["slack_events"],
-        "max_lateral_force": float(np.max(metrics["max_lateral_force"])),
-        "max_cable_tension": float(np.max(metrics["max_cable_tension"])),
-        "peak_power": float(np.max(metrics["max_power"])),
-        "energy": metrics["energy_used"],
-    }
-

@@ -30,9 +30,10 @@ import gymnasium as gym
 
 import cpmmc_gym  # noqa: F401
 from cpmmc_gym.controllers.pd import PDController
+from cpmmc_gym.metrics import headline
 from cpmmc_gym.runner import run_trial, run_trials
 
-from .common import EVAL_ENV_DEFAULTS, PAPER_MASSES, load_residual_controller, set_threads, summary
+from .common import EVAL_ENV_DEFAULTS, PAPER_MASSES, load_residual_controller, set_threads
 
 COLUMNS = ["controller", "payload_mass", "trials", "max_load_error", "rms_load_error", "slack_events",
            "learning_slack_events", "max_lateral_force", "max_cable_tension", "peak_power", "energy", "wall_time"]
@@ -40,7 +41,7 @@ COLUMNS = ["controller", "payload_mass", "trials", "max_load_error", "rms_load_e
 
 def _row(name, mass, trials, res, learning_slack=None) -> dict:
     r = {"controller": name, "payload_mass": mass, "trials": trials}
-    r.update(summary(res.metrics))
+    r.update(headline(res.metrics))
     r["learning_slack_events"] = res.metrics["slack_events"] if learning_slack is None else learning_slack
     r["wall_time"] = res.wall_time
     return r
