@@ -33,6 +33,11 @@ PAPER = {
 }
 
 
+def _all_checks_hold(checks: dict) -> bool:
+    """Every claim holds: a check is a bool or a {payload: bool} dict."""
+    return all(all(v.values()) if isinstance(v, dict) else v for v in checks.values())
+
+
 def _p(payloads: dict, mass: int) -> dict:
     return payloads[str(mass)]
 
@@ -474,7 +479,7 @@ def discrepancies(metrics: dict) -> list[str]:
         lat_il, lat_pd = s["ilc"]["max_lateral_force"][c], s["pd"]["max_lateral_force"]
         lat_up = max(lat_il) > max(lat_pd)
         slack = s["slack_events"]["ilc"]
-        good = all(all(v.values()) if isinstance(v, dict) else v for v in ch.values())
+        good = _all_checks_hold(ch)
         out.append(
             f"* **The `paper` configuration {'reproduces the trends' if good else 'does not reproduce the paper'}.** "
             f"With the literal eq. 99 gains (K_p0 = {_fmt(gains['kp'][0])} N m/rad on a slewing joint of inertia "
@@ -497,7 +502,7 @@ def discrepancies(metrics: dict) -> list[str]:
     sweep = [pl["payloads"][k]["ilc"]["max_load_error"][c] for k in ("3000", "7000", "10000")]
     paper_sweep = PAPER["load_error_vs_payload"]
     e10 = s10["ilc"]["max_load_error"]
-    good = all(all(v.values()) if isinstance(v, dict) else v for v in ch.values())
+    good = _all_checks_hold(ch)
     out.append(
         f"* **`plant` {'shows every one of the trends the paper claims' if good else 'does not show all the trends the paper claims (see What it must show)'}.** "
         f"3 t: PD {_fmt(s3['pd']['max_load_error'])} m, ILC {_fmt(e[c])} m at trial {c} "

@@ -166,7 +166,10 @@ class TrialSetup:
         self.joint_reference = JointReference.from_path(self.model, path, self.times)
         self.phase = np.ascontiguousarray(self.times / self.duration)
         jr = self.joint_reference
-        self.ref_table = np.ascontiguousarray(np.hstack([jr.q, jr.q_dot, jr.P, jr.P_dot, self.phase[:, None]]))
+        ref_cols = tr.reference_layout(dof)  # the columns the transition kernel reads
+        self.ref_table = np.empty((self.n_steps + 1, ref_cols["phase"].stop))
+        for key, values in (("q", jr.q), ("qdot", jr.q_dot), ("P", jr.P), ("P_dot", jr.P_dot), ("phase", self.phase[:, None])):
+            self.ref_table[:, ref_cols[key]] = values
         self.ref_table.setflags(write=False)
         # what info reports of the reference: q_d, q_d_dot, q_d_ddot, P_d (copied once per trial by the env)
         self.desired_layout = {
