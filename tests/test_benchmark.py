@@ -40,10 +40,10 @@ USER_MODULE = textwrap.dedent(
         def from_env(cls, env):
             return cls(PDController.from_env(env))
 
-        def begin_trial(self, trial):
+        def begin_trial(self, trial, info=None, index=0):
             self.trials.append(trial)
 
-        def act(self, obs, info):
+        def act(self, obs, info, index=0):
             return self.pd.act(obs, info)
 
 
@@ -54,13 +54,13 @@ USER_MODULE = textwrap.dedent(
             self.model = env.unwrapped.model
             self.dof = self.model.dof
 
-        def begin_trial(self, trial):
+        def begin_trial(self, trial, info=None, index=0):
             pass
 
-        def act(self, obs, info):
+        def act(self, obs, info, index=0):
             return self.model.gravity_vector(info["q_desired"])
 
-        def end_trial(self, log):
+        def end_trial(self, log, index=0):
             pass
     '''
 )

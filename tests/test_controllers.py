@@ -25,13 +25,13 @@ class Recorder(Controller):
         self.trials = []
         self.ended = 0
 
-    def begin_trial(self, trial):
+    def begin_trial(self, trial, info=None, index=0):
         self.trials.append(trial)
 
-    def act(self, obs, info):
+    def act(self, obs, info, index=0):
         return self.pd.act(obs, info)
 
-    def end_trial(self, trial_log):
+    def end_trial(self, trial_log, index=0):
         self.ended += 1
 
 
@@ -92,7 +92,25 @@ def test_feedforward_kinds_and_cache():
     _, info = env.reset(seed=0)
     g = Feedforward(u.model, "gravity")
     np.testing.assert_allclose(g(info), u.model.gravity_vector(info["q_desired"]))
-    assert g(info) is g(info)  # cached per step index k
+    calls = []
+    real = u.model.gravity_vector
+
+    def counting(*a, **kw):
+        calls.append(1)
+        return real(*a, **kw)
+
+    u.model.gravity_vector = counting
+    try:
+        first = g(info)
+        np.testing.assert_array_equal(g(info), first)
+        assert calls == []  # memoised per env and step: the same desired state is not recomputed
+        moved = dict(info, q_desired=info["q_desired"] + 0.01)
+        np.testing.assert_allclose(g(moved), real(moved["q_desired"]))
+        assert len(calls) == 1  # a new desired state (a new path or task) misses the memo
+        heavy = dict(info, payload_mass=2 * u.model.payload_mass)
+        np.testing.assert_allclose(g(heavy), real(info["q_desired"], payload_mass=heavy["payload_mass"]))
+    finally:
+        del u.model.gravity_vector
     idyn = Feedforward(u.model, "inverse_dynamics")(info)
     np.testing.assert_allclose(
         idyn, u.model.inverse_dynamics(info["q_desired"], info["qdot_desired"], info["qddot_desired"])

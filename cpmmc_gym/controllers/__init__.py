@@ -1,14 +1,23 @@
-"""Controllers with one interface: PD, robust ILC, residual policies."""
+"""Controllers with one protocol for one env or N envs: PD, computed torque, robust ILC, residual policies."""
 
-from .base import Controller, joint_errors
+from .base import Controller, EnvContext, env_info, joint_errors
 from .feedforward import FEEDFORWARD_KINDS, Feedforward
 from .ilc import RobustILC, default_robust_gain, linear_beta
-from .pd import PDController, paper_gains, plant_scaled_gains
-from .residual import ResidualController, default_residual_scale, plant_residual_scale, residual_scale, residual_torque
-from .tables import PDTables, pd_tables
+from .pd import PDController, PlantGainSchedule, paper_gains, plant_scaled_gains
+from .registry import controller_names, make_controller, register_controller
+from .residual import (
+    ResidualController,
+    ResidualRule,
+    default_residual_scale,
+    plant_residual_scale,
+    residual_scale,
+    residual_torque,
+)
 
 __all__ = [
     "Controller",
+    "EnvContext",
+    "env_info",
     "joint_errors",
     "Feedforward",
     "FEEDFORWARD_KINDS",
@@ -16,13 +25,16 @@ __all__ = [
     "default_robust_gain",
     "linear_beta",
     "PDController",
+    "PlantGainSchedule",
     "paper_gains",
     "plant_scaled_gains",
     "ResidualController",
+    "ResidualRule",
     "default_residual_scale",
     "plant_residual_scale",
     "residual_scale",
     "residual_torque",
-    "PDTables",
-    "pd_tables",
+    "controller_names",
+    "make_controller",
+    "register_controller",
 ]

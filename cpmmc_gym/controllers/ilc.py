@@ -1,4 +1,4 @@
-"""Robust iterative learning control, the paper's law (Qian, Zi & Ding 2015, eqs. 82-84; MODEL.md s. 7).
+"""Robust iterative learning control, the paper's law (Qian, Zi & Ding 2015, eqs. 82-84; docs/model.md s. 7).
 
 Trial j = 0, 1, ...::
 
@@ -21,14 +21,18 @@ from typing import Callable
 
 import numpy as np
 
-from .base import Controller, check_layout, gain_vector, joint_errors
+from .base import Controller, EnvContext, check_layout, gain_vector, joint_errors
 from .feedforward import FEEDFORWARD_KINDS, Feedforward
-from .pd import paper_gains, plant_scaled_gains
+from .pd import GAIN_KINDS, PlantGainSchedule, paper_gains, plant_scaled_gains
 
 __all__ = ["RobustILC", "linear_beta", "default_robust_gain"]
 
 #: File format version of :meth:`RobustILC.save`.
 _FORMAT_VERSION = 1
+
+#: Keys every :meth:`RobustILC.save` file holds.
+_FILE_KEYS = ("format_version", "dof", "trial", "T_prev", "sgn_prev", "known", "kp0", "kd0", "robust_gain",
+              "lam", "beta_slope", "feedforward", "action_limit", "payload_mass")
 
 
 def linear_beta(slope: float = 0.2) -> Callable[[int], float]:
@@ -79,12 +83,12 @@ def _check_beta(beta: Callable[[int], float], n: int = 50) -> None:
 
 
 class RobustILC(Controller):
-    """The paper's robust ILC (eqs. 82-84) with trial memory indexed by the control step k.
+    """The paper's robust ILC (eqs. 82-84) with trial memory indexed by the control step k, one memory per env.
 
     Parameters
     ----------
     model : CPMMCModel
-        The env's model (``env.unwrapped.model``), for T_{-1} only.
+        The env's (nominal) model (``env.unwrapped.model``), for T_{-1} and the gain schedule only.
     kp0, kd0 : scalar or (dof,) arrays
         Initial diagonal gains K_p0, K_d0 [N m/rad, N/m; N m s/rad, N s/m].
     layout : dict
@@ -94,14 +98,16 @@ class RobustILC(Controller):
         :func:`linear_beta` (1 + 0.2 j).  Must satisfy beta(j+1) > beta(j) >= 1
         (checked for j = 0..50; ``ValueError`` otherwise).
     robust_gain : scalar or (dof,), optional
-        E >= 0 [N m, N].  Default :func:`default_robust_gain`.
+        E >= 0 [N m, N], the gain of the robust term E sgn(y_{j-1}) (eq. 82).
+        Default :func:`default_robust_gain`: E = diag(20, 20, 20, 10, 10, 10)
+        (and 10 N per cylinder), a tenth of the eq. 98 disturbance amplitudes.
     lam : scalar or (dof,)
-        Lambda > 0 of y = e_dot + Lambda e [1/s].  Default 1 (the paper's
-        y = e_dot + e, eq. 84).
+        Lambda > 0 [1/s] of the sliding variable y = e_dot + Lambda e (eq. 84).
+        Default Lambda = I (the paper's y = e_dot + e).
     feedforward : {"none", "gravity", "inverse_dynamics"}
         T_{-1}(t), the torque "of trial -1": a model term along q_d
         (:class:`~cpmmc_gym.controllers.feedforward.Feedforward`).  Default
-        ``"gravity"``, G(q_d): the reading of MODEL.md s. 7 that makes the PD
+        ``"gravity"``, G(q_d): the reading of docs/model.md s. 7 that makes the PD
         baseline the ILC's first trial and leaves all dynamics to be learned.
     action_limit : scalar or (dof,), optional
         Actuator limits [N m, N] (``env.action_space.high``).  The command is
@@ -112,19 +118,26 @@ class RobustILC(Controller):
     frozen : bool
         Replay the memory without learning: ``begin_trial`` neither resets
         nor checks the trial index, ``end_trial`` does not update the memory,
-        and beta is held at beta(``trial``) (e.g. a fixed ILC base under a
-        residual policy).
+        beta is held at beta(``trial``), and every env replays the one memory
+        of env 0 (e.g. a fixed ILC base under a residual policy on N envs).
+    gain_schedule : callable, optional
+        ``f(q0, payload_mass) -> (kp0, kd0)`` called at every ``begin_trial``
+        (see :class:`~cpmmc_gym.controllers.pd.PlantGainSchedule`); None: the
+        fixed ``kp0``, ``kd0`` for every env.
 
     Notes
     -----
-    *Memory.*  ``act`` records, per step k, its own (clipped) command T_j[k]
-    and sgn(y_j[k]); ``end_trial`` makes them the memory of trial j.  The
-    command is recorded by the ILC itself, not read from the env's
+    *Memory.*  ``act`` records, per env and step k, its own (clipped) command
+    T_j[k] and sgn(y_j[k]); ``end_trial`` makes them the memory of trial j.
+    The command is recorded by the ILC itself, not read from the env's
     ``trial_log["tau"]``, so it stays the ILC's own term when a residual
     policy is added on top.  A trial that ends early (termination at step n)
     updates the memory only for k < n; beyond n the older memory is kept (or
-    T_{-1} and sgn = 0 if no trial reached that far yet).  The trial still
-    counts: the next trial is j + 1.
+    T_{-1} and sgn = 0 if no trial reached that far yet): this is what any
+    learning controller should do with the steps an early termination did
+    not run, since it has no new information about them.  The trial still
+    counts: the next trial is j + 1.  ``n_steps`` of the env is the length
+    the memory reaches after a full trial (:attr:`memory_length`).
 
     *Start of a trial.*  With the same initial state in every trial,
     e_j(0) = e_dot_j(0) = y_j(0) = 0, so T_j(0) = T_{-1}(0) for every j: the
@@ -135,11 +148,12 @@ class RobustILC(Controller):
     Giving step 0 the exact inverse dynamics barely changes that slack, so
     it is the learning transient, not step 0 itself (results/paper/report.md).
 
-    *Trial index.*  ``begin_trial(j)`` receives the env's ``info["trial"]``:
-    j = 0 starts a new experiment (memory cleared to T_{-1}); j equal to
-    :attr:`trial` continues; any other j raises ``ValueError``, because the
-    memory would belong to another trial (restart a loaded controller's env
-    with ``reset(options={"trial": ilc.trial})``).
+    *Trial index.*  ``begin_trial(j, info, index)`` receives the env's
+    ``info["trial"]``: j = 0 starts a new experiment for that env (its memory
+    cleared to T_{-1}); j equal to the env's :meth:`next_trial` continues;
+    any other j raises ``ValueError``, because the memory would belong to
+    another trial (restart a loaded controller's env with
+    ``reset(options={"trial": ilc.trial})``).
     """
 
     def __init__(
@@ -154,6 +168,7 @@ class RobustILC(Controller):
         feedforward: str = "gravity",
         action_limit=None,
         frozen: bool = False,
+        gain_schedule=None,
     ):
         self.model = model
         self.dof = int(model.dof)
@@ -175,14 +190,16 @@ class RobustILC(Controller):
         self.feedforward = Feedforward(model, feedforward)
         self.action_limit = None if action_limit is None else gain_vector("action_limit", action_limit, d, allow_zero=False)
         self.layout = check_layout(layout)
-        self._e = layout["joint_error"]
-        self._ed = layout["joint_velocity_error"]
+        if not isinstance(frozen, (bool, np.bool_)):
+            raise ValueError(f"frozen must be a bool, got {frozen!r}")
+        if gain_schedule is not None and not callable(gain_schedule):
+            raise ValueError(f"gain_schedule must be None or a callable f(q0, payload_mass) -> (kp0, kd0), got {gain_schedule!r}")
+        self.gain_schedule = gain_schedule
         self.frozen = bool(frozen)
-        #: index of the next trial to run (= number of trials in the memory)
-        self.trial = 0
-        self._current: int | None = None  # trial in progress
-        self._alloc(0)
-        self._set_gains(0)
+        #: payload [kg] of a memory loaded from a file (checked against each env's load), None otherwise
+        self.memory_payload_mass: float | None = None
+        self.allow_payload_mismatch = False
+        self._alloc(1, 0)
 
     # ---------------------------------------------------------- constructors
     @classmethod
@@ -206,118 +223,183 @@ class RobustILC(Controller):
         gain_payload_mass: float | None = None,
         **kw,
     ) -> "RobustILC":
-        """Build from an env: ``gains="paper"`` (eq. 99) or ``"plant"``.
+        """Build from an env (single or vector): ``gains="paper"`` (eq. 99) or ``"plant"``.
 
         ``"plant"``: :func:`~cpmmc_gym.controllers.pd.plant_scaled_gains`
-        with ``omega`` [rad/s], ``zeta`` and the payload ``gain_payload_mass``
-        [kg] the gains are tuned for (default: the env's).  The action limits
-        default to the env's (``env.action_space.high``); other keywords go to
-        the constructor.
+        with ``omega`` [rad/s] and ``zeta``; with ``gain_payload_mass`` None
+        they follow each env's load and reference start
+        (:class:`~cpmmc_gym.controllers.pd.PlantGainSchedule`), with a mass
+        [kg] they are fixed for that load.  The action limits default to the
+        env's; other keywords go to the constructor.
         """
-        u = env.unwrapped
-        kw.setdefault("action_limit", np.asarray(u.action_space.high, dtype=float))
+        ctx = EnvContext(env)
+        kw.setdefault("action_limit", ctx.action_limit)
         if gains == "paper":
-            return cls.from_paper(u.model, u.observation_structure, **kw)
-        if gains == "plant":
-            kp, kd = plant_scaled_gains(
-                u.model, omega=omega, zeta=zeta, payload_mass=gain_payload_mass, q0=u.reference.q[0]
-            )
-            return cls(u.model, kp, kd, u.observation_structure, **kw)
-        raise ValueError(f"gains must be 'paper' or 'plant', got {gains!r}")
+            return cls.from_paper(ctx.model, ctx.layout, **kw)
+        if gains != "plant":
+            raise ValueError(f"gains must be one of {GAIN_KINDS}, got {gains!r}")
+        kp, kd = plant_scaled_gains(ctx.model, omega=omega, zeta=zeta, payload_mass=gain_payload_mass, q0=ctx.initial_q)
+        if gain_payload_mass is None:
+            kw.setdefault("gain_schedule", PlantGainSchedule(ctx.model, omega, zeta))
+        return cls(ctx.model, kp, kd, ctx.layout, **kw)
 
     # -------------------------------------------------------------- memory
-    def _alloc(self, n: int) -> None:
+    def _alloc(self, n_envs: int, n: int) -> None:
         d = self.dof
-        self._T_prev = np.zeros((n, d))
-        self._s_prev = np.zeros((n, d))
-        self._known = np.zeros(n, dtype=bool)
-        self._T_cur = np.zeros((n, d))
-        self._s_cur = np.zeros((n, d))
-        self._seen = np.zeros(n, dtype=bool)
+        self._T_prev = np.zeros((n_envs, n, d))
+        self._s_prev = np.zeros((n_envs, n, d))
+        self._known = np.zeros((n_envs, n), dtype=bool)
+        self._T_cur = np.zeros((n_envs, n, d))
+        self._s_cur = np.zeros((n_envs, n, d))
+        self._seen = np.zeros((n_envs, n), dtype=bool)
+        self._trial = np.zeros(n_envs, dtype=np.int64)  # next trial of each env
+        self._current = np.full(n_envs, -1, dtype=np.int64)  # trial in progress, -1: none
+        self._kp0_env = np.tile(self.kp0, (n_envs, 1))
+        self._kd0_env = np.tile(self.kd0, (n_envs, 1))
+        self._kp = self._kp0_env * float(self.beta(0))
+        self._kd = self._kd0_env * float(self.beta(0))
+        self._trial_mass = np.full(n_envs, np.nan)
 
-    def _grow(self, k: int) -> None:
-        n = max(2 * len(self._known), k + 1, 64)
-        old = (self._T_prev, self._s_prev, self._known, self._T_cur, self._s_cur, self._seen)
-        self._alloc(n)
-        for new, a in zip((self._T_prev, self._s_prev, self._known, self._T_cur, self._s_cur, self._seen), old):
-            new[: len(a)] = a
+    _PER_ENV = ("_T_prev", "_s_prev", "_known", "_T_cur", "_s_cur", "_seen", "_trial", "_current", "_kp0_env",
+                "_kd0_env", "_kp", "_kd", "_trial_mass")
 
-    def _set_gains(self, j: int) -> None:
+    def _reserve(self, n_envs: int, n_steps: int) -> None:
+        """Grow the per-env arrays to at least ``n_envs`` envs and ``n_steps`` steps (new entries: no memory)."""
+        e0, n0 = self._known.shape
+        if n_envs <= e0 and n_steps <= n0:
+            return
+        e1 = max(e0, n_envs)
+        n1 = max(n0, n_steps, 64, 2 * n0 if n_steps > n0 else 0)
+        old = {name: getattr(self, name) for name in self._PER_ENV}
+        self._alloc(e1, n1)
+        for name, a in old.items():
+            new = getattr(self, name)
+            if a.ndim >= 2 and name not in ("_kp0_env", "_kd0_env", "_kp", "_kd"):
+                new[: a.shape[0], : a.shape[1]] = a
+            else:
+                new[: a.shape[0]] = a
+
+    def _set_gains(self, index: int, j: int) -> None:
         b = float(self.beta(j))
-        self._kp = b * self.kp0
-        self._kd = b * self.kd0
+        self._kp[index] = b * self._kp0_env[index]
+        self._kd[index] = b * self._kd0_env[index]
 
-    def reset_memory(self) -> None:
-        """Forget everything learnt: the next trial is trial 0 (T_{-1}, no sign term)."""
-        self._known[:] = False
-        self._T_prev[:] = 0.0
-        self._s_prev[:] = 0.0
-        self.trial = 0
-        self._current = None
+    def reset_memory(self, index: int | None = None) -> None:
+        """Forget everything learnt (for env ``index``, or all): the next trial is trial 0 (T_{-1}, no sign term)."""
+        sel = slice(None) if index is None else index
+        self._known[sel] = False
+        self._T_prev[sel] = 0.0
+        self._s_prev[sel] = 0.0
+        self._trial[sel] = 0
+        self._current[sel] = -1
 
     @property
-    def memory_length(self) -> int:
-        """Number of leading steps k that hold a learnt T_{j-1}[k] (0 before the first trial ends)."""
-        idx = np.flatnonzero(~self._known)
-        return int(idx[0]) if idx.size else len(self._known)
+    def trial(self) -> int:
+        """Index of the next trial of env 0 (= number of trials in its memory); see :meth:`next_trial`."""
+        return int(self._trial[0])
 
-    def memory(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Copies of (T_prev (n, dof) [N m, N], sgn(y_prev) (n, dof), known (n,) bool) over the allocated steps."""
-        return self._T_prev.copy(), self._s_prev.copy(), self._known.copy()
+    @trial.setter
+    def trial(self, j: int) -> None:
+        self._trial[0] = int(j)
+
+    def next_trial(self, index: int = 0) -> int:
+        """Index of the next trial env ``index`` runs (= number of trials in its memory)."""
+        self._reserve(index + 1, 0)
+        return int(self._trial[index])
+
+    def memory_length(self, index: int = 0) -> int:
+        """Number of leading steps k of env ``index`` that hold a learnt T_{j-1}[k] (0 before its first trial ends)."""
+        self._reserve(index + 1, 0)
+        idx = np.flatnonzero(~self._known[index])
+        return int(idx[0]) if idx.size else int(self._known.shape[1])
+
+    def memory(self, index: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of (T_prev (n, dof) [N m, N], sgn(y_prev) (n, dof), known (n,) bool) of env ``index``."""
+        self._reserve(index + 1, 0)
+        return self._T_prev[index].copy(), self._s_prev[index].copy(), self._known[index].copy()
 
     # ------------------------------------------------------------ protocol
-    def begin_trial(self, trial: int) -> None:
+    def begin_trial(self, trial: int, info=None, index: int = 0) -> None:
+        self._reserve(index + 1, 0)
+        if info is not None:
+            m = float(info.get("payload_mass", self.model.payload_mass))
+            self._check_memory_mass(m)
+            self._trial_mass[index] = m
+            if self.gain_schedule is not None:
+                self._kp0_env[index], self._kd0_env[index] = self.gain_schedule(info["q_desired"], m)
         if self.frozen:
-            self._current = self.trial
-            self._set_gains(self.trial)
+            self._current[index] = self._trial[0]
+            self._set_gains(index, int(self._trial[0]))
             return
         j = int(trial)
         if j == 0:
-            self.reset_memory()
-        elif j != self.trial:
+            self.reset_memory(index)
+        elif j != self._trial[index]:
             raise ValueError(
-                f"RobustILC: the env starts trial {j} but the memory holds trial {self.trial - 1} "
-                f"(the next one is {self.trial}); reset the env with options={{'trial': {self.trial}}} "
+                f"RobustILC: env {index} starts trial {j} but its memory holds trial {self._trial[index] - 1} "
+                f"(the next one is {self._trial[index]}); reset the env with options={{'trial': {self._trial[index]}}} "
                 "or with trial 0 to start over"
             )
-        self._current = j
-        self._seen[:] = False
-        self._set_gains(j)
+        self._current[index] = j
+        self._seen[index] = False
+        self._set_gains(index, j)
 
-    def act(self, obs, info) -> np.ndarray:
-        if self._current is None:
-            raise RuntimeError("RobustILC.act called before begin_trial(trial)")
-        k = int(info["k"])
-        if k >= len(self._known):
-            self._grow(k)
-        o = np.asarray(obs, dtype=np.float64)
-        e = o[self._e]
-        ed = o[self._ed]
-        T_prev = self._T_prev[k] if self._known[k] else self.feedforward(info)
+    def act(self, obs, info, index: int = 0) -> np.ndarray:
+        return self._command(np.asarray(obs)[None], info, np.array([index]), single=True)[0]
+
+    def act_batch(self, obs, info, indices=None) -> np.ndarray:
+        obs = np.asarray(obs)
+        idx = np.arange(obs.shape[0]) if indices is None else np.asarray(indices, dtype=np.int64)
+        return self._command(obs, info, idx, single=False)
+
+    def _command(self, obs, info, idx, single: bool) -> np.ndarray:
+        """Eq. 82 for the envs ``idx`` at their steps ``info["k"]``."""
+        k = np.atleast_1d(np.asarray(info["k"], dtype=np.int64))
+        self._reserve(int(idx.max()) + 1, int(k.max()) + 1)
+        if (self._current[idx] < 0).any():
+            raise RuntimeError(f"RobustILC.act called before begin_trial for env(s) {idx[self._current[idx] < 0].tolist()}")
+        mem = np.zeros_like(idx) if self.frozen else idx  # a frozen ILC replays env 0's memory everywhere
+        e, ed = joint_errors(obs, self.layout)
+        known = self._known[mem, k]
+        T_prev = self._T_prev[mem, k]
+        if not known.all():
+            ff = self.feedforward(info, idx[0] if single else idx)
+            T_prev = np.where(known[:, None], T_prev, ff)
         # written so that trial 0 (beta = 1, sgn term 0) is bit-identical to PDController
-        tau = T_prev + self._kp * e + self._kd * ed + self.robust_gain * self._s_prev[k]
+        tau = T_prev + self._kp[idx] * e + self._kd[idx] * ed + self.robust_gain * self._s_prev[mem, k]
         if self.action_limit is not None:
             tau = np.clip(tau, -self.action_limit, self.action_limit)
-        self._T_cur[k] = tau
-        self._s_cur[k] = np.sign(ed + self.lam * e)
-        self._seen[k] = True
+        if not self.frozen:
+            self._T_cur[idx, k] = tau
+            self._s_cur[idx, k] = np.sign(ed + self.lam * e)
+            self._seen[idx, k] = True
         return tau
 
-    def end_trial(self, trial_log: dict | None = None) -> None:
-        """Make the trial's commands and signs the memory, for the steps it executed only."""
-        if self._current is None:
-            raise RuntimeError("RobustILC.end_trial called without a trial in progress")
+    def end_trial(self, trial_log=None, index: int = 0) -> None:
+        """Make env ``index``'s trial commands and signs its memory, for the steps it executed only."""
+        self._reserve(index + 1, 0)
+        if self._current[index] < 0:
+            raise RuntimeError(f"RobustILC.end_trial called without a trial in progress for env {index}")
         if not self.frozen:
-            m = self._seen
-            self._T_prev[m] = self._T_cur[m]
-            self._s_prev[m] = self._s_cur[m]
-            self._known |= m
-            self.trial = self._current + 1
-        self._current = None
+            m = self._seen[index]
+            self._T_prev[index, m] = self._T_cur[index, m]
+            self._s_prev[index, m] = self._s_cur[index, m]
+            self._known[index] |= m
+            self._trial[index] = self._current[index] + 1
+        self._current[index] = -1
+
+    def _check_memory_mass(self, payload_mass: float) -> None:
+        ref = self.memory_payload_mass
+        if ref is None or self.allow_payload_mismatch or math.isclose(ref, payload_mass, rel_tol=1e-9):
+            return
+        raise ValueError(
+            f"RobustILC: the loaded memory was learnt with payload_mass={ref} kg but the env's load is "
+            f"{payload_mass} kg; load it with allow_payload_mismatch=True to replay it on another load"
+        )
 
     # ----------------------------------------------------------- save/load
-    def save(self, path: str | os.PathLike) -> None:
-        """Write memory, trial index, gains, E, Lambda, beta and feedforward kind to a numpy ``.npz``.
+    def save(self, path: str | os.PathLike, index: int = 0) -> None:
+        """Write env ``index``'s memory, trial index, gains, E, Lambda, beta, feedforward kind and load to a ``.npz``.
 
         numpy appends ``.npz`` to a ``path`` without it; :meth:`load` accepts either name.
 
@@ -325,58 +407,100 @@ class RobustILC(Controller):
         stored: its slope is saved as NaN and :meth:`load` then raises
         ``ValueError`` unless the callable is passed again (``beta=...``).
         """
+        self._reserve(index + 1, 0)
         slope = getattr(self.beta, "slope", None)
-        known = np.flatnonzero(self._known)
+        known = np.flatnonzero(self._known[index])
         n = int(known[-1]) + 1 if known.size else 0
+        mass = self._trial_mass[index]
         np.savez(
             path,
             format_version=_FORMAT_VERSION,
             dof=self.dof,
-            trial=self.trial,
-            T_prev=self._T_prev[:n],
-            sgn_prev=self._s_prev[:n],
-            known=self._known[:n],
-            kp0=self.kp0,
-            kd0=self.kd0,
+            trial=int(self._trial[index]),
+            T_prev=self._T_prev[index, :n],
+            sgn_prev=self._s_prev[index, :n],
+            known=self._known[index, :n],
+            kp0=self._kp0_env[index],
+            kd0=self._kd0_env[index],
             robust_gain=self.robust_gain,
             lam=self.lam,
             beta_slope=np.nan if slope is None else float(slope),
             feedforward=self.feedforward.kind,
             action_limit=np.full(self.dof, np.nan) if self.action_limit is None else self.action_limit,
-            payload_mass=float(self.model.payload_mass),
+            payload_mass=float(self.model.payload_mass if math.isnan(mass) else mass),
         )
 
     @classmethod
-    def load(cls, path: str | os.PathLike, model, layout: dict, beta=None, frozen: bool = False) -> "RobustILC":
-        """Rebuild a controller written by :meth:`save`; it continues with trial ``trial``.
+    def load(cls, path: str | os.PathLike, model, layout: dict, beta=None, frozen: bool = False,
+             allow_payload_mismatch: bool = False) -> "RobustILC":
+        """Rebuild a controller written by :meth:`save`; env 0 continues with trial ``trial``.
 
         ``model`` and ``layout`` come from the env (``env.unwrapped``);
-        ``beta`` is needed only if the saved one was a custom callable.
+        ``beta`` is needed only if the saved one was a custom callable.  The
+        file records the load the memory was learnt with: an env of another
+        load (``model.payload_mass`` here, ``info["payload_mass"]`` at each
+        ``begin_trial``) raises ``ValueError`` unless
+        ``allow_payload_mismatch=True``.  A file that is not a RobustILC
+        memory, is corrupt or holds non-finite numbers raises ``ValueError``
+        naming the path.
         """
         path = Path(path)
         if not path.exists() and path.with_name(path.name + ".npz").exists():
             path = path.with_name(path.name + ".npz")
-        with np.load(path, allow_pickle=False) as z:
-            if int(z["format_version"]) != _FORMAT_VERSION:
-                raise ValueError(f"{path}: unknown RobustILC file version {int(z['format_version'])}")
-            dof = int(z["dof"])
-            if dof != model.dof:
-                raise ValueError(f"{path} holds a {dof}-input ILC but the model has {model.dof} inputs")
-            slope = float(z["beta_slope"])
-            if beta is None:
-                if math.isnan(slope):
-                    raise ValueError(f"{path} was saved with a custom beta(j): pass it as load(..., beta=...)")
-                beta = linear_beta(slope)
-            lim = z["action_limit"]
+        z = _read_memory_file(path)
+        dof = int(z["dof"])
+        if dof != model.dof:
+            raise ValueError(f"{path} holds a {dof}-input ILC but the model has {model.dof} inputs")
+        slope = float(z["beta_slope"])
+        if beta is None:
+            if math.isnan(slope):
+                raise ValueError(f"{path} was saved with a custom beta(j): pass it as load(..., beta=...)")
+            beta = linear_beta(slope)
+        lim = z["action_limit"]
+        try:
             ilc = cls(
                 model, z["kp0"], z["kd0"], layout, beta=beta, robust_gain=z["robust_gain"], lam=z["lam"],
                 feedforward=str(z["feedforward"]), action_limit=None if np.isnan(lim).any() else lim, frozen=frozen,
             )
-            n = z["known"].shape[0]
-            ilc._alloc(n)
-            ilc._T_prev[:] = z["T_prev"]
-            ilc._s_prev[:] = z["sgn_prev"]
-            ilc._known[:] = z["known"]
-            ilc.trial = int(z["trial"])
-        ilc._set_gains(ilc.trial)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
+        ilc.memory_payload_mass = float(z["payload_mass"])
+        ilc.allow_payload_mismatch = bool(allow_payload_mismatch)
+        ilc._check_memory_mass(float(model.payload_mass))
+        n = z["known"].shape[0]
+        ilc._reserve(1, n)
+        ilc._T_prev[0, :n] = z["T_prev"]
+        ilc._s_prev[0, :n] = z["sgn_prev"]
+        ilc._known[0, :n] = z["known"]
+        ilc._trial[0] = int(z["trial"])
+        ilc._trial_mass[0] = ilc.memory_payload_mass
+        ilc._set_gains(0, ilc.trial)
         return ilc
+
+
+def _read_memory_file(path: Path) -> dict:
+    """The arrays of a :meth:`RobustILC.save` file, checked (``ValueError`` naming ``path`` otherwise)."""
+    if not path.is_file():
+        raise FileNotFoundError(f"no RobustILC memory file at {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [key for key in _FILE_KEYS if key not in z.files]
+            if missing:
+                raise ValueError(f"{path} is not a RobustILC memory file (missing {missing})")
+            data = {key: z[key] for key in _FILE_KEYS}
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zip, pickle and EOF errors of a corrupt file
+        raise ValueError(f"{path} is not a readable RobustILC memory file ({type(exc).__name__}: {exc})") from None
+    if int(data["format_version"]) != _FORMAT_VERSION:
+        raise ValueError(f"{path}: unknown RobustILC file version {int(data['format_version'])}")
+    n, d = int(data["known"].shape[0]), int(data["dof"])
+    if data["T_prev"].shape != (n, d) or data["sgn_prev"].shape != (n, d):
+        raise ValueError(f"{path}: memory arrays of shapes {data['T_prev'].shape}, {data['sgn_prev'].shape}, expected ({n}, {d})")
+    for key in ("T_prev", "sgn_prev", "kp0", "kd0", "robust_gain", "lam"):
+        if not np.isfinite(data[key]).all():
+            raise ValueError(f"{path}: {key} holds non-finite values")
+    m = float(data["payload_mass"])
+    if not (math.isfinite(m) and m > 0):
+        raise ValueError(f"{path}: payload_mass must be finite and > 0 kg, got {m}")
+    return data

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Controller
+from .base import Controller, env_info
 
-__all__ = ["ResidualController", "default_residual_scale", "is_plant_scale", "plant_residual_scale", "residual_scale",
+__all__ = ["ResidualController", "ResidualRule", "default_residual_scale", "is_plant_scale", "plant_residual_scale", "residual_scale",
            "residual_torque"]
 
 #: Slewing entry of :func:`plant_residual_scale` [N m].  The slewing inertia
@@ -140,11 +140,12 @@ def residual_scale(scale, model=None, *, dof: int | None = None, payload_mass=No
 
 
 def residual_torque(base_tau: np.ndarray, action: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """tau = base_tau + scale * clip(action, -1, 1) (the one residual combination rule).
+    """tau = base_tau + scale * clip(action, -1, 1), the combination of :class:`ResidualRule`.
 
-    Works on one action (dof,) or a batch (N, dof) alike.
+    Works on one action (dof,) or a batch (N, dof) alike.  The action must be
+    a real, finite numeric array of the scale's shape.
     """
-    a = np.asarray(action, dtype=np.float64)
+    a = _real_array("residual action", action)
     if a.shape[-1:] != np.shape(scale)[-1:] or a.ndim < np.ndim(scale):
         raise ValueError(f"residual action must have shape {np.shape(scale)}, got {a.shape}")
     if not np.isfinite(a).all():
@@ -152,8 +153,114 @@ def residual_torque(base_tau: np.ndarray, action: np.ndarray, scale: np.ndarray)
     return base_tau + scale * np.clip(a, -1.0, 1.0)
 
 
+def _real_array(name: str, value) -> np.ndarray:
+    """``value`` as a float64 array; complex, masked, string and object arrays are refused."""
+    if isinstance(value, np.ma.MaskedArray) or isinstance(value, (str, bytes)):
+        raise ValueError(f"{name} must be a real numeric array, got {type(value).__name__}")
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "biuf":
+        raise ValueError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
+    return arr.astype(np.float64, copy=False)
+
+
+class ResidualRule:
+    """The one residual rule: tau = base(obs, info) + scale(m) * clip(a, -1, 1), for one env or N envs.
+
+    It drives the base controller through the protocol (``begin_trial`` on
+    each env's reset, ``act``/``act_batch``, ``end_trial`` with the trial log)
+    and sizes a unit action per env: a ``"plant"`` scale follows each env's
+    ``info["payload_mass"]`` at every reset.  :class:`ResidualController`,
+    :class:`cpmmc_gym.wrappers.ResidualActionWrapper`,
+    :class:`cpmmc_gym.wrappers.ResidualVectorWrapper` and the SB3 adapter of
+    ``training`` all combine through it.
+
+    Parameters
+    ----------
+    base : Controller or None
+        None: tau = scale * action.
+    scale : None, "default", "plant", plant dict or (dof,) array
+        Resolved by :func:`residual_scale`.
+    model : CPMMCModel, optional
+        Gives ``dof``, the load and g of a ``"plant"`` scale.
+    dof : int, optional
+        Without a model.
+    freeze_base : bool
+        Never call the base's ``end_trial`` (an ILC memory stays fixed); a base
+        with a ``frozen`` attribute (``RobustILC``) is switched to it.
+    """
+
+    def __init__(self, base: Controller | None, scale=None, model=None, dof: int | None = None,
+                 freeze_base: bool = False):
+        if model is not None:
+            if dof is not None and model.dof != dof:
+                raise ValueError(f"model has {model.dof} inputs, dof is {dof}")
+            dof = model.dof
+        if dof is None:
+            raise ValueError("ResidualRule needs a model or dof")
+        if not isinstance(freeze_base, (bool, np.bool_)):
+            raise ValueError(f"freeze_base must be a bool, got {freeze_base!r}")
+        if base is not None and getattr(base, "dof", dof) != dof:
+            raise ValueError(f"base controller has {base.dof} outputs, the env {dof} inputs")
+        self.base = base
+        self.dof = int(dof)
+        self.model = model
+        self.scale_spec = scale
+        self.scale = residual_scale(scale, model, dof=dof)  # validated once; (dof,)
+        self._plant = is_plant_scale(scale)
+        self._scale_env = self.scale[None].copy()
+        self.freeze_base = bool(freeze_base)
+        if self.freeze_base and hasattr(base, "frozen"):
+            base.frozen = True  # else a new experiment's trial 0 would clear the ILC's memory
+
+    def begin_trial(self, trial: int, info=None, index: int = 0) -> None:
+        """An env's reset: the base's ``begin_trial`` and, for a plant scale, the env's load."""
+        self._reserve(index + 1)
+        if self._plant and info is not None and "payload_mass" in info:
+            self._scale_env[index] = residual_scale(self.scale_spec, self.model,
+                                                    payload_mass=float(info["payload_mass"]))
+        if self.base is not None:
+            self.base.begin_trial(trial, info, index)
+
+    def begin_trials(self, info, indices) -> None:
+        """:meth:`begin_trial` for the envs ``indices`` of a vector env's reset ``info``."""
+        for i in np.asarray(indices).reshape(-1):
+            self.begin_trial(int(info["trial"][i]), env_info(info, int(i)), int(i))
+
+    def end_trial(self, trial_log, index: int = 0) -> None:
+        """An env's trial is over: the base's ``end_trial`` unless frozen."""
+        if self.base is not None and not self.freeze_base:
+            self.base.end_trial(trial_log, index)
+
+    def base_torque(self, obs, info, index: int = 0) -> np.ndarray:
+        """The base's tau (dof,) for one env (zeros without a base)."""
+        if self.base is None:
+            return np.zeros(self.dof)
+        return np.asarray(self.base.act(obs, info, index), dtype=np.float64)
+
+    def base_torque_batch(self, obs, info, indices=None) -> np.ndarray:
+        """The base's tau (N, dof) for N envs (zeros without a base)."""
+        n = np.shape(obs)[0]
+        if self.base is None:
+            return np.zeros((n, self.dof))
+        return np.asarray(self.base.act_batch(obs, info, indices), dtype=np.float64)
+
+    def torque(self, base_tau, action, index=0) -> np.ndarray:
+        """base_tau + scale * clip(action, -1, 1); ``index`` an env index, or (N,) indices for a batch."""
+        if self._plant:
+            self._reserve(int(np.max(index)) + 1)
+            scale = self._scale_env[index]
+        else:
+            scale = self.scale if np.ndim(index) == 0 else np.broadcast_to(self.scale, (np.size(index), self.dof))
+        return residual_torque(base_tau, action, scale)
+
+    def _reserve(self, n: int) -> None:
+        if n > self._scale_env.shape[0]:
+            extra = np.tile(self.scale, (n - self._scale_env.shape[0], 1))
+            self._scale_env = np.vstack([self._scale_env, extra])
+
+
 class ResidualController(Controller):
-    """A base controller plus a learned residual.
+    """A base controller plus a learned residual policy, combined by :class:`ResidualRule`.
 
     Parameters
     ----------
@@ -167,8 +274,9 @@ class ResidualController(Controller):
         Physical size of a unit action, resolved by :func:`residual_scale`
         (``"plant"`` and plant dicts need ``model``).
     obs_transform : callable, optional
-        Applied to the env's observation before ``policy.predict`` (e.g. the
-        training run's :class:`cpmmc_gym.wrappers.ObservationScaler`).
+        Applied to the env's observation (one or a batch) before
+        ``policy.predict`` (e.g. the training run's
+        :class:`cpmmc_gym.wrappers.ObservationScaler`).
     deterministic : bool
         Passed to ``policy.predict``.
     model : CPMMCModel, optional
@@ -177,25 +285,31 @@ class ResidualController(Controller):
 
     def __init__(self, base: Controller | None, policy, dof: int, scale=None, obs_transform=None, deterministic=True,
                  model=None):
+        self.rule = ResidualRule(base, scale, model=model, dof=dof)
         self.base = base
         self.policy = policy
         self.dof = dof
-        if model is not None and model.dof != dof:
-            raise ValueError(f"model has {model.dof} inputs, dof is {dof}")
-        self.scale = residual_scale(scale, model, dof=dof)
+        self.scale = self.rule.scale
         self.obs_transform = obs_transform
         self.deterministic = deterministic
 
-    def begin_trial(self, trial: int) -> None:
-        if self.base is not None:
-            self.base.begin_trial(trial)
+    def begin_trial(self, trial: int, info=None, index: int = 0) -> None:
+        self.rule.begin_trial(trial, info, index)
 
-    def act(self, obs, info) -> np.ndarray:
-        base_tau = self.base.act(obs, info) if self.base is not None else np.zeros(self.dof)
+    def _policy_action(self, obs) -> np.ndarray:
         x = obs if self.obs_transform is None else self.obs_transform(obs)
         action, _ = self.policy.predict(x, deterministic=self.deterministic)
-        return residual_torque(base_tau, np.asarray(action, dtype=float).reshape(self.dof), self.scale)
+        return np.asarray(action, dtype=np.float64)
 
-    def end_trial(self, trial_log: dict) -> None:
-        if self.base is not None:
-            self.base.end_trial(trial_log)
+    def act(self, obs, info, index: int = 0) -> np.ndarray:
+        a = self._policy_action(obs).reshape(self.dof)
+        return self.rule.torque(self.rule.base_torque(obs, info, index), a, index)
+
+    def act_batch(self, obs, info, indices=None) -> np.ndarray:
+        obs = np.asarray(obs)
+        idx = np.arange(obs.shape[0]) if indices is None else np.asarray(indices)
+        a = self._policy_action(obs).reshape(obs.shape[0], self.dof)
+        return self.rule.torque(self.rule.base_torque_batch(obs, info, idx), a, idx)
+
+    def end_trial(self, trial_log, index: int = 0) -> None:
+        self.rule.end_trial(trial_log, index)
