@@ -3,24 +3,15 @@
     python -m baselines.benchmark pd ilc policy=results/training/sac_pd/best \
         mypkg.mymodule:MyController --episodes 6 --mass 3000 --out results/benchmark/paper_3t
 
-Each positional argument is a controller, optionally named ``NAME=SPEC``:
-
-| SPEC | controller |
-|---|---|
-| ``pd`` | ``PDController.from_env(env, gains="plant")`` (gravity feedforward) |
-| ``pd-paper`` | ``PDController.from_env(env, gains="paper")`` (eq. 99 gains) |
-| ``ilc`` | ``RobustILC.from_env(env, gains="plant")``, learning from trial 0 over the episodes |
-| ``ilc-paper`` | ``RobustILC.from_env(env, gains="paper")`` |
-| ``ilc:PATH`` | ``RobustILC.load(PATH, ...)``: a saved memory, learning on from its trial |
-| ``policy:DIR`` (or a ``DIR`` with a ``policy.json``) | a residual policy from ``training.train_residual`` (needs the ``rl`` extra) |
-| ``package.module:ClassName`` | your own :class:`cpmmc_gym.controllers.Controller` |
-
-A user class is constructed as ``ClassName.from_env(env)`` if it has a
-``from_env`` classmethod, otherwise as ``ClassName(env)``; it must then
-follow the protocol of :class:`cpmmc_gym.controllers.Controller`
-(``begin_trial(j)``, ``act(obs, info) -> tau (dof,)``, ``end_trial(log)``).
-The module must be importable (installed, or on ``PYTHONPATH`` / the
-current directory).
+Each positional argument is a controller, optionally named ``NAME=SPEC``;
+``SPEC`` is any spec of the controller registry
+(:mod:`cpmmc_gym.controllers.registry`): ``pd``, ``pd-paper``, ``ct``
+(computed torque), ``ilc``, ``ilc-paper``, ``ilc:PATH``, ``policy:DIR`` (or a
+``DIR`` with a ``policy.json``; needs the ``rl`` extra) or
+``package.module:ClassName``, your own
+:class:`cpmmc_gym.controllers.Controller`, built as
+``ClassName.from_env(env)`` or ``ClassName(env)``.  The module must be
+importable (installed, or on ``PYTHONPATH`` / the current directory).
 
 Every controller gets a fresh env (``payload_mass=--mass``,
 ``terminate_on_slack=False`` so that slack is counted, not hidden) and runs
@@ -41,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import importlib
 import json
 import os
 import sys
@@ -52,65 +42,27 @@ import gymnasium as gym
 import numpy as np
 
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
-from cpmmc_gym.controllers.pd import PDController
+from cpmmc_gym.controllers import make_controller as registry_make_controller
+from cpmmc_gym.controllers.registry import load_class  # noqa: F401  (re-exported)
 from cpmmc_gym.metrics import headline
-from cpmmc_gym.runner import run_trial
+from cpmmc_gym.runner import run_trials
 
 __all__ = ["make_controller", "run_benchmark", "format_table", "write_results", "plot_results", "main"]
 
 COLUMNS = [
     "controller", "episode", "trial", "max_load_error", "rms_load_error", "max_slewing_error", "max_cable_error",
-    "max_lateral_force", "max_cable_tension", "peak_power", "energy", "slack_events", "termination_reason",
+    "max_lateral_force", "max_cable_tension", "peak_power", "energy", "slack_steps", "termination_reason",
     "wall_time",
 ]
 
 
 # --------------------------------------------------------------- controllers
-def load_class(path: str):
-    """``"package.module:ClassName"`` -> the class (clear errors for a bad path)."""
-    if ":" not in path:
-        raise ValueError(f"a controller class is given as 'package.module:ClassName', got {path!r}")
-    mod_name, _, cls_name = path.partition(":")
-    if os.getcwd() not in sys.path and "" not in sys.path:
-        sys.path.insert(0, os.getcwd())
-    try:
-        mod = importlib.import_module(mod_name)
-    except ImportError as exc:
-        raise ValueError(f"cannot import module {mod_name!r} of controller {path!r}: {exc}") from exc
-    try:
-        cls = getattr(mod, cls_name)
-    except AttributeError:
-        raise ValueError(f"module {mod_name!r} has no attribute {cls_name!r} (controller {path!r})") from None
-    return cls
-
-
 def make_controller(spec: str, env):
-    """Build the controller of one ``SPEC`` (table in the module docstring) for ``env``."""
-    if spec == "pd":
-        return PDController.from_env(env, gains="plant")
-    if spec == "pd-paper":
-        return PDController.from_env(env, gains="paper")
-    if spec in ("ilc", "ilc-paper") or spec.startswith("ilc:"):
-        from cpmmc_gym.controllers.ilc import RobustILC
-
-        if spec.startswith("ilc:"):
-            u = env.unwrapped
-            return RobustILC.load(spec[4:], u.model, u.observation_structure)
-        return RobustILC.from_env(env, gains="paper" if spec == "ilc-paper" else "plant")
-    if spec.startswith("policy:") or (Path(spec).is_dir() and (Path(spec) / "policy.json").exists()):
-        from training.common import load_residual_controller
-
-        return load_residual_controller(spec[7:] if spec.startswith("policy:") else spec, env)
-    if ":" in spec:
-        cls = load_class(spec)
-        factory = getattr(cls, "from_env", None)
-        ctrl = factory(env) if callable(factory) else cls(env)
-        if not callable(getattr(ctrl, "act", None)):
-            raise TypeError(f"{spec}: the constructed object has no act(obs, info) method")
-        return ctrl
-    raise ValueError(
-        f"unknown controller {spec!r}: use pd, pd-paper, ilc, ilc-paper, ilc:PATH, policy:DIR or package.module:ClassName"
-    )
+    """The controller of one ``SPEC`` for ``env``: the controller registry (:func:`cpmmc_gym.controllers.make_controller`)."""
+    ctrl = registry_make_controller(spec, env)
+    if ctrl is None:
+        raise ValueError(f"controller {spec!r} is no controller (a residual base of 'none'): nothing to benchmark")
+    return ctrl
 
 
 def parse_specs(specs: list[str]) -> list[tuple[str, str]]:
@@ -161,13 +113,14 @@ def run_benchmark(controllers: list[tuple[str, str]], episodes: int = 3, payload
         ctrl = make_controller(spec, env)
         start = getattr(ctrl, "trial", 0)
         start = int(start) if isinstance(start, (int, np.integer)) and not isinstance(start, bool) else 0
-        for ep in range(episodes):
-            opts = {"trial": start} if ep == 0 else None
-            res = run_trial(env, ctrl, seed=seed if ep == 0 else None, options=opts)
-            row = episode_row(name, ep, res)
+
+        def record(res, name=name):
+            row = episode_row(name, len([r for r in rows if r["controller"] == name]), res)
             rows.append(row)
             if progress is not None:
                 progress(row)
+
+        run_trials(env, ctrl, episodes, seed=seed, progress=record, start_trial=start)
         env.close()
     return rows
 
@@ -181,7 +134,7 @@ def format_row(r: dict, width: int = 14) -> str:
         f"{r['controller'][:width]:<{width}}", f"{r['episode']:>3d}", f"{r['max_load_error']:>11.4f}",
         f"{r['rms_load_error']:>11.4f}", f"{r['max_slewing_error']:>15.5f}", f"{r['max_cable_error']:>11.4f}",
         f"{r['max_lateral_force']:>13.1f}", f"{r['max_cable_tension'] / 1e3:>10.2f}", f"{r['peak_power'] / 1e3:>11.2f}",
-        f"{r['energy'] / 1e3:>11.1f}", f"{r['slack_events']:>5d}", f"{r['wall_time']:>8.3f}",
+        f"{r['energy'] / 1e3:>11.1f}", f"{r['slack_steps']:>5d}", f"{r['wall_time']:>8.3f}",
     ]
     return " ".join(cells)
 
@@ -220,7 +173,7 @@ def plot_results(rows: list[dict], path: str | os.PathLike, title: str = "") -> 
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise ImportError('plotting needs matplotlib: pip install -e ".[plots]"') from exc
     names = list(dict.fromkeys(r["controller"] for r in rows))
-    panels = [("max_load_error", "max load error [m]", True), ("slack_events", "slack steps", False),
+    panels = [("max_load_error", "max load error [m]", True), ("slack_steps", "slack steps", False),
               ("max_lateral_force", "max lateral force [N]", False), ("peak_power", "peak power [kW]", False)]
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
     for ax, (key, label, log) in zip(axes.flat, panels):

@@ -28,7 +28,7 @@ def trial_metrics(log: dict, dt: float) -> dict:
         ``max_lateral_force`` (3,) [N] (absolute); ``max_cable_tension`` and
         ``min_cable_tension`` (3,) [N]; ``max_power`` (dof,) [W] (absolute);
         ``energy_used`` [J], the integral of sum_j |tau_j qdot_j|;
-        ``slack_events``, the number of control steps with a slack cable;
+        ``slack_steps``, the number of control steps with a slack cable (a count of steps, not of events);
         ``steps``.  Lists, so the dict is JSON-ready.
     """
     e = np.abs(log["q_desired"] - log["q"])
@@ -48,7 +48,7 @@ def trial_metrics(log: dict, dt: float) -> dict:
         "min_cable_tension": (log["cable_tensions"].min(axis=0) if has_steps else np.zeros(3)).tolist(),
         "max_power": (power.max(axis=0) if has_steps else np.zeros(e.shape[1])).tolist(),
         "energy_used": float(power.sum() * dt),
-        "slack_events": int(np.count_nonzero(log["slack"])),
+        "slack_steps": int(np.count_nonzero(log["slack"])),
     }
 
 
@@ -59,7 +59,7 @@ def headline(metrics: dict) -> dict:
     ``max_cable_error`` [m] (and ``max_cylinder_error`` [m] with luffing
     cylinders): the max joint errors by group; ``max_lateral_force`` [N] and
     ``max_cable_tension`` [N] over the three cranes; ``peak_power`` [W] over
-    the actuators; ``energy`` [J]; ``slack_events``.
+    the actuators; ``energy`` [J]; ``slack_steps``.
     """
     e = np.asarray(metrics["max_joint_error"], dtype=float)
     out = {
@@ -75,6 +75,6 @@ def headline(metrics: dict) -> dict:
         "max_cable_tension": float(np.max(metrics["max_cable_tension"])),
         "peak_power": float(np.max(metrics["max_power"])),
         "energy": metrics["energy_used"],
-        "slack_events": metrics["slack_events"],
+        "slack_steps": metrics["slack_steps"],
     })
     return out

@@ -2,7 +2,14 @@
 
 * ``python -m training.train_residual --help`` trains (SAC, TD3 or PPO);
 * ``python -m training.evaluate --help`` evaluates PD, ILC and saved policies
-  on the paper's trial and on several payloads.
+  on the paper's trial and on several payloads;
+* ``from training import load_controller``; ``load_controller(policy_dir, env)``
+  returns the :class:`~cpmmc_gym.controllers.Controller` of a trained policy
+  for ``env`` (a single env or a vector env).
 
 ``import cpmmc_gym`` never imports this package (nor torch).
 """
+
+from .common import load_controller
+
+__all__ = ["load_controller"]

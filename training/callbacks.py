@@ -11,7 +11,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from cpmmc_gym.metrics import headline
 
-from .common import build_residual_controller, evaluate_controller, make_eval_env
+from cpmmc_gym.runner import run_vector_trials
+
+from .common import build_residual_controller, make_eval_vector_env
 
 __all__ = ["TqdmCallback", "EpisodeStatsCallback", "PaperTrialEvalCallback", "TimeLimitCallback", "evaluation_score"]
 
@@ -98,7 +100,7 @@ def evaluation_score(rows: list[dict]) -> float:
     Slack is a hard constraint of the task; 0.05 m per step makes one slack
     step cost more than a sizeable error improvement.
     """
-    return float(max(r["max_load_error"] + 0.05 * r["slack_events"] for r in rows))
+    return float(max(r["max_load_error"] + 0.05 * r["slack_steps"] for r in rows))
 
 
 class PaperTrialEvalCallback(BaseCallback):
@@ -134,14 +136,15 @@ class PaperTrialEvalCallback(BaseCallback):
         self._next = self.eval_freq
 
     def evaluate(self) -> list[dict]:
+        """One deterministic trial per load, all loads side by side in one vector env (the vector runner)."""
+        env = make_eval_vector_env(self.masses)
+        try:
+            ctrl = build_residual_controller(self.model, self.config, env)
+            results = run_vector_trials(env, ctrl, 1, seed=0)
+        finally:
+            env.close()
         rows = []
-        for m in self.masses:
-            env = make_eval_env(m)
-            try:
-                ctrl = build_residual_controller(self.model, self.config, env)
-                res = evaluate_controller(ctrl, seed=0, env=env)
-            finally:
-                env.close()
+        for m, (res,) in zip(self.masses, results):
             row = {"timesteps": self.num_timesteps, "wall_time": time.perf_counter() - self._t0, "payload_mass": m}
             row.update(headline(res.metrics))
             row["total_reward"] = res.total_reward
@@ -168,7 +171,7 @@ class PaperTrialEvalCallback(BaseCallback):
         self.history.extend(rows)
         worst = max(rows, key=lambda r: r["max_load_error"])
         self.logger.record("eval/max_load_error", worst["max_load_error"])
-        self.logger.record("eval/slack_events", sum(r["slack_events"] for r in rows))
+        self.logger.record("eval/slack_steps", sum(r["slack_steps"] for r in rows))
         self.logger.record("eval/score", score)
         if score < self.best_score:
             self.best_score = score
@@ -176,10 +179,10 @@ class PaperTrialEvalCallback(BaseCallback):
             self.save_fn(self.run_dir / "best", self.model, {"best_score": score, "best_timesteps": self.num_timesteps})
         if self.progress is not None:
             self.progress.set_postfix(err=f"{worst['max_load_error']:.3f}",
-                                      slack=sum(r["slack_events"] for r in rows), best=f"{self.best_score:.3f}")
+                                      slack=sum(r["slack_steps"] for r in rows), best=f"{self.best_score:.3f}")
         if self.verbose:
             print(f"[eval] t={self.num_timesteps} score={score:.4f} " + " ".join(
-                f"{r['payload_mass'] / 1000:.0f}t:{r['max_load_error']:.3f}m/{r['slack_events']}sl" for r in rows),
+                f"{r['payload_mass'] / 1000:.0f}t:{r['max_load_error']:.3f}m/{r['slack_steps']}sl" for r in rows),
                 flush=True)
 
     def _on_training_end(self) -> None:

@@ -1,9 +1,9 @@
 """Shared pieces of the training and evaluation scripts.
 
 * :data:`TRAIN_ENV_DEFAULTS`, :data:`EVAL_ENV_DEFAULTS` -- env arguments;
-* :func:`make_base` -- the residual's base controller (``pd``, ``ilc``, ``none``);
-* :func:`make_train_env` -- the vectorised training env (native or SB3's);
-* :func:`save_policy` / :func:`load_policy` / :func:`load_residual_controller`
+* :func:`make_train_env` -- the vectorised training env (the base is any
+  controller of the registry, :func:`cpmmc_gym.controllers.make_controller`);
+* :func:`save_policy` / :func:`load_policy` / :func:`load_controller`
   (:func:`build_residual_controller`) -- a trained policy is a directory
   ``model.zip`` + ``policy.json``;
 * :func:`evaluate_controller` -- one deterministic trial, its metrics.
@@ -20,24 +20,25 @@ import gymnasium as gym
 import numpy as np
 
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
-from cpmmc_gym.controllers.pd import PDController
-from cpmmc_gym.controllers.residual import ResidualController
+from cpmmc_gym.controllers import EnvContext, ResidualController, make_controller
 from cpmmc_gym.runner import run_trial
-from cpmmc_gym.wrappers import ObservationScaler, ResidualActionWrapper, ScaledObservation
+from cpmmc_gym.wrappers import ObservationScaler
 
 __all__ = [
     "ALGORITHMS",
     "TRAIN_ENV_DEFAULTS",
     "EVAL_ENV_DEFAULTS",
     "PAPER_MASSES",
-    "make_base",
+    "base_spec",
     "make_train_env",
     "save_policy",
     "load_policy",
+    "load_controller",
     "load_residual_controller",
     "build_residual_controller",
     "training_obs_scaler",
     "make_eval_env",
+    "make_eval_vector_env",
     "evaluate_controller",
     "set_threads",
 ]
@@ -53,7 +54,7 @@ TRAIN_ENV_DEFAULTS: dict[str, Any] = {"terminate_on_slack": True, "max_load_erro
 #: when a cable goes slack, so that slack steps are counted, not hidden.
 EVAL_ENV_DEFAULTS: dict[str, Any] = {"terminate_on_slack": False}
 
-#: Payloads of the evaluation sweep [kg] (MODEL.md s. 2, 8 and a 5 t midpoint).
+#: Payloads of the evaluation sweep [kg] (docs/model.md s. 2, 8 and a 5 t midpoint).
 PAPER_MASSES = (3000.0, 5000.0, 7000.0, 10000.0)
 
 
@@ -76,95 +77,20 @@ def set_threads(torch_threads: int | None = 1, numba_threads: int | None = 1) ->
 
 
 # ------------------------------------------------------------------ bases
-def make_base(kind: str, env, ilc_path: str | os.PathLike | None = None, gains: str = "plant"):
-    """The base controller of a residual policy on ``env``.
-
-    Parameters
-    ----------
-    kind : {"pd", "ilc", "none"}
-        ``"pd"``: ``PDController.from_env(env, gains)`` (gravity
-        feedforward); ``"ilc"``: a :class:`~cpmmc_gym.controllers.ilc.RobustILC`
-        memory loaded from ``ilc_path`` and frozen (it replays what it
-        learnt, it does not learn on); ``"none"``: no base (returns None).
-    """
-    if kind == "pd":
-        return PDController.from_env(env, gains=gains)
-    if kind == "none":
-        return None
-    if kind == "ilc":
-        if ilc_path is None:
-            raise ValueError("base 'ilc' needs --ilc-memory PATH (a file written by RobustILC.save)")
-        from cpmmc_gym.controllers.ilc import RobustILC
-
-        u = env.unwrapped
-        return RobustILC.load(ilc_path, u.model, u.observation_structure, frozen=True)
-    raise ValueError(f"base must be 'pd', 'ilc' or 'none', got {kind!r}")
-
-
-class ShapedReward(gym.Wrapper):
-    """The training reward of :func:`training.vec_env.shaping_penalty` on one env (twin of ``ResidualVecEnv``'s)."""
-
-    def __init__(self, env, slack_penalty: float = 0.0, margin_penalty: float = 0.0, tension_margin: float = 0.1):
-        super().__init__(env)
-        self.slack_penalty = float(slack_penalty)
-        self.margin_penalty = float(margin_penalty)
-        self.tension_margin = float(tension_margin)
-
-    def step(self, action):
-        from .vec_env import shaping_penalty
-
-        obs, r, term, trunc, info = self.env.step(action)
-        pen = shaping_penalty(info.get("cost", 0.0), np.min(info["cable_tensions"]),
-                              self.env.unwrapped.model.payload_mass, self.slack_penalty, self.margin_penalty,
-                              self.tension_margin, g=self.env.unwrapped.model.params.gravity)
-        return obs, float(r - pen), term, trunc, info
-
-
-class _EpisodeStats(gym.Wrapper):
-    """Adds ``info["episode"]`` (as :class:`training.vec_env.ResidualVecEnv` does) at the end of an episode."""
-
-    def reset(self, **kw):
-        self._r, self._l, self._slack, self._max_err = 0.0, 0, 0, 0.0
-        return self.env.reset(**kw)
-
-    def step(self, action):
-        obs, r, term, trunc, info = self.env.step(action)
-        self._r += float(r)
-        self._l += 1
-        self._slack += int(info.get("cost", 0.0) > 0)
-        e = info.get("load_error", np.nan)
-        if np.isfinite(e):
-            self._max_err = max(self._max_err, float(e))
-        if term or trunc:
-            info["episode"] = {
-                "r": self._r, "l": self._l, "max_load_error": self._max_err, "slack_steps": self._slack,
-                "payload_mass": float(self.env.unwrapped.model.payload_mass),
-                "termination_reason": info.get("termination_reason"),
-            }
-        return obs, r, term, trunc, info
-
-
-def _single_env_factory(rank: int, base: str, ilc_path, scale, mass, mass_range, seed, env_kwargs, shaping):
-    def make():
-        m = mass
-        if mass_range is not None:
-            # SB3's vec envs cannot redraw the mass at reset; each env gets its own fixed draw.
-            m = float(np.random.default_rng(None if seed is None else seed + 7919 * rank).uniform(*mass_range))
-        # no trial log: the base is frozen (its end_trial, the log's only reader, is never called)
-        env = gym.make("CPMMC-v0", payload_mass=m, record_log=False, **env_kwargs)
-        env = ResidualActionWrapper(env, make_base(base, env, ilc_path), scale=scale, freeze_base=True)
-        env = ShapedReward(env, **shaping)
-        env = _EpisodeStats(env)
-        return ScaledObservation(env)
-
-    return make
+def base_spec(config: dict) -> str:
+    """The registry spec of a policy's base from its ``policy.json`` (older files: ``base`` + ``ilc_memory``)."""
+    base = config.get("base", "pd")
+    if base == "ilc":
+        path = config.get("ilc_memory")
+        if not path:
+            raise ValueError("base 'ilc' needs an ILC memory file (--ilc-memory PATH, written by RobustILC.save)")
+        return f"ilc:{path}"
+    return base
 
 
 def make_train_env(
-    vec: str = "native",
     n_envs: int = 8,
     base: str = "pd",
-    ilc_path=None,
     scale="plant",
     payload_mass: float = 3000.0,
     payload_mass_range: tuple[float, float] | None = None,
@@ -173,58 +99,24 @@ def make_train_env(
     env_kwargs: dict | None = None,
     margin_penalty: float = 0.0,
     tension_margin: float = 0.1,
+    base_options: dict | None = None,
 ):
-    """The vectorised residual training env, observations normalised by :class:`ObservationScaler`.
+    """The residual training env: :class:`training.vec_env.ResidualVecEnv` in SB3's ``VecMonitor``.
 
-    ``vec="native"``: :class:`training.vec_env.ResidualVecEnv` on the batched
-    ``CPMMCVectorEnv`` (the load redrawn from ``payload_mass_range`` at every
-    reset); ``"dummy"`` / ``"subproc"``: SB3's ``DummyVecEnv`` /
-    ``SubprocVecEnv`` of single ``CPMMC-v0`` envs in a
-    :class:`ResidualActionWrapper` (with a range, each env keeps one draw).
-    The ILC base is only available through ``dummy``/``subproc`` with the
-    env's exact ``info``, or natively through a per-env controller.
+    ``base`` is any controller spec of the registry
+    (:func:`cpmmc_gym.controllers.make_controller`); observations are
+    normalised by :class:`ObservationScaler`; the load is redrawn from
+    ``payload_mass_range`` at every reset.
     """
+    from .vec_env import ResidualVecEnv, monitored
+
     kw = dict(TRAIN_ENV_DEFAULTS)
     kw.update(env_kwargs or {})
-    if vec == "native":
-        from .vec_env import ResidualVecEnv
-
-        if base == "ilc":
-            ilc_base = _ilc_factory(ilc_path, kw)
-            b = ilc_base
-        else:
-            b = base
-        mass_kw = {"payload_mass_range": tuple(payload_mass_range)} if payload_mass_range else {}
-        return ResidualVecEnv(n_envs, base=b, scale=scale, obs_scaler="physical", slack_penalty=slack_penalty,
-                              margin_penalty=margin_penalty, tension_margin=tension_margin,
-                              seed=seed, payload_mass=payload_mass, **mass_kw, **kw)
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    shaping = dict(slack_penalty=slack_penalty, margin_penalty=margin_penalty, tension_margin=tension_margin)
-    fns = [_single_env_factory(i, base, ilc_path, scale, payload_mass, payload_mass_range, seed, kw, shaping)
-           for i in range(n_envs)]
-    if vec == "dummy":
-        venv = DummyVecEnv(fns)
-    elif vec == "subproc":
-        venv = SubprocVecEnv(fns, start_method="fork")
-    else:
-        raise ValueError(f"vec must be 'native', 'dummy' or 'subproc', got {vec!r}")
-    venv.seed(seed)
-    return venv
-
-
-def _ilc_factory(ilc_path, env_kwargs):
-    """factory(mass) -> frozen RobustILC for :class:`~training.vec_env.PerEnvBase`."""
-    if ilc_path is None:
-        raise ValueError("base 'ilc' needs --ilc-memory PATH (a file written by RobustILC.save)")
-    from cpmmc_gym.controllers.ilc import RobustILC
-
-    def factory(mass):
-        env = gym.make("CPMMC-v0", payload_mass=mass, record_log=False, **env_kwargs)
-        u = env.unwrapped
-        return RobustILC.load(ilc_path, u.model, u.observation_structure, frozen=True)
-
-    return factory
+    mass_kw = {"payload_mass_range": tuple(payload_mass_range)} if payload_mass_range else {}
+    venv = ResidualVecEnv(n_envs, base=base, scale=scale, obs_scaler="physical", slack_penalty=slack_penalty,
+                          margin_penalty=margin_penalty, tension_margin=tension_margin, seed=seed,
+                          base_options=base_options, payload_mass=payload_mass, **mass_kw, **kw)
+    return monitored(venv)
 
 
 # --------------------------------------------------------- policy files
@@ -270,45 +162,68 @@ def load_policy(path: str | os.PathLike, model_file: str | None = None):
     if p.suffix == ".zip":
         model_file = model_file or p.name
         p = p.parent
+    if not p.is_dir():
+        raise FileNotFoundError(f"no such policy directory {str(p)!r}")
     cfg_file = p / "policy.json"
     if not cfg_file.exists():
         raise FileNotFoundError(f"{cfg_file} not found: a policy is a directory written by training.train_residual")
-    with open(cfg_file) as f:
-        cfg = json.load(f)
+    try:
+        with open(cfg_file) as f:
+            cfg = json.load(f)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{cfg_file} is not valid JSON ({exc}): the policy file is truncated or corrupt") from None
+    missing = [key for key in ("algorithm", "base") if key not in cfg]
+    if not isinstance(cfg, dict) or missing:
+        raise ValueError(f"{cfg_file} is not a policy.json of training.train_residual (missing {missing})")
     algo = _algo_class(cfg["algorithm"])
-    model = algo.load(p / (model_file or cfg.get("model_file", "model.zip")), device="cpu")
+    zip_file = p / (model_file or cfg.get("model_file", "model.zip"))
+    if not zip_file.exists():
+        raise FileNotFoundError(f"{zip_file} not found (policy directory {str(p)!r})")
+    model = algo.load(zip_file, device="cpu")
     return model, cfg
 
 
-def build_residual_controller(policy, config: dict, env, ilc_path=None) -> ResidualController:
+def build_residual_controller(policy, config: dict, env, base: str | None = None) -> ResidualController:
     """The :class:`ResidualController` of ``policy`` (an SB3 model) trained with ``config`` (``policy.json``), for ``env``.
 
     Base, residual scale and observation normalisation as in training: the
-    base is rebuilt for this env (``ilc_path`` overrides the ILC memory file
-    recorded at training), a ``"plant"`` scale is resolved for *this* env's
-    load, and the observation scaler is the stored one.
+    base is rebuilt by the controller registry for this env (single or
+    vector; ``base`` overrides the recorded spec, e.g. another ILC memory),
+    a ``"plant"`` scale follows each env's load, and the observation scaler
+    is the stored one.  The base is frozen, as in training.
     """
     cfg = config
-    u = env.unwrapped
-    base = make_base(cfg["base"], env, ilc_path or cfg.get("ilc_memory"), gains=cfg.get("gains", "plant"))
+    ctx = EnvContext(env)
+    spec = base or base_spec(cfg)
+    options = {"frozen": True} if spec.startswith("ilc:") else {}
+    base_ctrl = make_controller(spec, env, **options)
     scaler = ObservationScaler.from_dict(cfg["obs_scaler"]) if cfg.get("obs_scaler") else None
-    ctrl = ResidualController(base, policy, u.model.dof, scale=cfg.get("scale", "plant"), obs_transform=scaler,
-                              model=u.model)
+    ctrl = ResidualController(base_ctrl, policy, ctx.dof, scale=cfg.get("scale", "plant"), obs_transform=scaler,
+                              model=ctx.model)
+    if hasattr(base_ctrl, "frozen"):
+        base_ctrl.frozen = True
+    ctrl.rule.freeze_base = True
     ctrl.config = cfg
     return ctrl
 
 
-def load_residual_controller(path, env, model_file: str | None = None, ilc_path=None) -> ResidualController:
-    """A :class:`ResidualController` for ``env`` from a saved policy (:func:`load_policy` + :func:`build_residual_controller`)."""
-    model, cfg = load_policy(path, model_file)
-    return build_residual_controller(model, cfg, env, ilc_path=ilc_path)
+def load_controller(policy_dir, env, model_file: str | None = None, base: str | None = None) -> ResidualController:
+    """The controller of a trained policy directory for ``env`` (single or vector): :func:`load_policy` +
+    :func:`build_residual_controller`.
+
+    This is the documented loader (``from training import load_controller``).
+    """
+    model, cfg = load_policy(policy_dir, model_file)
+    return build_residual_controller(model, cfg, env, base=base)
+
+
+#: Former name of :func:`load_controller`.
+load_residual_controller = load_controller
 
 
 def training_obs_scaler(venv) -> ObservationScaler:
     """The :class:`ObservationScaler` the agent of :func:`make_train_env`'s ``venv`` sees (saved in ``policy.json``)."""
-    scaler = getattr(venv, "obs_scaler", None)  # native ResidualVecEnv
-    if scaler is None:
-        scaler = venv.get_attr("scaler", [0])[0]  # ScaledObservation of an SB3 vec env's first env
+    scaler = venv.get_attr("obs_scaler", [0])[0]
     if not isinstance(scaler, ObservationScaler):
         raise TypeError(f"the training env has no ObservationScaler (got {type(scaler).__name__})")
     return scaler
@@ -320,6 +235,15 @@ def make_eval_env(payload_mass: float = 3000.0, env_kwargs: dict | None = None):
     kw = dict(EVAL_ENV_DEFAULTS)
     kw.update(env_kwargs or {})
     return gym.make("CPMMC-v0", payload_mass=payload_mass, **kw)
+
+
+def make_eval_vector_env(masses, env_kwargs: dict | None = None):
+    """A ``CPMMCVectorEnv`` with one env per load of ``masses`` [kg] and :data:`EVAL_ENV_DEFAULTS`."""
+    kw = dict(EVAL_ENV_DEFAULTS)
+    kw.update(env_kwargs or {})
+    masses = [float(m) for m in masses]
+    return gym.make_vec("CPMMC-v0", num_envs=len(masses), vectorization_mode="vector_entry_point",
+                        payload_masses=masses, **kw)
 
 
 def evaluate_controller(controller, payload_mass: float = 3000.0, seed: int = 0, env_kwargs: dict | None = None,

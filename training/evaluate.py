@@ -9,7 +9,7 @@ For every payload m (a fresh ``CPMMC-v0`` with ``payload_mass=m``,
 * **PD**: ``PDController.from_env(env, gains="plant")`` (gravity feedforward);
 * **ILC**: ``RobustILC.from_env(env, gains="plant")`` learnt from scratch for
   this load over ``--ilc-trials`` trials; the row reports its *last* trial,
-  and ``learning_slack_events`` the slack steps summed over all its trials;
+  and ``learning_slack_steps`` the slack steps summed over all its trials;
 * **each policy**: the residual controller as trained (its base rebuilt for
   this load), zero-shot: one trial, no adaptation.
 
@@ -29,20 +29,20 @@ from pathlib import Path
 import gymnasium as gym
 
 import cpmmc_gym  # noqa: F401
-from cpmmc_gym.controllers.pd import PDController
+from cpmmc_gym.controllers import make_controller
 from cpmmc_gym.metrics import headline
-from cpmmc_gym.runner import run_trial, run_trials
+from cpmmc_gym.runner import run_vector_trials
 
-from .common import EVAL_ENV_DEFAULTS, PAPER_MASSES, load_residual_controller, set_threads
+from .common import EVAL_ENV_DEFAULTS, PAPER_MASSES, set_threads
 
-COLUMNS = ["controller", "payload_mass", "trials", "max_load_error", "rms_load_error", "slack_events",
-           "learning_slack_events", "max_lateral_force", "max_cable_tension", "peak_power", "energy", "wall_time"]
+COLUMNS = ["controller", "payload_mass", "trials", "max_load_error", "rms_load_error", "slack_steps",
+           "learning_slack_steps", "max_lateral_force", "max_cable_tension", "peak_power", "energy", "wall_time"]
 
 
 def _row(name, mass, trials, res, learning_slack=None) -> dict:
     r = {"controller": name, "payload_mass": mass, "trials": trials}
     r.update(headline(res.metrics))
-    r["learning_slack_events"] = res.metrics["slack_events"] if learning_slack is None else learning_slack
+    r["learning_slack_steps"] = res.metrics["slack_steps"] if learning_slack is None else learning_slack
     r["wall_time"] = res.wall_time
     return r
 
@@ -51,32 +51,32 @@ def sweep(policies: dict, masses=PAPER_MASSES, ilc_trials: int = 6, include_pd: 
           include_ilc: bool = True, seed: int = 0, env_kwargs: dict | None = None) -> list[dict]:
     """Rows (one per controller and load) of the evaluation described in the module docstring.
 
-    ``policies`` maps a display name to a policy directory
-    (:func:`training.common.load_residual_controller`).
+    All loads run side by side in one vector env (one env per load) through
+    :func:`cpmmc_gym.runner.run_vector_trials`; ``policies`` maps a display
+    name to a policy directory (:func:`training.common.load_controller`).
     """
     kw = dict(EVAL_ENV_DEFAULTS)
     kw.update(env_kwargs or {})
+    masses = [float(m) for m in masses]
+
+    def make():
+        return gym.make_vec("CPMMC-v0", num_envs=len(masses), vectorization_mode="vector_entry_point",
+                            payload_masses=masses, **kw)
+
+    runs = []  # (name, controller, trials)
+    if include_pd:
+        runs.append(("PD", "pd", 1))
+    if include_ilc and ilc_trials > 0:
+        runs.append((f"ILC ({ilc_trials} trials)", "ilc", ilc_trials))
+    runs += [(name, f"policy:{path}", 1) for name, path in policies.items()]
     rows = []
-    for m in masses:
-        m = float(m)
-
-        def make():
-            return gym.make("CPMMC-v0", payload_mass=m, **kw)
-
-        if include_pd:
-            env = make()
-            rows.append(_row("PD", m, 1, run_trial(env, PDController.from_env(env, gains="plant"), seed=seed)))
-        if include_ilc and ilc_trials > 0:
-            from cpmmc_gym.controllers.ilc import RobustILC
-
-            env = make()
-            res = run_trials(env, RobustILC.from_env(env, gains="plant"), ilc_trials, seed=seed)
-            rows.append(_row(f"ILC ({ilc_trials} trials)", m, ilc_trials, res[-1],
-                             sum(r.metrics["slack_events"] for r in res)))
-        for name, path in policies.items():
-            env = make()
-            ctrl = load_residual_controller(path, env)
-            rows.append(_row(name, m, 1, run_trial(env, ctrl, seed=seed)))
+    for name, spec, trials in runs:
+        env = make()
+        results = run_vector_trials(env, make_controller(spec, env), trials, seed=seed)
+        for m, per_env in zip(masses, results):
+            rows.append(_row(name, m, trials, per_env[-1], sum(r.metrics["slack_steps"] for r in per_env)))
+        env.close()
+    rows.sort(key=lambda r: masses.index(r["payload_mass"]))
     return rows
 
 
@@ -87,7 +87,7 @@ def markdown_table(rows: list[dict]) -> str:
     for r in rows:
         lines.append(
             f"| {r['controller']} | {r['payload_mass'] / 1000:g} | {r['max_load_error']:.3f} | "
-            f"{r['rms_load_error']:.3f} | {r['slack_events']} | {r['max_lateral_force']:.0f} | "
+            f"{r['rms_load_error']:.3f} | {r['slack_steps']} | {r['max_lateral_force']:.0f} | "
             f"{r['max_cable_tension'] / 1000:.1f} | {r['peak_power'] / 1000:.1f} |"
         )
     return "\n".join(lines)
@@ -124,7 +124,7 @@ def plot_learning_curve(run_dir: str | Path, out: str | Path, pd_rows: list[dict
         rs = [r for r in ev if float(r["payload_mass"]) == m]
         t = [int(r["timesteps"]) for r in rs]
         (line,) = a1.plot(t, [float(r["max_load_error"]) for r in rs], marker=".", label=f"residual, {m / 1000:g} t")
-        a2.plot(t, [int(float(r["slack_events"])) for r in rs], marker=".", color=line.get_color())
+        a2.plot(t, [int(float(r["slack_steps"])) for r in rs], marker=".", color=line.get_color())
         for r in pd_rows or []:
             if r["payload_mass"] == m and r["controller"] == "PD":
                 a1.axhline(r["max_load_error"], ls="--", color=line.get_color(), alpha=0.6, label=f"PD, {m / 1000:g} t")

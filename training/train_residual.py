@@ -4,7 +4,7 @@
         --total-steps 400000 --n-envs 8 --mass-range 3000 10000 --out runs/sac_pd
 
 The agent acts in [-1, 1]^6; each env receives
-tau = base(obs) + scale * action (:class:`cpmmc_gym.wrappers.ResidualActionWrapper`),
+tau = base(obs, info) + scale * action (:class:`cpmmc_gym.controllers.residual.ResidualRule`),
 with ``scale = plant_residual_scale`` of the env's load by default (the winch
 entries proportional to m g, so one policy serves every load).  The agent
 sees the observation normalised by the fixed, physically scaled
@@ -20,20 +20,24 @@ Output directory::
     <out>/progress.csv, tb/               SB3 logs (CSV; TensorBoard unless --no-tensorboard)
     <out>/summary.json                    command, configuration, training time, best score
 
-Load a policy with :func:`training.common.load_residual_controller` or give
-the directory to ``python -m baselines.benchmark --policy DIR``.
+Load a policy with ``from training import load_controller`` or give the
+directory to ``python -m baselines.benchmark policy:DIR``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import subprocess
 import shlex
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from cpmmc_gym.controllers import controller_names
 
 from .common import (
     ALGORITHMS,
@@ -58,60 +62,123 @@ DEFAULTS = {
 }
 
 
+def _number(kind, low: float, low_open: bool = False, name: str = "value"):
+    """An argparse type: ``kind`` (int or float), finite, >= low (> low if ``low_open``)."""
+
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if kind is float and not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{text!r} must be finite")
+        if v < low or (low_open and v == low):
+            raise argparse.ArgumentTypeError(f"{text!r} must be {'>' if low_open else '>='} {low:g}")
+        return v
+
+    return parse
+
+
+POSITIVE_INT = _number(int, 1)
+NON_NEGATIVE = _number(float, 0.0)
+POSITIVE = _number(float, 0.0, low_open=True)
+
+
+def _reward_weights(text: str) -> dict:
+    try:
+        w = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON: {exc}") from None
+    if not isinstance(w, dict):
+        raise argparse.ArgumentTypeError(f'must be a JSON object such as \'{{"effort": 0.1}}\', got {text!r}')
+    return w
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m training.train_residual", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=ALGORITHMS, default="sac")
-    p.add_argument("--base", choices=("pd", "ilc", "none"), default="pd",
-                   help="base controller under the residual (ilc: a frozen RobustILC memory from --ilc-memory)")
-    p.add_argument("--ilc-memory", default=None, help="file written by RobustILC.save (for --base ilc)")
+    p.add_argument("--base", default="pd",
+                   help="base controller under the residual, any spec of the controller registry "
+                        f"({', '.join(controller_names())}, ilc:PATH, package.module:Class); frozen during training")
+    p.add_argument("--ilc-memory", default=None, help="file written by RobustILC.save (the same as --base ilc:PATH)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--total-steps", type=int, default=200_000, help="environment steps (all envs together)")
-    p.add_argument("--n-envs", type=int, default=8)
-    p.add_argument("--vec", choices=("native", "dummy", "subproc"), default="native",
-                   help="native: the batched CPMMCVectorEnv through training.vec_env (fastest, measured); "
-                        "dummy/subproc: SB3's DummyVecEnv/SubprocVecEnv of single envs")
-    p.add_argument("--mass", type=float, default=3000.0, help="payload [kg] without --mass-range")
-    p.add_argument("--mass-range", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
+    p.add_argument("--total-steps", type=POSITIVE_INT, default=200_000, help="environment steps (all envs together)")
+    p.add_argument("--n-envs", type=POSITIVE_INT, default=8)
+    p.add_argument("--mass", type=POSITIVE, default=3000.0, help="payload [kg] without --mass-range")
+    p.add_argument("--mass-range", type=POSITIVE, nargs=2, default=None, metavar=("LOW", "HIGH"),
                    help="draw each training episode's payload uniformly in [LOW, HIGH] kg")
     p.add_argument("--scale", choices=("plant", "default"), default="plant",
                    help="size of a unit residual action: plant_residual_scale (winch ~ m g) or default_residual_scale")
-    p.add_argument("--slewing-scale", type=float, default=None,
+    p.add_argument("--slewing-scale", type=NON_NEGATIVE, default=None,
                    help="slewing entry [N m] of the plant scale (default 1e4): smaller keeps the booms on the load")
-    p.add_argument("--slack-penalty", type=float, default=0.0, help="reward penalty per slack step (training only)")
-    p.add_argument("--margin-penalty", type=float, default=0.0,
+    p.add_argument("--slack-penalty", type=NON_NEGATIVE, default=0.0, help="reward penalty per slack step (training only)")
+    p.add_argument("--margin-penalty", type=NON_NEGATIVE, default=0.0,
                    help="reward penalty margin_penalty * clip(1 - T_min/T_0, 0, 1) (training only)")
-    p.add_argument("--tension-margin", type=float, default=0.1,
-                   help="T_0 as a fraction of a cable's static share m g / 3")
+    p.add_argument("--tension-margin", type=POSITIVE, default=0.1,
+                   help="T_0 as a fraction of a cable's static share m g / 3 (> 0)")
     p.add_argument("--ent-coef", default=None, help="SAC entropy coefficient, e.g. auto_0.1")
-    p.add_argument("--tracking-scale", type=float, default=None,
+    p.add_argument("--tracking-scale", type=POSITIVE, default=None,
                    help="length [m] of the tracking reward exp(-|e_P|/scale) (env default 0.25)")
-    p.add_argument("--reward-weights", type=json.loads, default=None,
+    p.add_argument("--reward-weights", type=_reward_weights, default=None,
                    help='JSON dict for the env\'s reward_weights, e.g. \'{"effort": 0.1, "lateral": 0.1}\'')
     p.add_argument("--no-terminate-on-slack", action="store_true", help="train without ending episodes on slack")
-    p.add_argument("--eval-freq", type=int, default=20_000, help="timesteps between evaluations")
-    p.add_argument("--eval-masses", type=float, nargs="+", default=[3000.0],
+    p.add_argument("--eval-freq", type=POSITIVE_INT, default=20_000,
+                   help="timesteps between evaluations (at least one vector step, --n-envs)")
+    p.add_argument("--eval-masses", type=POSITIVE, nargs="+", default=[3000.0],
                    help=f"loads [kg] of the periodic evaluation (the sweep is {list(PAPER_MASSES)})")
-    p.add_argument("--time-limit", type=float, default=None, help="stop after this many minutes of training")
-    p.add_argument("--checkpoint-freq", type=int, default=100_000)
+    p.add_argument("--time-limit", type=POSITIVE, default=None, help="stop after this many minutes of training")
+    p.add_argument("--checkpoint-freq", type=POSITIVE_INT, default=100_000,
+                   help="timesteps between checkpoints (at least one vector step, --n-envs)")
     p.add_argument("--out", default=None, help="run directory (default runs/<algo>_<base>_s<seed>)")
-    p.add_argument("--learning-rate", type=float, default=None)
+    p.add_argument("--learning-rate", type=POSITIVE, default=None)
     p.add_argument("--lr-schedule", choices=("constant", "linear"), default="constant",
                    help="linear: decay the learning rate to 0 over the run (steadier late training)")
-    p.add_argument("--batch-size", type=int, default=None)
-    p.add_argument("--gradient-steps", type=int, default=None, help="SAC/TD3 gradient steps per vector step")
-    p.add_argument("--learning-starts", type=int, default=None)
-    p.add_argument("--gamma", type=float, default=None)
-    p.add_argument("--n-steps", type=int, default=None, help="PPO rollout length per env")
-    p.add_argument("--n-epochs", type=int, default=None, help="PPO epochs per rollout")
+    p.add_argument("--batch-size", type=POSITIVE_INT, default=None)
+    p.add_argument("--gradient-steps", type=POSITIVE_INT, default=None, help="SAC/TD3 gradient steps per vector step")
+    p.add_argument("--learning-starts", type=_number(int, 0), default=None)
+    p.add_argument("--gamma", type=_number(float, 0.0, low_open=True), default=None)
+    p.add_argument("--n-steps", type=POSITIVE_INT, default=None, help="PPO rollout length per env")
+    p.add_argument("--n-epochs", type=POSITIVE_INT, default=None, help="PPO epochs per rollout")
     p.add_argument("--log-std-init", type=float, default=None, help="PPO initial log std of the Gaussian policy")
-    p.add_argument("--net-arch", type=int, nargs="+", default=None)
-    p.add_argument("--torch-threads", type=int, default=1)
-    p.add_argument("--numba-threads", type=int, default=1)
+    p.add_argument("--net-arch", type=POSITIVE_INT, nargs="+", default=None)
+    p.add_argument("--torch-threads", type=POSITIVE_INT, default=1)
+    p.add_argument("--numba-threads", type=POSITIVE_INT, default=1)
     p.add_argument("--no-tensorboard", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--verbose", type=int, default=1)
     return p
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """Parse and cross-check the arguments; every error names its flag (argparse's exit code 2)."""
+    p = build_parser()
+    args = p.parse_args(argv)
+    if args.gamma is not None and args.gamma > 1:
+        p.error(f"argument --gamma: must be in (0, 1], got {args.gamma}")
+    if args.mass_range is not None and args.mass_range[0] > args.mass_range[1]:
+        p.error(f"argument --mass-range: LOW must be <= HIGH, got {args.mass_range}")
+    if args.ilc_memory is not None:
+        if args.base not in ("pd", "ilc"):
+            p.error(f"argument --ilc-memory: only with --base ilc (got --base {args.base})")
+        if args.base == "pd" and "--base" in (argv if argv is not None else sys.argv[1:]):
+            p.error("argument --ilc-memory: only with --base ilc (got --base pd)")
+        args.base = f"ilc:{args.ilc_memory}"
+    elif args.base == "ilc":
+        p.error("argument --base: 'ilc' needs a memory: --base ilc:PATH or --ilc-memory PATH")
+    if args.eval_freq < args.n_envs:
+        p.error(f"argument --eval-freq: must be >= --n-envs ({args.n_envs}), one vector step, got {args.eval_freq}")
+    if args.checkpoint_freq < args.n_envs:
+        p.error(f"argument --checkpoint-freq: must be >= --n-envs ({args.n_envs}), got {args.checkpoint_freq}")
+    if args.slewing_scale is not None and args.scale != "plant":
+        p.error("argument --slewing-scale: applies to --scale plant only")
+    name, sep, arg = args.base.partition(":")
+    if name not in controller_names() and not sep:
+        p.error(f"argument --base: unknown controller {args.base!r}; known: {controller_names()}, ilc:PATH, "
+                "package.module:Class")
+    if name == "ilc" and sep and not Path(arg).exists() and not Path(arg + ".npz").exists():
+        p.error(f"argument --base/--ilc-memory: no such ILC memory file {arg!r}")
+    return args
 
 
 def make_model(args, env, run_dir: Path):
@@ -152,8 +219,20 @@ def make_model(args, env, run_dir: Path):
     return model, record
 
 
+def git_commit() -> str | None:
+    """The repository's HEAD commit (and ``-dirty`` with uncommitted changes), recorded in ``policy.json``."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
 def main(argv=None) -> dict:
-    args = build_parser().parse_args(argv)
+    args = parse_args(argv)
     command = "python -m training.train_residual " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
     set_threads(args.torch_threads, args.numba_threads)
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
@@ -161,8 +240,8 @@ def main(argv=None) -> dict:
 
     from .callbacks import EpisodeStatsCallback, PaperTrialEvalCallback, TimeLimitCallback, TqdmCallback
 
-    run_dir = Path(args.out or f"runs/{args.algo}_{args.base}_s{args.seed}")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    tag = args.base.replace(":", "-").replace("/", "_").replace(".", "_")
+    run_dir = Path(args.out or f"runs/{args.algo}_{tag}_s{args.seed}")
     env_kwargs = {}
     if args.no_terminate_on_slack:
         env_kwargs["terminate_on_slack"] = False
@@ -172,11 +251,10 @@ def main(argv=None) -> dict:
         env_kwargs["reward_weights"] = args.reward_weights
     scale = args.scale
     if args.slewing_scale is not None:
-        if args.scale != "plant":
-            raise SystemExit("--slewing-scale applies to --scale plant")
         scale = {"kind": "plant", "slewing": args.slewing_scale}
-    env = make_train_env(args.vec, args.n_envs, args.base, args.ilc_memory, scale, args.mass, args.mass_range,
-                         args.seed, args.slack_penalty, env_kwargs, args.margin_penalty, args.tension_margin)
+    env = make_train_env(args.n_envs, args.base, scale, args.mass, args.mass_range, args.seed, args.slack_penalty,
+                         env_kwargs, args.margin_penalty, args.tension_margin)
+    run_dir.mkdir(parents=True, exist_ok=True)  # only once the arguments and the env are valid
     scaler = training_obs_scaler(env)  # the normalisation the agent is trained on, stored in policy.json
     model, hp = make_model(args, env, run_dir)
     fmt = ["csv"] + ([] if args.no_tensorboard else ["tensorboard"])
@@ -184,14 +262,13 @@ def main(argv=None) -> dict:
     config = {
         "algorithm": args.algo,
         "base": args.base,
-        "ilc_memory": args.ilc_memory,
         "gains": "plant",
         "scale": scale,
         "obs_scaler": scaler.to_dict(),
         "seed": args.seed,
         "total_steps": args.total_steps,
         "n_envs": args.n_envs,
-        "vec": args.vec,
+        "git_commit": git_commit(),
         "payload_mass": args.mass,
         "payload_mass_range": args.mass_range,
         "slack_penalty": args.slack_penalty,
@@ -209,7 +286,7 @@ def main(argv=None) -> dict:
     evaluator = PaperTrialEvalCallback(run_dir, args.eval_freq, args.eval_masses, config, save_fn, progress,
                                        verbose=args.verbose)
     ckpt = CheckpointCallback(max(args.checkpoint_freq // args.n_envs, 1), str(run_dir / "checkpoints"),
-                              name_prefix=f"{args.algo}_{args.base}")
+                              name_prefix=f"{args.algo}_{tag}")
     limiter = TimeLimitCallback(args.time_limit)
     callbacks = CallbackList([progress, EpisodeStatsCallback(), evaluator, ckpt, limiter])
     t0 = time.perf_counter()
