@@ -38,7 +38,8 @@ USER_MODULE = textwrap.dedent(
 
         @classmethod
         def from_env(cls, env):
-            return cls(PDController.from_env(env))
+            # fixed gains (tuned for the env's load), so that halving them here sticks
+            return cls(PDController.from_env(env, gain_payload_mass=env.unwrapped.model.payload_mass))
 
         def begin_trial(self, trial, info=None, index=0):
             self.trials.append(trial)
@@ -127,6 +128,12 @@ def test_bad_specs_fail_clearly(user_module):
         load_class("no_such_module_xyz:Foo")
     with pytest.raises(ValueError, match="has no attribute"):
         load_class(f"{user_module}:Missing")
+    with pytest.raises(ValueError, match="no such policy directory"):
+        make_controller("results/no_such_policy_dir", env)
+    with pytest.raises(ValueError, match="no such policy directory"):
+        make_controller("policy:results/no_such_policy_dir", env)
+    with pytest.raises(ValueError, match="no such RobustILC memory file"):
+        make_controller("ilc:no_such_memory.npz", env)
     with pytest.raises(ValueError, match="episodes"):
         run_benchmark(parse_specs(["pd"]), episodes=0)
     assert parse_specs(["pd", "pd"]) == [("pd", "pd"), ("pd#2", "pd")]

@@ -162,32 +162,42 @@ def test_freeze_base_keeps_a_learnt_ilc_memory_across_seeded_episodes():
     assert ilc.trial == 3
 
 
-def test_pd_tables_affine_in_mass_equal_pd_controller():
-    from cpmmc_gym.controllers import PDTables, pd_tables
+def test_vector_wrapper_zero_residual_equals_the_base_on_each_env_with_gymnasium_loops():
+    """A CleanRL-style loop on the native vector env: [-1, 1] actions, autoresets, base driven per env."""
+    from cpmmc_gym.controllers import make_controller
+    from cpmmc_gym.wrappers import ResidualVectorWrapper
 
-    env = make_env()
-    u = env.unwrapped
-    tables = PDTables(u.model, u.reference.q)
-    masses = np.array([3000.0, 4321.5, 10000.0])
-    kp_b, kd_b, G_b = tables(masses)
-    assert kp_b.shape == (3, 6) and G_b.shape == (3,) + u.reference.q.shape
+    masses = [3000.0, 8000.0]
+    venv = gym.make_vec("CPMMC-v0", num_envs=2, vectorization_mode="vector_entry_point", payload_masses=masses,
+                        terminate_on_slack=False, duration=0.5)
+    w = ResidualVectorWrapper(venv, make_controller("pd", venv), scale="plant")
+    assert w.action_space == gym.spaces.Box(-1.0, 1.0, (2, 6), np.float32)
+    obs, info = w.reset(seed=0)
+    q = [[info["q"][i].copy()] for i in range(2)]
+    ends = 0
+    for _ in range(2 * 50 + 1):  # two trials of 50 steps and the autoreset step between them
+        obs, r, term, trunc, info = w.step(np.zeros((2, 6), np.float32))
+        ends += int((term | trunc).sum())
+        for i in range(2):
+            q[i].append(info["q"][i].copy())
+    assert ends == 4
     for i, m in enumerate(masses):
-        e = make_env(payload_mass=float(m))
-        pd = PDController.from_env(e)
-        np.testing.assert_allclose(kp_b[i], pd.kp, rtol=1e-12)
-        np.testing.assert_allclose(kd_b[i], pd.kd, rtol=1e-12)
-        G = e.unwrapped.model.gravity_vector(u.reference.q)
-        np.testing.assert_allclose(G_b[i], G, rtol=1e-12, atol=1e-8)
-        kp, kd, G1 = pd_tables(e.unwrapped.model, u.reference.q)  # the model's own mass
-        np.testing.assert_array_equal(kp, pd.kp)
-        np.testing.assert_array_equal(G1, G)
-    kp, kd, G = pd_tables(u.model, u.reference.q, gains="paper", feedforward="none", payload_mass=7000.0)
-    np.testing.assert_array_equal(kp, PDController.from_paper(u.model, u.observation_structure).kp)
-    assert not G.any()
-    with pytest.raises(ValueError):
-        tables(-1.0)
-    with pytest.raises(ValueError):
-        PDTables(u.model, u.reference.q, gains="huge")
+        env = make_env(payload_mass=m, duration=0.5)
+        res = run_trial(env, PDController.from_env(env), seed=0)
+        np.testing.assert_allclose(np.array(q[i][:51]), res.log["q"], rtol=0, atol=1e-12)
+    scaled = ResidualVectorWrapper(venv, None, scale="plant")
+    scaled.reset(seed=0)
+    np.testing.assert_allclose(scaled.rule.scales([0, 1]), plant_residual_scale(dof=6, payload_mass=np.array(masses)))
+
+
+@pytest.mark.parametrize("bad", [np.ones(6, dtype=complex), np.ma.masked_array(np.zeros(6), mask=[1, 0, 0, 0, 0, 0]),
+                                 np.array(["a"] * 6, dtype=object), "000000", [np.nan] * 6, np.zeros(5)])
+def test_residual_rule_rejects_non_real_or_malformed_actions(bad):
+    env = make_env()
+    w = ResidualActionWrapper(env, PDController.from_env(env), scale="plant")
+    w.reset(seed=0)
+    with pytest.raises(ValueError, match="residual action"):
+        w.step(bad)
 
 
 def test_residual_controller_resolves_scale_specs():

@@ -139,6 +139,16 @@ class ResidualVecEnv(VecEnv):
         self._actions = np.zeros((num_envs, self.dof))
         self._ep_slack = np.zeros(num_envs, dtype=np.int64)
 
+    @property
+    def scale(self) -> np.ndarray:
+        """Each env's size of a unit residual action now, (N, dof) [N m, N]."""
+        return self.residual.rule.scales(np.arange(self.num_envs))
+
+    @property
+    def payload_masses(self) -> np.ndarray:
+        """Each env's load now [kg]."""
+        return self._u.payload_masses
+
     def _agent_obs(self, raw: np.ndarray) -> np.ndarray:
         return raw if self.obs_scaler is None else self.obs_scaler(raw)
 

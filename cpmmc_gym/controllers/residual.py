@@ -253,6 +253,12 @@ class ResidualRule:
             scale = self.scale if np.ndim(index) == 0 else np.broadcast_to(self.scale, (np.size(index), self.dof))
         return residual_torque(base_tau, action, scale)
 
+    def scales(self, indices) -> np.ndarray:
+        """The size of a unit action of the envs ``indices`` now, (N, dof) [N m, N]."""
+        idx = np.asarray(indices, dtype=np.int64)
+        self._reserve(int(idx.max()) + 1)
+        return self._scale_env[idx].copy()
+
     def _reserve(self, n: int) -> None:
         if n > self._scale_env.shape[0]:
             extra = np.tile(self.scale, (n - self._scale_env.shape[0], 1))
