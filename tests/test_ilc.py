@@ -230,3 +230,66 @@ def test_frozen_ilc_replays_without_learning():
     for x, y in zip(before, ilc.memory()):
         np.testing.assert_array_equal(x, y)
     np.testing.assert_array_equal(a.log["tau"], b.log["tau"])
+
+
+def _saved(tmp_path, mass=3000.0):
+    env = make_env(payload_mass=mass)
+    ilc = RobustILC.from_env(env)
+    run_trials(env, ilc, 2, seed=0)
+    path = tmp_path / "mem.npz"
+    ilc.save(path)
+    return env, path
+
+
+def test_load_rejects_corrupt_foreign_and_non_finite_files_naming_the_path(tmp_path):
+    env, good = _saved(tmp_path)
+    u = env.unwrapped
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(good.read_bytes()[:200])
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, something=np.zeros(3))
+    text = tmp_path / "text.npz"
+    text.write_text("not a zip file")
+    for path in (corrupt, foreign, text):
+        with pytest.raises(ValueError, match=str(path.name)):
+            RobustILC.load(path, u.model, u.observation_structure)
+    z = dict(np.load(good))
+    z["T_prev"][5, 2] = np.nan
+    nan = tmp_path / "nan.npz"
+    np.savez(nan, **z)
+    with pytest.raises(ValueError, match="nan.npz.*T_prev.*non-finite"):
+        RobustILC.load(nan, u.model, u.observation_structure)
+    with pytest.raises(FileNotFoundError, match="missing.npz"):
+        RobustILC.load(tmp_path / "missing.npz", u.model, u.observation_structure)
+
+
+def test_load_checks_the_payload_the_memory_was_learnt_with(tmp_path):
+    env3, path = _saved(tmp_path, mass=3000.0)
+    env10 = make_env(payload_mass=10000.0)
+    u = env10.unwrapped
+    with pytest.raises(ValueError, match="payload_mass=3000.0 kg.*10000.0 kg"):
+        RobustILC.load(path, u.model, u.observation_structure)
+    ilc = RobustILC.load(path, u.model, u.observation_structure, allow_payload_mismatch=True, frozen=True)
+    assert ilc.memory_payload_mass == 3000.0
+    run_trial(env10, ilc, seed=0)  # replays the 3 t memory on 10 t, as asked
+    # a vector env whose loads differ from the memory's is caught at begin_trial
+    venv = gym.make_vec("CPMMC-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        payload_masses=[3000.0, 7000.0], duration=0.5, terminate_on_slack=False)
+    strict = RobustILC.load(path, env3.unwrapped.model, env3.unwrapped.observation_structure, frozen=True)
+    with pytest.raises(ValueError, match="7000.0 kg"):
+        run_trials(venv, strict, 1, seed=0)
+
+
+def test_one_memory_per_env_in_the_vector_runner_equals_separate_single_env_ilcs():
+    masses = [3000.0, 7000.0]
+    venv = gym.make_vec("CPMMC-v0", num_envs=2, vectorization_mode="vector_entry_point", payload_masses=masses,
+                        duration=0.5, terminate_on_slack=False)
+    ilc = RobustILC.from_env(venv)
+    results = run_trials(venv, ilc, 3, seed=0)
+    for i, m in enumerate(masses):
+        env = make_env(payload_mass=m)
+        single = run_trials(env, RobustILC.from_env(env), 3, seed=0)
+        for j in range(3):
+            np.testing.assert_allclose(results[i][j].log["tau"], single[j].log["tau"], rtol=1e-12, atol=1e-8)
+        T_vec, _, known_vec = ilc.memory(i)
+        assert ilc.next_trial(i) == 3 and known_vec[:50].all()
