@@ -26,8 +26,7 @@ from ._jit import JIT_OPTIONS
 from .kinematics import NON_FINITE, OK, WORK_ROWS, load_kinematics_kernel, luffing_state
 from .params import IDX_BOOM_MASS, IDX_G, IDX_L, IDX_LG, IDX_THETA, IDX_TURRET_INERTIA
 
-
-SINGULAR_MASS_MATRIX = 6
+from .status import SINGULAR_MASS_MATRIX
 
 
 @njit(**JIT_OPTIONS)

@@ -9,7 +9,7 @@ class InfeasibleConfigurationError(ValueError):
     Attributes
     ----------
     status : int
-        Kernel status code (see ``cpmmc_gym.kinematics.STATUS_MESSAGES``).
+        Kernel status code (see ``cpmmc_gym.status``).
     index : int or None
         Index in the batch of the first failing state, None for a single state.
     """

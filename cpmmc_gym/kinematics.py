@@ -6,10 +6,11 @@ env (through :mod:`cpmmc_gym.batch`), the controllers and the tests all run
 the same code.  :class:`cpmmc_gym.model.CPMMCModel` is the validated public
 face of these kernels.
 
-Status codes returned by the kernels (see :data:`STATUS_MESSAGES`):
-0 ok, 1 no trilateration root (cables too short for the tips' spacing),
-2 boom tips (nearly) collinear, 3 load (nearly) in the plane of the tips,
-4 non-finite state, 5 target outside the workspace.
+Status codes returned by the kernels are defined, with their messages, in
+:mod:`cpmmc_gym.status` (re-exported here): 0 ok, 1 no trilateration root
+(cables too short for the tips' spacing), 2 boom tips (nearly) collinear,
+3 load (nearly) in the plane of the tips, 4 non-finite state, 5 target outside
+the workspace.
 """
 
 from __future__ import annotations
@@ -21,6 +22,15 @@ from numba import njit
 
 from ._jit import JIT_OPTIONS
 
+from .status import (  # noqa: F401  (re-exported: the kernels' codes)
+    COLLINEAR_TIPS,
+    LOAD_IN_TIP_PLANE,
+    NO_INTERSECTION,
+    NON_FINITE,
+    OK,
+    OUTSIDE_WORKSPACE,
+    STATUS_MESSAGES,
+)
 from .params import (
     IDX_COS_THETA,
     IDX_F,
@@ -37,28 +47,8 @@ from .params import (
     IDX_TIP_DISTANCE,
 )
 
-OK = 0
-NO_INTERSECTION = 1
-COLLINEAR_TIPS = 2
-LOAD_IN_TIP_PLANE = 3
-NON_FINITE = 4
-OUTSIDE_WORKSPACE = 5
-
 #: rows of the scratch array of :func:`load_kinematics_kernel` (9 columns)
 WORK_ROWS = 33
-
-STATUS_MESSAGES = {
-    OK: "ok",
-    NO_INTERSECTION: (
-        "infeasible: the three cable spheres do not intersect, or a cable length is <= 0 "
-        "(no real trilateration root)"
-    ),
-    COLLINEAR_TIPS: "singular: the three boom tips are (nearly) collinear",
-    LOAD_IN_TIP_PLANE: "singular: the load is (nearly) in the plane of the boom tips",
-    NON_FINITE: "non-finite state",
-    OUTSIDE_WORKSPACE: "target outside the workspace",
-}
-
 
 
 # --------------------------------------------------------------------------- luffing
@@ -394,7 +384,7 @@ def inverse_kinematics_kernel(P, Pd, Pdd, p, actuated, q, qd, qdd):
     Returns a status code (OUTSIDE_WORKSPACE when a boom cannot reach, a
     cable would have length <= 0, or the load would not hang below the tips,
     i.e. below each tip and below the plane through them: forward kinematics
-    of the result must give P back).
+    of the result must give P back, at a regular, non-singular configuration).
     """
     L = p[IDX_L]
     s = p[IDX_S]
@@ -479,12 +469,13 @@ def inverse_kinematics_kernel(P, Pd, Pdd, p, actuated, q, qd, qdd):
         q[3 + i] = l
         qd[3 + i] = ld
         qdd[3 + i] = ldd
-    # The trilateration must return this P (hanging root, not singular).
+    # The trilateration must return this P (hanging root, not singular).  A
+    # failure here means that no regular hanging configuration reaches P (far
+    # targets put the load in the plane of the tips): outside the workspace.
     tips = np.empty((3, 3))
     Pchk = np.empty(3)
-    st = forward_kinematics_kernel(q, p, actuated, tips, Pchk)
-    if st != OK:
-        return st
+    if forward_kinematics_kernel(q, p, actuated, tips, Pchk) != OK:
+        return OUTSIDE_WORKSPACE
     # A target below every tip may still lie above the (tilted) plane of the
     # tips; the hanging root is then the other one, so P is not reachable.
     tol = 1e-7 * (1.0 + max(q[3], max(q[4], q[5])))

@@ -17,20 +17,10 @@ from numba import njit
 from . import batch as _batch
 from .errors import InfeasibleConfigurationError, WorkspaceError
 from .integrator import rk4_step_batch, rk4_step_kernel
-from .kinematics import OK, OUTSIDE_WORKSPACE, STATUS_MESSAGES
-from .dynamics import SINGULAR_MASS_MATRIX
+from .status import OK, OUTSIDE_WORKSPACE, status_message
 from .params import CPMMCParams
 
 __all__ = ["CPMMCModel", "status_message"]
-
-_MESSAGES = dict(STATUS_MESSAGES)
-_MESSAGES[SINGULAR_MASS_MATRIX] = "singular: the mass matrix is not positive definite"
-
-
-def status_message(status: int) -> str:
-    """Human-readable meaning of a kernel status code."""
-    return _MESSAGES.get(int(status), f"unknown status {status}")
-
 
 def _as_batch(x, name: str, width: int) -> tuple[np.ndarray, bool]:
     """Validate ``x`` as (width,) or (N, width) finite floats; return 2-D array and batched flag."""

@@ -156,8 +156,15 @@ class JointReference:
         Pd = np.asarray(path.velocity(t), dtype=float)
         Pdd = np.asarray(path.acceleration(t), dtype=float)
         for name, a in (("position", P), ("velocity", Pd), ("acceleration", Pdd)):
-            if a.shape != (t.size, 3) or not np.isfinite(a).all():
-                raise ValueError(f"path.{name}(t) must return finite values of shape ({t.size}, 3), got {a.shape}")
+            if a.shape != (t.size, 3):
+                raise ValueError(f"path.{name}(t) must return an array of shape ({t.size}, 3), got {a.shape}")
+            bad = np.argwhere(~np.isfinite(a))
+            if bad.size:
+                k, c = (int(i) for i in bad[0])
+                raise ValueError(
+                    f"path.{name}(t) must return finite values: got {a[k, c]} at t = {t[k]:.6g} s "
+                    f"(time index {k}, coordinate {'XYZ'[c]}), {len(np.unique(bad[:, 0]))} non-finite time(s) in all"
+                )
         try:
             q, qd, qdd = model.joint_trajectory(P, Pd, Pdd)
         except WorkspaceError as exc:

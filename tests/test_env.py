@@ -21,6 +21,8 @@ import pytest
 import cpmmc_gym
 from cpmmc_gym import CPMMCModel, CPMMCParams, InfeasibleConfigurationError, WorkspaceError
 from cpmmc_gym.envs import CPMMCEnv
+from cpmmc_gym import status as st
+from cpmmc_gym.envs import layouts
 from cpmmc_gym.envs import transition as tr
 from cpmmc_gym.trajectory import FunctionPath, HelixPath
 
@@ -35,9 +37,9 @@ def plant_pd(env, omega: float = 2.0, gain_mass: float = 3000.0):
     ``gain_mass`` (MODEL.md s. 7).  Reads only the observation and k.
     """
     u = env.unwrapped
-    inertia = np.diag(u.model.mass_matrix(u.reference.q[0], payload_mass=gain_mass))
+    inertia = np.diag(u.model.mass_matrix(u.joint_reference.q[0], payload_mass=gain_mass))
     kp, kd = omega**2 * inertia, 2.0 * omega * inertia
-    G = u.model.gravity_vector(u.reference.q)
+    G = u.model.gravity_vector(u.joint_reference.q)
     lay = u.observation_structure
 
     def act(obs, k):
@@ -108,8 +110,8 @@ def test_default_env_is_the_papers_case_study():
     assert env.action_space.shape == (6,)
     # reference: eq. 97 on the control grid t_k = k dt, over one revolution (4 s)
     t = np.arange(401) * 0.01
-    np.testing.assert_allclose(env.reference.t, t, atol=1e-12)
-    np.testing.assert_allclose(env.reference.P, helix_eq97(t), atol=1e-12)
+    np.testing.assert_allclose(env.joint_reference.t, t, atol=1e-12)
+    np.testing.assert_allclose(env.joint_reference.P, helix_eq97(t), atol=1e-12)
     # repetitive disturbance: eq. 98 at every RK4 stage time (2 n_substeps half-steps per control step)
     stages = 2 * s.n_substeps
     stage_t = np.arange(stages * 400 + 1) * (0.01 / stages)
@@ -152,7 +154,7 @@ def test_observation_is_float32_within_finite_bounds_with_named_slices():
     for sl in lay.values():
         covered[sl] += 1
     assert (covered == 1).all()  # the slices partition the observation
-    assert set(lay) == {"joint_error", "joint_velocity_error", "q", "qdot", "load_error", "load_velocity_error", "phase"}
+    assert set(lay) == {"joint_error", "joint_velocity_error", "q", "qdot", "load_position_error", "load_velocity_error", "phase"}
     act = plant_pd(env)
     obs, info = env.reset(seed=1)
     for _ in range(30):
@@ -164,7 +166,7 @@ def test_observation_is_float32_within_finite_bounds_with_named_slices():
     np.testing.assert_allclose(obs[lay["joint_error"]], info["q_desired"] - info["q"], rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(obs[lay["joint_velocity_error"]], info["qdot_desired"] - info["qdot"], rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(env.model.forward_kinematics(info["q"]), info["load_position"], atol=1e-9)
-    np.testing.assert_allclose(obs[lay["load_error"]], info["load_reference"] - info["load_position"], atol=1e-6)
+    np.testing.assert_allclose(obs[lay["load_position_error"]], info["load_reference"] - info["load_position"], atol=1e-6)
     P_dot = env.model.load_velocity(info["q"], info["qdot"])
     np.testing.assert_allclose(obs[lay["load_velocity_error"]], helix_eq97_velocity(info["t"]) - P_dot, atol=1e-5)
     assert obs[lay["phase"]][0] == pytest.approx(info["t"] / 4.0)
@@ -364,7 +366,7 @@ def test_repetitive_disturbance_gives_identical_trials_for_identical_actions():
 
 # ------------------------------------------------------------- terminations
 def _gravity(env):
-    return env.model.gravity_vector(env.reference.q[0])
+    return env.model.gravity_vector(env.joint_reference.q[0])
 
 
 TERMINATIONS = {
@@ -495,9 +497,9 @@ def test_kernel_status_codes_map_to_documented_reasons():
     assert 2 * (pr.boom_length * math.cos(pr.luffing_angle) - pr.boom_foot_offset) < pr.crane_spacing * math.sqrt(3) / 2
     assert s.termination_reason(0) is None
     expected = {1: "infeasible_geometry", 2: "singular_geometry", 3: "singular_geometry", 4: "non_finite_state",
-                5: "infeasible_geometry", 6: "singular_geometry", tr.CABLE_SLACK: "cable_slack",
-                tr.LOAD_ERROR_LIMIT: "load_error_limit", tr.LOAD_BELOW_GROUND: "load_below_ground",
-                tr.STATE_OUT_OF_BOUNDS: "state_out_of_bounds"}
+                5: "infeasible_geometry", 6: "singular_geometry", st.CABLE_SLACK: "cable_slack",
+                st.LOAD_ERROR_LIMIT: "load_error_limit", st.LOAD_BELOW_GROUND: "load_below_ground",
+                st.STATE_OUT_OF_BOUNDS: "state_out_of_bounds"}
     for code, reason in expected.items():
         assert s.termination_reason(code) == reason
     # the kernel passes a geometry status through, restores the state and stays finite
@@ -505,8 +507,8 @@ def test_kernel_status_codes_map_to_documented_reasons():
     env.reset(seed=0)
     env._state[0, 3] = -1.0  # a cable of negative length: no hanging configuration
     bad = env._state.copy()
-    obs = np.empty(31, np.float32)
-    rs, rp = np.empty(15), np.empty(6 * 3 + 6 + tr.N_SCALARS)
+    obs = np.empty(layouts.observation_size(6), np.float32)
+    rs, rp = np.empty(layouts.width(s.state_layout)), np.empty(layouts.width(s.step_layout))
     code = tr.transition_kernel(env._state, np.zeros(6), 0, s.disturbance_table, s.ref_table, 3000.0,
                                 env._p, False, s.settings, s.action_limit, s.obs_low, s.obs_high,
                                 env._scratch, obs, rs, rp)

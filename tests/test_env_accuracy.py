@@ -15,9 +15,9 @@ from cpmmc_gym.envs import CPMMCEnv
 
 def closed_loop_trial(**kwargs):
     env = CPMMCEnv(terminate_on_slack=False, **kwargs)
-    inertia = np.diag(env.model.mass_matrix(env.reference.q[0]))
+    inertia = np.diag(env.model.mass_matrix(env.joint_reference.q[0]))
     kp, kd = 4.0 * inertia, 4.0 * inertia  # omega = 2 rad/s, critically damped
-    G = env.model.gravity_vector(env.reference.q)
+    G = env.model.gravity_vector(env.joint_reference.q)
     lay = env.observation_structure
     obs, info = env.reset(seed=0)
     while True:

@@ -51,7 +51,7 @@ def test_one_batched_kernel_call_per_step(monkeypatch):
         return original(*args)
 
     monkeypatch.setattr(tr, "transition_batch", counting)
-    G = venv.model.gravity_vector(venv.reference.q[0])
+    G = venv.model.gravity_vector(venv.joint_reference.q[0])
     for _ in range(5):
         venv.step(np.tile(G, (8, 1)))
     assert calls == [8] * 5
@@ -67,9 +67,9 @@ def test_vector_env_equals_single_envs_side_by_side_across_autoresets():
     venv = make_vec(N, payload_masses=masses, **kw)
     singles = [CPMMCEnv(payload_mass=m, **kw) for m in masses]
     lay = venv.observation_structure
-    kp, kd = pd_gains(venv.model, venv.reference)
-    G = [venv.model.gravity_vector(venv.reference.q, payload_mass=m) for m in masses]
-    np.testing.assert_allclose(G[1], singles[1].model.gravity_vector(singles[1].reference.q))
+    kp, kd = pd_gains(venv.model, venv.joint_reference)
+    G = [venv.model.gravity_vector(venv.joint_reference.q, payload_mass=m) for m in masses]
+    np.testing.assert_allclose(G[1], singles[1].model.gravity_vector(singles[1].joint_reference.q))
 
     v_obs, v_info = venv.reset(seed=0)
     s_obs, s_info = zip(*(e.reset(seed=0) for e in singles))
@@ -110,7 +110,7 @@ def test_vector_env_equals_single_envs_side_by_side_across_autoresets():
 def test_autoreset_is_next_step():
     venv = make_vec(2, duration=0.03)
     obs0, _ = venv.reset(seed=0)
-    G = venv.model.gravity_vector(venv.reference.q[0])
+    G = venv.model.gravity_vector(venv.joint_reference.q[0])
     A = np.tile(G, (2, 1))
     for k in range(3):
         obs, rew, term, trunc, infos = venv.step(A)
@@ -153,14 +153,14 @@ def test_payload_mass_range_randomises_reproducibly_and_matches_fixed_masses():
     # the drawn masses act on the plant: same as fixed per-env masses, and heavier loads sag more
     fixed = make_vec(6, payload_masses=m0, **kw)
     fixed.reset(seed=0)
-    G = venv.model.gravity_vector(venv.reference.q[0], payload_mass=3000.0)
+    G = venv.model.gravity_vector(venv.joint_reference.q[0], payload_mass=3000.0)
     A = np.tile(G, (6, 1))
     for _ in range(5):
         o_r, *_ = venv.step(A)
         o_f, *_, i_f = fixed.step(A)
     np.testing.assert_array_equal(o_r, o_f)
     lay = venv.observation_structure
-    sag = o_r[:, lay["load_error"]][:, 2]  # P_d - P along Z: the load falls behind the climbing path
+    sag = o_r[:, lay["load_position_error"]][:, 2]  # P_d - P along Z: the load falls behind the climbing path
     order = np.argsort(m0)
     assert (np.diff(sag[order]) > 0).all()  # strictly more sag for heavier loads (less lift per mass)
     # every autoreset draws the env's mass again
@@ -177,7 +177,7 @@ def test_vector_noise_is_seeded_and_independent_between_envs():
     def run(seed):
         venv = make_vec(3, **kw)
         obs, _ = venv.reset(seed=seed)
-        G = venv.model.gravity_vector(venv.reference.q[0])
+        G = venv.model.gravity_vector(venv.joint_reference.q[0])
         out = [obs]
         for _ in range(4):
             out.append(venv.step(np.tile(G, (3, 1)))[0])
@@ -227,7 +227,7 @@ def test_actuated_vector_env_matches_single():
     single = CPMMCEnv(luffing="actuated", duration=0.1)
     v_obs, _ = venv.reset(seed=0)
     s_obs, _ = single.reset(seed=0)
-    G = single.model.gravity_vector(single.reference.q[0])
+    G = single.model.gravity_vector(single.joint_reference.q[0])
     for _ in range(10):
         v_obs, v_rew, *_ = venv.step(np.tile(G, (2, 1)))
         s_obs, s_rew, *_ = single.step(G)
@@ -241,7 +241,7 @@ def test_reset_envs_restarts_the_masked_envs_now_and_cancels_their_autoreset():
     venv = gym.make_vec("CPMMC-v0", num_envs=3, vectorization_mode="vector_entry_point", duration=0.03)
     u = venv.unwrapped if hasattr(venv, "unwrapped") else venv
     obs0, _ = venv.reset(seed=0)
-    hold = np.tile(u.model.gravity_vector(u.reference.q[0]), (3, 1))
+    hold = np.tile(u.model.gravity_vector(u.joint_reference.q[0]), (3, 1))
     for _ in range(2):
         venv.step(hold)
     assert (u.step_index == 2).all()

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any
+import sys
+import warnings
+from typing import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -10,11 +12,13 @@ from gymnasium import spaces
 from gymnasium import logger
 
 from ..metrics import trial_metrics
+from ..params import CPMMCParams
+from ..trajectory import CartesianPath, JointReference
 from . import transition as tr
-from .transition import (
+from .layouts import (
     S_CLIPPED, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_TRACK, S_REWARD, S_SLACK,
 )
-from .trial import TrialSetup, requested_trial
+from .trial import TrialLog, TrialSetup, build_trial_log, as_action_array, check_flag, requested_trial, trial_setup_arguments
 
 
 class CPMMCEnv(gym.Env):
@@ -78,7 +82,9 @@ class CPMMCEnv(gym.Env):
 
     At every step: ``trial`` j, ``k``, ``t`` [s]; the state ``q``, ``qdot``,
     ``load_position`` and the desired ``q_desired``, ``qdot_desired``,
-    ``qddot_desired``, ``load_reference`` at step k; ``load_error`` [m];
+    ``qddot_desired``, ``load_reference`` at step k; ``load_error`` [m], the
+    scalar |P_d - P| (the observation's 3-vector P_d - P is the slice
+    ``observation_structure["load_position_error"]``);
     for the step just taken ``tau_applied`` (after clipping),
     ``action_clipped``, ``tau_disturbance`` (at its start),
     ``cable_tensions``, ``lateral_forces`` [N], ``actuator_powers`` [W];
@@ -93,8 +99,15 @@ class CPMMCEnv(gym.Env):
     r = w_track exp(-|P - P_d| / 0.25 m) - w_effort mean((tau / limit)^2)
     - w_lateral mean(|F_lat|) / 1000 N, defaults w = (1, 0.1, 0.1).  Why: it
     ranks controllers as the paper does, load tracking first, then effort and
-    the lateral (off-plane) load on the booms; the tracking term is bounded in
-    [0, 1] so that a failing episode cannot earn more by ending early.  The
+    the lateral (off-plane) load on the booms.  The tracking term is in
+    [0, 1] and the effort term in [-1, 0] (the action is clipped), but the
+    lateral term is unbounded below: |F_lat| has no a-priori bound.  So with
+    ``terminate_on_*`` rules off, ending early never pays only as long as
+    w_track r_track + w_effort r_effort + w_lateral r_lateral >= 0 on the
+    steps given up, i.e. while the mean lateral force stays below
+    ``lateral_scale`` (w_track r_track - w_effort) / w_lateral; a policy
+    that drives larger lateral forces can earn more by ending the trial
+    (the reward will be revisited, with a version bump, in ``-v1``).  The
     terms are in ``info["reward_tracking"]``, ``["reward_effort"]``,
     ``["reward_lateral"]``.  For constrained RL, ``info["cost"]`` is 1 on a
     step with a slack cable, ``info["constraint_tension_margin"]`` the
@@ -103,10 +116,10 @@ class CPMMCEnv(gym.Env):
 
     ## Starting State
 
-    Deterministic: q(0) = IK(P_d(0)), q_dot(0) = q_d_dot(0) (MODEL.md s. 7).
+    Deterministic: q(0) = IK(P_d(0)), q_dot(0) = q_d_dot(0) (``docs/model.md`` s. 7).
     Each reset starts the next trial (``info["trial"]`` + 1); a reset with a
     ``seed`` starts a new experiment at trial 0, and ``options={"trial": j}``
-    sets the index explicitly.
+    sets the index explicitly, an integer 0 <= j < 2**62.
 
     ## Episode End
 
@@ -122,13 +135,25 @@ class CPMMCEnv(gym.Env):
     the env rejects it and reports the last valid state, the one at the
     start of the step, so that nothing returned is NaN; the other reasons
     report the state reached.  ``info["cost"]`` and the constraint terms are
-    there on every step for constrained RL.  On the last step
-    ``info["trial_log"]`` holds the whole trial's arrays
-    (:meth:`trial_log`) and ``info["trial_metrics"]`` its summary
-    (``cpmmc_gym.metrics.trial_metrics``: per-joint max position and
-    velocity errors, max and RMS load error, max lateral force per crane,
-    max tension, max |power| per actuator, energy used, slack events).
-    Stepping after the end warns and does nothing.
+    there on every step for constrained RL.
+
+    On the last step of a trial (termination, truncation at ``duration``,
+    or truncation by a ``TimeLimit`` wrapper, e.g. ``gym.make(...,
+    max_episode_steps=50)``), ``info["trial_log"]`` holds the whole trial's
+    arrays (:meth:`trial_log`, a read-only mapping) and
+    ``info["trial_metrics"]`` its summary, a JSON-ready dict
+    (:func:`cpmmc_gym.metrics.trial_metrics`) with the keys ``steps`` (the
+    number of control steps taken), ``max_joint_error`` and
+    ``max_joint_velocity_error`` (dof,) [rad, m], ``max_load_error`` and
+    ``rms_load_error`` [m], ``max_lateral_force`` (3,) [N],
+    ``max_cable_tension`` and ``min_cable_tension`` (3,) [N],
+    ``max_power`` (dof,) [W], ``energy_used`` [J] and ``slack_events``
+    (the number of control steps with a slack cable).  ``env.n_steps`` =
+    ``duration / dt`` is the full trial's number of control steps K, the
+    length of a learning controller's memory (k = 0..K-1).
+
+    ``step`` before the first ``reset`` raises a RuntimeError.  Stepping
+    after the end warns and does nothing (Gymnasium's usual behaviour).
 
     ## Arguments
 
@@ -145,37 +170,65 @@ class CPMMCEnv(gym.Env):
     | `n_substeps` | int | 1 | RK4 steps per control step (1 is within nanometres of 16; `tests/test_env_accuracy.py`) |
     | `disturbance` | str or callable | `"paper"` | `"paper"` (eq. 98), `"none"`, or `f(t: (K,)) -> (K, dof)` |
     | `disturbance_noise_std` | float or array | 0.0 | seeded non-repetitive noise on top [N m, N] |
-    | `reference` | CartesianPath | helix (eq. 97) | desired load path (`cpmmc_gym.trajectory`) |
-    | `reward_weights` | dict | `{"tracking": 1, "effort": 0.1, "lateral": 0.1}` | reward weights |
+    | `reference` | CartesianPath | None (helix, eq. 97) | desired load path (`cpmmc_gym.trajectory`); kept as `env.reference_path`, its image on the control grid is `env.joint_reference` |
+    | `reward_weights` | dict | None (`{"tracking": 1, "effort": 0.1, "lateral": 0.1}`) | reward weights; missing keys keep their default |
     | `tracking_scale` | float | 0.25 | length scale of the tracking term [m] |
     | `lateral_scale` | float | 1000.0 | force scale of the lateral term [N] |
     | `min_tension` | float | 0.0 | slack threshold [N] |
     | `terminate_on_slack` | bool | True | end the episode on slack (else count it in the log) |
     | `max_load_error` | float | 2.0 | termination bound on |P - P_d| [m] |
     | `observation_noise_std` | float or array | 0.0 | seeded Gaussian noise on the observation (scalar or per entry) |
-    | `action_limits` | dict or array | see above | keys `slewing`, `winch`, `cylinder` |
-    | `params` | CPMMCParams | Table 1 | full parameter set; `payload_mass` and `luffing`, when given, override its two fields |
+    | `action_limits` | dict or array | None (see above) | keys `slewing`, `winch`, `cylinder` |
+    | `params` | CPMMCParams | None (Table 1) | full parameter set; `payload_mass` and `luffing`, when given, override its two fields |
     | `record_log` | bool | True | keep the trial log (off: faster, no `trial_log`) |
     | `render_mode` | str | None | `"human"` or `"rgb_array"` |
 
     ## Version History
 
-    * v0: initial release.
+    * v0: initial release.  (Attribute renames without a change of numbers:
+      the observation slice ``load_error`` is now ``load_position_error``;
+      ``env.reference``, a JointReference, is now ``env.joint_reference``,
+      the old name a deprecated alias.)
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
 
-    def __init__(self, render_mode: str | None = None, record_log: bool = True, **kwargs: Any):
+    def __init__(
+        self,
+        payload_mass: float | None = None,
+        luffing: str | None = None,
+        duration: float = 4.0,
+        dt: float = 0.01,
+        n_substeps: int = 1,
+        disturbance: str | Callable = "paper",
+        disturbance_noise_std: float | np.ndarray = 0.0,
+        reference: CartesianPath | None = None,
+        reward_weights: dict | None = None,
+        tracking_scale: float = 0.25,
+        lateral_scale: float = 1000.0,
+        min_tension: float = 0.0,
+        terminate_on_slack: bool = True,
+        max_load_error: float = 2.0,
+        observation_noise_std: float | np.ndarray = 0.0,
+        action_limits: dict | np.ndarray | None = None,
+        params: CPMMCParams | None = None,
+        record_log: bool = True,
+        render_mode: str | None = None,
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
-        self.record_log = bool(record_log)
-        self.setup = TrialSetup(**kwargs)
+        self.record_log = check_flag("record_log", record_log)
+        self.setup = TrialSetup(**trial_setup_arguments(locals()))
         s = self.setup
         self.model = s.model
-        self.reference = s.joint_reference
+        #: the desired load path (the ``reference`` argument, or the default helix)
+        self.reference_path: CartesianPath = s.reference
+        #: the path on the control grid t_k, k = 0..K, with its joint-space image q_d = IK(P_d)
+        self.joint_reference: JointReference = s.joint_reference
         self.dof = d = self.model.dof
         self.dt = s.dt
+        #: K, the number of control steps of a full trial
         self.n_steps = s.n_steps
         self.action_space = spaces.Box(-s.action_limit.astype(np.float32), s.action_limit.astype(np.float32), dtype=np.float32)
         self.observation_space = spaces.Box(s.obs_low_f32, s.obs_high_f32, dtype=np.float32)
@@ -183,7 +236,7 @@ class CPMMCEnv(gym.Env):
         self._p = self.model.params.vector()
         self._actuated = self.model.params.luffing == "actuated"
         self._mass = float(s.params.payload_mass)
-        self._n_obs = 4 * d + 7
+        self._n_obs = s.n_obs
         self._state = np.array(s.initial_state)  # rows q, q_dot; updated in place by the kernel
         self._scratch = tr.make_scratch(d)
         # the kernel's per-env constants, bound once (reference, mass, parameters, settings, bounds, scratch)
@@ -196,19 +249,21 @@ class CPMMCEnv(gym.Env):
         self._obs_noise = bool(np.any(s.observation_noise_std > 0))
         self._times = s.times.tolist()
         self._action_shape = (d,)
-        # record and reference columns, named in transition.py / trial.py
+        # record and reference columns, named in layouts.py
         sl, st, de = s.state_layout, s.step_layout, s.desired_layout
-        self._w_state = sl["load_position"].stop
-        self._w_step = st["scalars"].stop
+        self._w_state = max(x.stop for x in sl.values())
+        self._w_step = max(x.stop for x in st.values())
         self._sc = st["scalars"]
         self._sl_q, self._sl_qd, self._sl_P = sl["q"], sl["qdot"], sl["load_position"]
         self._sl_tau, self._sl_dist = st["tau"], st["tau_disturbance"]
         self._sl_ten, self._sl_lat, self._sl_pow = st["cable_tensions"], st["lateral_forces"], st["actuator_powers"]
         self._sl_qdes, self._sl_qddes = de["q_desired"], de["qdot_desired"]
         self._sl_qdd, self._sl_Pd = de["qddot_desired"], de["load_reference"]
+        self._log_limit = self.n_steps  # the step that ends the trial, TimeLimit included (set at reset)
         self._trial = -1
         self._k = 0
         self._done = True
+        self._was_reset = False
         self._termination_reason = None
         self._last_obs = s.initial_observation.copy()
         self._rec_state = s.initial_state_record  # latest state record (read-only)
@@ -218,6 +273,15 @@ class CPMMCEnv(gym.Env):
         self._renderer = None
 
     # ------------------------------------------------------------------ API
+    @property
+    def reference(self) -> JointReference:
+        """Deprecated alias of :attr:`joint_reference` (the ``reference`` argument is :attr:`reference_path`)."""
+        warnings.warn(
+            "env.reference is deprecated: use env.joint_reference (the JointReference) or env.reference_path "
+            "(the CartesianPath given as reference=)", DeprecationWarning, stacklevel=2,
+        )
+        return self.joint_reference
+
     @property
     def trial(self) -> int:
         """Index j of the current trial (0 after the first reset)."""
@@ -232,7 +296,10 @@ class CPMMCEnv(gym.Env):
         self._state[:] = s.initial_state
         self._k = 0
         self._done = False
+        self._was_reset = True
         self._termination_reason = None
+        limit = _time_limit_of(self)
+        self._log_limit = self.n_steps if limit is None else min(limit, self.n_steps)
         # Fresh arrays every trial: the (read-only) views handed out in info are
         # never shared between two calls, and stay valid after the trial.
         self._desired = np.array(s.desired_table)
@@ -250,7 +317,7 @@ class CPMMCEnv(gym.Env):
             self._rec_state = s.initial_state_record.copy()
         rs = self._rec_state
         des = self._desired[0]
-        info = self._state_info(0, 0.0, rs, des, float(np.linalg.norm(des[self._sl_Pd] - rs[self._sl_P])))
+        info = self._state_info(0, 0.0, rs, des, s.initial_load_error)
         info["termination_reason"] = None
         self._last_obs = self._observation(s.initial_observation.copy())
         if self.render_mode == "human":
@@ -262,9 +329,11 @@ class CPMMCEnv(gym.Env):
         if not (
             type(a) is np.ndarray and a.shape == self._action_shape and a.dtype.char in "fd" and a.flags.c_contiguous
         ):
-            a = self._validate_action(action)
+            a = as_action_array(action, self._action_shape)
         if self._done:
-            self._validate_action(action)  # bad actions are rejected even here
+            if not self._was_reset:
+                raise RuntimeError("CPMMCEnv.step() called before reset(): call reset() first")
+            as_action_array(action, self._action_shape)  # bad actions are rejected even here
             logger.warn(
                 "You are calling 'step()' even though this environment has already returned terminated = True "
                 "or truncated = True. Call 'reset()' first; this step does nothing."
@@ -319,9 +388,9 @@ class CPMMCEnv(gym.Env):
             self._done = True
             self._termination_reason = self.setup.termination_reason(code)
             info["termination_reason"] = self._termination_reason
-            if self.record_log:
-                info["trial_log"] = self.trial_log()
-                info["trial_metrics"] = trial_metrics(info["trial_log"], self.dt)
+        if (terminated or kk >= self._log_limit) and self.record_log:
+            info["trial_log"] = self.trial_log()
+            info["trial_metrics"] = trial_metrics(info["trial_log"], self.dt)
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
@@ -342,8 +411,8 @@ class CPMMCEnv(gym.Env):
             "load_error": load_error,
         }
 
-    def trial_log(self) -> dict:
-        """Copies of the current trial's log arrays, up to the last step taken.
+    def trial_log(self) -> TrialLog:
+        """Copies of the current trial's log arrays, up to the last step taken, as a read-only mapping.
 
         Keys: ``t`` (K+1,) [s]; ``q``, ``qdot``, ``q_desired``, ``qdot_desired``
         (K+1, dof); ``load_position``, ``load_reference`` (K+1, 3) [m];
@@ -352,53 +421,20 @@ class CPMMCEnv(gym.Env):
         (K, 3) [N]; ``slack`` (K,) bool; ``reward`` (K,); and
         ``termination_reason``, ``trial``, ``payload_mass``.  Row k of the
         step arrays is the step from t_k to t_{k+1}.  After an invalid-state
-        termination the last state row is the last valid state.
+        termination the last state row is the last valid state.  A
+        :class:`~cpmmc_gym.envs.trial.TrialLog` (a Mapping, not a dict, so
+        that Gymnasium's vector envs carry it whole); ``dict(log)`` copies it.
         """
         if not self.record_log:
             raise RuntimeError("trial_log() needs record_log=True")
         if self._log_state is None:
             raise RuntimeError("trial_log() needs a reset() first")
-        k = self._k
-        ls = self._log_state[: k + 1]
-        lp = self._log_step[:k]
-        ref = self.reference
-        sl = self.setup.state_layout
-        st = self.setup.step_layout
-        sc = lp[:, st["scalars"]]
-        return {
-            "t": self.setup.times[: k + 1].copy(),
-            "q": ls[:, sl["q"]].copy(),
-            "qdot": ls[:, sl["qdot"]].copy(),
-            "q_desired": ref.q[: k + 1].copy(),
-            "qdot_desired": ref.q_dot[: k + 1].copy(),
-            "load_position": ls[:, sl["load_position"]].copy(),
-            "load_reference": ref.P[: k + 1].copy(),
-            "tau": lp[:, st["tau"]].copy(),
-            "tau_disturbance": lp[:, st["tau_disturbance"]].copy(),
-            "cable_tensions": lp[:, st["cable_tensions"]].copy(),
-            "lateral_forces": lp[:, st["lateral_forces"]].copy(),
-            "actuator_powers": lp[:, st["actuator_powers"]].copy(),
-            "slack": sc[:, tr.S_SLACK] > 0.0,
-            "reward": sc[:, tr.S_REWARD].copy(),
-            "termination_reason": self._termination_reason,
-            "trial": self._trial,
-            "payload_mass": self.setup.params.payload_mass,
-        }
+        return build_trial_log(
+            self.setup, self._log_state, self._log_step, self._k, self._termination_reason, self._trial,
+            self.setup.params.payload_mass,
+        )
 
     # ------------------------------------------------------------ internals
-    def _validate_action(self, action) -> np.ndarray:
-        if isinstance(action, (str, bytes)):
-            raise ValueError(f"action must be a numeric array of shape ({self.dof},) [N m, N], got {action!r}")
-        try:
-            tau = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be a numeric array of shape ({self.dof},) [N m, N], got {action!r}") from exc
-        if tau.shape != (self.dof,):
-            raise ValueError(f"action must have shape ({self.dof},) [N m, N], got {tau.shape}")
-        if not np.isfinite(tau).all():
-            raise ValueError(f"action must be finite [N m, N]; got {tau.tolist()}")
-        return np.ascontiguousarray(tau)
-
     def _observation(self, obs: np.ndarray) -> np.ndarray:
         """``obs`` plus the configured seeded observation noise (in place), kept within the bounds."""
         if self._obs_noise:
@@ -418,7 +454,7 @@ class CPMMCEnv(gym.Env):
         if self._renderer is None:
             from .render import CPMMCRenderer
 
-            self._renderer = CPMMCRenderer(self.model, self.reference, self.render_mode)
+            self._renderer = CPMMCRenderer(self.model, self.joint_reference, self.render_mode)
         P = np.asarray(self._rec_state[self._sl_P])
         return self._renderer.draw(self._state[0].copy(), P, self._k * self.dt)
 
@@ -426,3 +462,23 @@ class CPMMCEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _time_limit_of(env: CPMMCEnv) -> int | None:
+    """``max_episode_steps`` of a ``TimeLimit`` wrapping ``env``, found from inside ``env.reset``.
+
+    ``gym.make(..., max_episode_steps=n)`` gives the unwrapped env a spec
+    with ``max_episode_steps=None`` and truncates in the wrapper, so the env
+    cannot know from its own state that a step is the last; it finds the
+    wrapper among the callers of its ``reset`` (TimeLimit.reset calls it
+    through the wrapper chain).  Called once per reset; None without one.
+    """
+    frame = sys._getframe(2)
+    for _ in range(32):
+        if frame is None:
+            return None
+        owner = frame.f_locals.get("self")
+        if isinstance(owner, gym.wrappers.TimeLimit) and owner.unwrapped is env:
+            return int(owner._max_episode_steps)
+        frame = frame.f_back
+    return None

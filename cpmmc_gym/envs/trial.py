@@ -8,17 +8,19 @@ the action limits, the observation bounds and the reward settings.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import numpy as np
 
 from ..disturbances import NoDisturbance, PaperDisturbance, SmoothNoise, sample_on_grid
-from .. import kinematics as kin
-from ..dynamics import SINGULAR_MASS_MATRIX
 from ..model import CPMMCModel
 from ..params import CPMMCParams
+from ..status import termination_reason
 from ..trajectory import CartesianPath, HelixPath, JointReference
+from . import layouts as lay
 from . import transition as tr
 
 #: Default actuator limits: slewing torque [N m], winch force [N], cylinder force [N].
@@ -29,42 +31,132 @@ DEFAULT_ACTION_LIMITS = {"slewing": 2.0e5, "winch": 2.0e5, "cylinder": 2.0e6}
 
 DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "effort": 0.1, "lateral": 0.1}
 
-TERMINATION_REASONS = {
-    kin.NO_INTERSECTION: "infeasible_geometry",
-    kin.COLLINEAR_TIPS: "singular_geometry",
-    kin.LOAD_IN_TIP_PLANE: "singular_geometry",
-    kin.NON_FINITE: "non_finite_state",
-    kin.OUTSIDE_WORKSPACE: "infeasible_geometry",
-    SINGULAR_MASS_MATRIX: "singular_geometry",
-    tr.CABLE_SLACK: "cable_slack",
-    tr.LOAD_ERROR_LIMIT: "load_error_limit",
-    tr.LOAD_BELOW_GROUND: "load_below_ground",
-    tr.STATE_OUT_OF_BOUNDS: "state_out_of_bounds",
-}
+#: Trial indices j are integers with 0 <= j < MAX_TRIAL (both envs; int64 with room to count on).
+MAX_TRIAL = 2**62
 
 
 def requested_trial(options: dict | None, seed: int | None) -> int | None:
     """The trial index a ``reset`` asks for, shared by the single and the vector env.
 
-    ``options={"trial": j}`` sets it explicitly; a seeded reset starts a new,
-    reproducible experiment at trial 0; otherwise None (the next trial).
+    ``options={"trial": j}`` sets it explicitly (0 <= j < :data:`MAX_TRIAL`);
+    a seeded reset starts a new, reproducible experiment at trial 0;
+    otherwise None (the next trial).
     """
-    options = options or {}
+    if options is None:
+        options = {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict such as {{'trial': 3}}, or None; got {options!r}")
     unknown = set(options) - {"trial"}
     if unknown:
-        raise ValueError(f"reset options must be among ['trial'], got {sorted(unknown)}")
+        raise ValueError(f"reset options must be among ['trial'], got {sorted(map(repr, unknown))}")
     if "trial" in options:
         j = options["trial"]
-        if not (isinstance(j, (int, np.integer)) and not isinstance(j, bool) and j >= 0):
-            raise ValueError(f"options['trial'] must be an integer >= 0, got {j!r}")
+        if not (is_integer(j) and 0 <= j < MAX_TRIAL):
+            raise ValueError(f"options['trial'] must be an integer in [0, 2**62), got {j!r}")
         return int(j)
     return 0 if seed is not None else None
 
 
+def is_flag(value) -> bool:
+    """A real boolean (Python or numpy), not merely truthy."""
+    return isinstance(value, (bool, np.bool_))
+
+
+def check_flag(name: str, value) -> bool:
+    """``value`` as a bool; a ValueError naming ``name`` unless it is a real boolean."""
+    if not is_flag(value):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def is_integer(value) -> bool:
+    """An integer (Python or numpy), not a bool."""
+    return isinstance(value, numbers.Integral) and not is_flag(value)
+
+
+def is_real(value) -> bool:
+    """A real number (Python or numpy, integer or float), not a bool."""
+    return isinstance(value, numbers.Real) and not is_flag(value)
+
+
+class TrialLog(Mapping):
+    """A trial's log: a read-only mapping of names to arrays (and a few scalars).
+
+    Not a ``dict`` on purpose: Gymnasium's vector envs (``SyncVectorEnv``,
+    ``AsyncVectorEnv``) merge dict-valued ``info`` entries key by key into
+    stacked arrays, which fails for trials of different lengths; any other
+    object travels whole, in an object array.  ``dict(log)`` gives a dict.
+    """
+
+    __slots__ = ("_data",)
+
+    def __init__(self, data: dict):
+        self._data = data
+
+    def __getitem__(self, key):
+        return self._data[key]
+
+    def __iter__(self):
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Mapping):
+            return NotImplemented
+        if set(self) != set(other):
+            return False
+        for key, a in self._data.items():
+            b = other[key]
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                a, b = np.asarray(a), np.asarray(b)
+                if not np.array_equal(a, b, equal_nan=a.dtype.kind == "f" and b.dtype.kind == "f"):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        return f"TrialLog(trial={self._data.get('trial')}, steps={len(self._data.get('reward', ()))}, keys={list(self._data)})"
+
+    def __reduce__(self):
+        return (TrialLog, (self._data,))
+
+
 def _positive(name, value, upper=math.inf):
-    if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value) and 0 < value < upper):
+    if not (is_real(value) and math.isfinite(value) and 0 < value < upper):
         raise ValueError(f"{name} must be a finite number in (0, {upper}), got {value!r}")
     return float(value)
+
+
+def as_action_array(action, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
+    """A validated float64, C-contiguous copy of an action (or a batch of actions).
+
+    Rejects, with a ValueError naming ``name``: strings, masked arrays,
+    arrays of non-real dtype (complex, object, strings, bools), a wrong shape
+    and non-finite entries.
+    """
+    what = f"{name} must be a real numeric array of shape {shape} [N m, N]"
+    if isinstance(action, (str, bytes, np.ma.MaskedArray)):
+        raise ValueError(f"{what}, got {type(action).__name__} {action!r}")
+    try:
+        raw = np.asarray(action)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what}, got {action!r}") from exc
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{what}, got dtype {raw.dtype} ({action!r})")
+    if raw.shape != shape:
+        raise ValueError(f"{name} must have shape {shape} [N m, N], got {raw.shape}")
+    tau = np.ascontiguousarray(raw, dtype=np.float64)
+    if not np.isfinite(tau).all():
+        if tau.ndim == 2:
+            bad = np.flatnonzero(~np.isfinite(tau).all(axis=1))
+            raise ValueError(f"{name} must be finite [N m, N]; not finite in env(s) {bad.tolist()}")
+        raise ValueError(f"{name} must be finite [N m, N]; got {tau.tolist()}")
+    return tau
 
 
 @dataclass
@@ -111,7 +203,7 @@ class TrialSetup:
         dof = self.model.dof
         self.duration = _positive("duration", self.duration, 3600.0)
         self.dt = _positive("dt", self.dt, 1.0)
-        if not (isinstance(self.n_substeps, (int, np.integer)) and 1 <= self.n_substeps <= 1000):
+        if not (is_integer(self.n_substeps) and 1 <= self.n_substeps <= 1000):
             raise ValueError(f"n_substeps must be an integer in [1, 1000], got {self.n_substeps!r}")
         self.n_steps = int(round(self.duration / self.dt))
         if self.n_steps < 1 or abs(self.n_steps * self.dt - self.duration) > 1e-9 * self.duration:
@@ -119,9 +211,11 @@ class TrialSetup:
         self.tracking_scale = _positive("tracking_scale", self.tracking_scale)
         self.lateral_scale = _positive("lateral_scale", self.lateral_scale)
         self.max_load_error = _positive("max_load_error", self.max_load_error)
-        if not (isinstance(self.min_tension, (int, float)) and math.isfinite(self.min_tension)):
+        if not (is_real(self.min_tension) and math.isfinite(self.min_tension)):
             raise ValueError(f"min_tension must be a finite number [N], got {self.min_tension!r}")
-        n_obs = 4 * dof + 7
+        self.min_tension = float(self.min_tension)
+        self.terminate_on_slack = check_flag("terminate_on_slack", self.terminate_on_slack)
+        n_obs = lay.observation_size(dof)
         try:
             obs_std = np.asarray(self.observation_noise_std, dtype=float)
         except (TypeError, ValueError):
@@ -135,14 +229,19 @@ class TrialSetup:
         # reward
         w = dict(DEFAULT_REWARD_WEIGHTS)
         if self.reward_weights is not None:
+            if not isinstance(self.reward_weights, Mapping):
+                raise ValueError(
+                    f"reward_weights must be a dict with keys among {sorted(w)}, e.g. {w}; "
+                    f"got {type(self.reward_weights).__name__} {self.reward_weights!r}"
+                )
             unknown = set(self.reward_weights) - set(w)
             if unknown:
                 raise ValueError(f"reward_weights keys must be among {sorted(w)}, got {sorted(unknown)}")
             w.update(self.reward_weights)
         for k, v in w.items():
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if not (is_real(v) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"reward_weights[{k!r}] must be a finite number >= 0, got {v!r}")
-        self.reward_weights = w
+        self.reward_weights = w = {k: float(v) for k, v in w.items()}
         # actuator limits
         if self.action_limits is None or isinstance(self.action_limits, dict):
             lim = dict(DEFAULT_ACTION_LIMITS)
@@ -166,19 +265,17 @@ class TrialSetup:
         self.joint_reference = JointReference.from_path(self.model, path, self.times)
         self.phase = np.ascontiguousarray(self.times / self.duration)
         jr = self.joint_reference
-        ref_cols = tr.reference_layout(dof)  # the columns the transition kernel reads
-        self.ref_table = np.empty((self.n_steps + 1, ref_cols["phase"].stop))
+        ref_cols = lay.reference_layout(dof)  # the columns the task kernel reads
+        self.ref_table = np.empty((self.n_steps + 1, lay.width(ref_cols)))
         for key, values in (("q", jr.q), ("qdot", jr.q_dot), ("P", jr.P), ("P_dot", jr.P_dot), ("phase", self.phase[:, None])):
             self.ref_table[:, ref_cols[key]] = values
         self.ref_table.setflags(write=False)
         # what info reports of the reference: q_d, q_d_dot, q_d_ddot, P_d (copied once per trial by the env)
-        self.desired_layout = {
-            "q_desired": slice(0, dof),
-            "qdot_desired": slice(dof, 2 * dof),
-            "qddot_desired": slice(2 * dof, 3 * dof),
-            "load_reference": slice(3 * dof, 3 * dof + 3),
-        }
-        self.desired_table = np.ascontiguousarray(np.hstack([jr.q, jr.q_dot, jr.q_ddot, jr.P]))
+        self.desired_layout = lay.desired_layout(dof)
+        self.desired_table = np.empty((self.n_steps + 1, lay.width(self.desired_layout)))
+        for key, values in (("q_desired", jr.q), ("qdot_desired", jr.q_dot), ("qddot_desired", jr.q_ddot),
+                            ("load_reference", jr.P)):
+            self.desired_table[:, self.desired_layout[key]] = values
         self.desired_table.setflags(write=False)
         # repetitive disturbance, sampled once on the RK4 stage grid
         if isinstance(self.disturbance, str):
@@ -198,33 +295,39 @@ class TrialSetup:
             raise ValueError(f"disturbance_noise_std must be a scalar or ({dof},) array >= 0 [N m, N]")
         self.disturbance_noise_std = noise
         # settings vector for the kernel
-        s = np.zeros(tr.N_SETTINGS)
-        s[tr.C_W_TRACK] = w["tracking"]
-        s[tr.C_W_EFFORT] = w["effort"]
-        s[tr.C_W_LATERAL] = w["lateral"]
-        s[tr.C_TRACK_SCALE] = self.tracking_scale
-        s[tr.C_LATERAL_SCALE] = self.lateral_scale
-        s[tr.C_MIN_TENSION] = self.min_tension
-        s[tr.C_MAX_LOAD_ERROR] = self.max_load_error
-        s[tr.C_TERMINATE_ON_SLACK] = 1.0 if self.terminate_on_slack else 0.0
-        s[tr.C_DT] = self.dt
-        s[tr.C_N_SUBSTEPS] = self.n_substeps
+        s = np.zeros(lay.N_SETTINGS)
+        s[lay.C_W_TRACK] = w["tracking"]
+        s[lay.C_W_EFFORT] = w["effort"]
+        s[lay.C_W_LATERAL] = w["lateral"]
+        s[lay.C_TRACK_SCALE] = self.tracking_scale
+        s[lay.C_LATERAL_SCALE] = self.lateral_scale
+        s[lay.C_MIN_TENSION] = self.min_tension
+        s[lay.C_MAX_LOAD_ERROR] = self.max_load_error
+        s[lay.C_TERMINATE_ON_SLACK] = 1.0 if self.terminate_on_slack else 0.0
+        s[lay.C_DT] = self.dt
+        s[lay.C_N_SUBSTEPS] = self.n_substeps
         self.settings = s
-        self.layout = tr.observation_layout(dof)
-        self.state_layout = tr.state_record_layout(dof)
-        self.step_layout = tr.step_record_layout(dof)
+        self.layout = lay.observation_layout(dof)
+        self.n_obs = n_obs
+        self.state_layout = lay.state_record_layout(dof)
+        self.step_layout = lay.step_record_layout(dof)
         self.obs_low, self.obs_high = self._observation_bounds(dof)
         self.obs_low_f32 = self.obs_low.astype(np.float32)
         self.obs_high_f32 = self.obs_high.astype(np.float32)
         # the initial state, the same in every trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0)
         self.initial_state = np.ascontiguousarray(np.stack([jr.q[0], jr.q_dot[0]]))
         obs0 = np.empty(n_obs)
-        P0 = np.empty(3)
-        st = tr.observe_kernel(jr.q[0], jr.q_dot[0], self.params.vector(), dof == 9, self.ref_table[0], obs0, P0)
+        load0 = np.empty((2, 3))
+        st = tr.observe_kernel(self.initial_state, self.params.vector(), dof == 9, self.ref_table[0], obs0, load0,
+                               tr.make_scratch(dof))
         if st != 0 or not (np.all(obs0 >= self.obs_low) and np.all(obs0 <= self.obs_high)):
             raise ValueError(f"the reference's initial state is not a valid configuration (status {st})")
         self.initial_observation = obs0.astype(np.float32)
-        self.initial_state_record = np.concatenate([jr.q[0], jr.q_dot[0], P0])
+        self.initial_state_record = np.empty(lay.width(self.state_layout))
+        for key, values in (("q", jr.q[0]), ("qdot", jr.q_dot[0]), ("load_position", load0[0])):
+            self.initial_state_record[self.state_layout[key]] = values
+        #: |P_d(0) - P(0)| of the initial state [m]
+        self.initial_load_error = float(np.linalg.norm(jr.P[0] - load0[0]))
         for a in (self.initial_state, self.initial_observation, self.initial_state_record):
             a.setflags(write=False)
 
@@ -244,20 +347,60 @@ class TrialSetup:
         """Finite bounds; leaving them ends the episode (``state_out_of_bounds``)."""
         ang = 2 * math.pi
         length = 100.0
-        low = np.empty(4 * dof + 7)
-        high = np.empty(4 * dof + 7)
-        lay = self.layout
+        low = np.empty(lay.observation_size(dof))
+        high = np.empty(lay.observation_size(dof))
+        obs_slice = self.layout
         per_joint = np.array([ang] * 3 + [length] * (dof - 3))
-        low[lay["joint_error"]], high[lay["joint_error"]] = -per_joint, per_joint
-        low[lay["joint_velocity_error"]], high[lay["joint_velocity_error"]] = -50.0, 50.0
-        low[lay["q"]] = np.array([-ang] * 3 + [0.0] * (dof - 3))
-        high[lay["q"]] = per_joint
-        low[lay["qdot"]], high[lay["qdot"]] = -50.0, 50.0
-        low[lay["load_error"]], high[lay["load_error"]] = -50.0, 50.0
-        low[lay["load_velocity_error"]], high[lay["load_velocity_error"]] = -100.0, 100.0
-        low[lay["phase"]], high[lay["phase"]] = 0.0, 1.0
+        low[obs_slice["joint_error"]], high[obs_slice["joint_error"]] = -per_joint, per_joint
+        low[obs_slice["joint_velocity_error"]], high[obs_slice["joint_velocity_error"]] = -50.0, 50.0
+        low[obs_slice["q"]] = np.array([-ang] * 3 + [0.0] * (dof - 3))
+        high[obs_slice["q"]] = per_joint
+        low[obs_slice["qdot"]], high[obs_slice["qdot"]] = -50.0, 50.0
+        low[obs_slice["load_position_error"]], high[obs_slice["load_position_error"]] = -50.0, 50.0
+        low[obs_slice["load_velocity_error"]], high[obs_slice["load_velocity_error"]] = -100.0, 100.0
+        low[obs_slice["phase"]], high[obs_slice["phase"]] = 0.0, 1.0
         return low, high
 
     def termination_reason(self, code: int) -> str | None:
-        """The ``info["termination_reason"]`` of a kernel code (None for 0, still running)."""
-        return None if code == 0 else TERMINATION_REASONS.get(int(code), f"status_{int(code)}")
+        """The ``info["termination_reason"]`` of a kernel code (None for 0, still running; :mod:`cpmmc_gym.status`)."""
+        return termination_reason(code)
+
+
+def trial_setup_arguments(namespace: dict) -> dict:
+    """The :class:`TrialSetup` arguments found in ``namespace`` (an env ``__init__``'s ``locals()``)."""
+    return {f.name: namespace[f.name] for f in fields(TrialSetup) if f.init}
+
+
+def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log_step: np.ndarray, k: int,
+                    termination_reason: str | None, trial: int, payload_mass: float) -> TrialLog:
+    """The :class:`TrialLog` of one env's trial from its log buffers, up to step ``k`` (copies).
+
+    ``log_state`` (K + 1, state record) and ``log_step`` (K, step record) are
+    the env's preallocated buffers (:mod:`cpmmc_gym.envs.layouts`); one
+    implementation for the single and the vector env.
+    """
+    ls = log_state[: k + 1]
+    lp = log_step[:k]
+    ref = setup.joint_reference
+    sl = setup.state_layout
+    st = setup.step_layout
+    sc = lp[:, st["scalars"]]
+    return TrialLog({
+        "t": setup.times[: k + 1].copy(),
+        "q": ls[:, sl["q"]].copy(),
+        "qdot": ls[:, sl["qdot"]].copy(),
+        "q_desired": ref.q[: k + 1].copy(),
+        "qdot_desired": ref.q_dot[: k + 1].copy(),
+        "load_position": ls[:, sl["load_position"]].copy(),
+        "load_reference": ref.P[: k + 1].copy(),
+        "tau": lp[:, st["tau"]].copy(),
+        "tau_disturbance": lp[:, st["tau_disturbance"]].copy(),
+        "cable_tensions": lp[:, st["cable_tensions"]].copy(),
+        "lateral_forces": lp[:, st["lateral_forces"]].copy(),
+        "actuator_powers": lp[:, st["actuator_powers"]].copy(),
+        "slack": sc[:, lay.S_SLACK] > 0.0,
+        "reward": sc[:, lay.S_REWARD].copy(),
+        "termination_reason": termination_reason,
+        "trial": int(trial),
+        "payload_mass": float(payload_mass),
+    })

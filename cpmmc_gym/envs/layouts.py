@@ -1,0 +1,243 @@
+"""Named layouts of every flat array the env kernels share: one definition each.
+
+A record layout is a tuple of field names plus one compiled function that
+gives their widths for a dof (e.g. :func:`observation_widths`): the one
+definition.  Python code reads columns by name from the dict of slices
+(:func:`observation_layout`, built by :func:`packed`); the numba kernels
+take named views of the same fields (:func:`observation_views`).  The
+scalar slots ``S_*`` and ``C_*`` are plain module-level integers
+(compile-time constants for numba) taken from the name tables
+:data:`STEP_SCALARS` and :data:`TASK_SETTINGS`.
+
+Which half of the transition owns what (``docs/model.md`` s. 7-8):
+
+* the **plant** (:mod:`cpmmc_gym.envs.plant`) owns the state and its record
+  (:func:`state_record_layout`), and fills the plant columns of the step
+  record (disturbance, tensions, lateral forces, powers, and the scalars
+  ``min_tension`` and ``max_lateral_force``);
+* the **task** (:mod:`cpmmc_gym.envs.task`) owns the reference table
+  (:func:`reference_layout`), the observation (:func:`observation_layout`),
+  the settings (:data:`TASK_SETTINGS`) and the other step-record columns
+  (applied tau, reward terms, load error, status code, flags).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from .._jit import JIT_OPTIONS
+
+__all__ = [
+    "packed",
+    "width",
+    "OBSERVATION_FIELDS",
+    "REFERENCE_FIELDS",
+    "STEP_RECORD_FIELDS",
+    "STATE_RECORD_FIELDS",
+    "observation_layout",
+    "observation_size",
+    "reference_layout",
+    "desired_layout",
+    "state_record_layout",
+    "step_record_layout",
+    "STEP_SCALARS",
+    "TASK_SETTINGS",
+]
+
+
+def packed(fields: tuple[tuple[str, int], ...]) -> dict[str, slice]:
+    """Consecutive slices of the ``(name, width)`` fields, in order."""
+    out, start = {}, 0
+    for name, n in fields:
+        out[name] = slice(start, start + n)
+        start += n
+    return out
+
+
+def width(layout: dict[str, slice]) -> int:
+    """Length of an array with this layout (the end of its last slice)."""
+    return max(s.stop for s in layout.values())
+
+
+# ------------------------------------------------------------------ task side
+OBSERVATION_FIELDS = (
+    "joint_error", "joint_velocity_error", "q", "qdot", "load_position_error", "load_velocity_error", "phase",
+)
+
+
+@njit(**JIT_OPTIONS)
+def observation_widths(dof):
+    """Widths of the :data:`OBSERVATION_FIELDS`, in order."""
+    return (dof, dof, dof, dof, 3, 3, 1)
+
+
+@njit(**JIT_OPTIONS)
+def observation_views(obs, dof):
+    """Views of an observation vector, in the order of :data:`OBSERVATION_FIELDS`."""
+    w = observation_widths(dof)
+    a0 = w[0]
+    a1 = a0 + w[1]
+    a2 = a1 + w[2]
+    a3 = a2 + w[3]
+    a4 = a3 + w[4]
+    a5 = a4 + w[5]
+    return obs[0:a0], obs[a0:a1], obs[a1:a2], obs[a2:a3], obs[a3:a4], obs[a4:a5], obs[a5 : a5 + w[6]]
+
+
+def observation_layout(dof: int) -> dict[str, slice]:
+    """Named slices of the observation vector (the env's ``observation_structure``).
+
+    ``joint_error`` e = q_d - q, ``joint_velocity_error`` e_dot, ``q``,
+    ``qdot``, ``load_position_error`` P_d - P [m], ``load_velocity_error``
+    P_d_dot - P_dot [m/s] and ``phase`` t / T.
+    """
+    return packed(tuple(zip(OBSERVATION_FIELDS, observation_widths(dof))))
+
+
+def observation_size(dof: int) -> int:
+    """Length of the observation vector (4 dof + 7)."""
+    return width(observation_layout(dof))
+
+
+REFERENCE_FIELDS = ("q", "qdot", "P", "P_dot", "phase")
+
+
+@njit(**JIT_OPTIONS)
+def reference_widths(dof):
+    """Widths of the :data:`REFERENCE_FIELDS`, in order."""
+    return (dof, dof, 3, 3, 1)
+
+
+@njit(**JIT_OPTIONS)
+def reference_views(row, dof):
+    """Views of one reference row, in the order of :data:`REFERENCE_FIELDS`."""
+    w = reference_widths(dof)
+    a0 = w[0]
+    a1 = a0 + w[1]
+    a2 = a1 + w[2]
+    a3 = a2 + w[3]
+    return row[0:a0], row[a0:a1], row[a1:a2], row[a2:a3], row[a3 : a3 + w[4]]
+
+
+def reference_layout(dof: int) -> dict[str, slice]:
+    """Columns of the reference table the task kernel reads, one row per control instant t_k.
+
+    q_d, q_d_dot, P_d, P_d_dot and the phase t_k / T.
+    """
+    return packed(tuple(zip(REFERENCE_FIELDS, reference_widths(dof))))
+
+
+def desired_layout(dof: int) -> dict[str, slice]:
+    """Columns of the desired-state table the envs report in ``info`` (python side only)."""
+    return packed((("q_desired", dof), ("qdot_desired", dof), ("qddot_desired", dof), ("load_reference", 3)))
+
+
+#: Per-step scalars at the tail of a step record (slot ``S_<NAME>``).  The
+#: plant fills ``min_tension`` (smallest cable tension over the step's RK4
+#: stage times [N]) and ``max_lateral_force`` [N]; the task the others.
+STEP_SCALARS = (
+    "reward",
+    "reward_tracking",
+    "reward_effort",
+    "reward_lateral",
+    "load_error",
+    "min_tension",
+    "code",
+    "slack",
+    "action_clipped",
+    "max_lateral_force",
+)
+S_REWARD = STEP_SCALARS.index("reward")
+S_R_TRACK = STEP_SCALARS.index("reward_tracking")
+S_R_EFFORT = STEP_SCALARS.index("reward_effort")
+S_R_LATERAL = STEP_SCALARS.index("reward_lateral")
+S_LOAD_ERROR = STEP_SCALARS.index("load_error")
+S_MIN_TENSION = STEP_SCALARS.index("min_tension")
+S_CODE = STEP_SCALARS.index("code")
+S_SLACK = STEP_SCALARS.index("slack")
+S_CLIPPED = STEP_SCALARS.index("action_clipped")
+S_MAX_LATERAL = STEP_SCALARS.index("max_lateral_force")
+N_SCALARS = len(STEP_SCALARS)
+
+#: The task's settings vector (slot ``C_<NAME>``): reward weights and scales,
+#: termination rules, and the control step with its RK4 sub-steps.
+TASK_SETTINGS = (
+    "w_track",
+    "w_effort",
+    "w_lateral",
+    "track_scale",
+    "lateral_scale",
+    "min_tension",
+    "max_load_error",
+    "terminate_on_slack",
+    "dt",
+    "n_substeps",
+)
+C_W_TRACK = TASK_SETTINGS.index("w_track")
+C_W_EFFORT = TASK_SETTINGS.index("w_effort")
+C_W_LATERAL = TASK_SETTINGS.index("w_lateral")
+C_TRACK_SCALE = TASK_SETTINGS.index("track_scale")
+C_LATERAL_SCALE = TASK_SETTINGS.index("lateral_scale")
+C_MIN_TENSION = TASK_SETTINGS.index("min_tension")
+C_MAX_LOAD_ERROR = TASK_SETTINGS.index("max_load_error")
+C_TERMINATE_ON_SLACK = TASK_SETTINGS.index("terminate_on_slack")
+C_DT = TASK_SETTINGS.index("dt")
+C_N_SUBSTEPS = TASK_SETTINGS.index("n_substeps")
+N_SETTINGS = len(TASK_SETTINGS)
+
+
+STEP_RECORD_FIELDS = ("tau", "tau_disturbance", "cable_tensions", "lateral_forces", "actuator_powers", "scalars")
+
+
+@njit(**JIT_OPTIONS)
+def step_record_widths(dof):
+    """Widths of the :data:`STEP_RECORD_FIELDS`, in order."""
+    return (dof, dof, 3, 3, dof, N_SCALARS)
+
+
+@njit(**JIT_OPTIONS)
+def step_record_views(rec, dof):
+    """Views of a step record, in the order of :data:`STEP_RECORD_FIELDS`."""
+    w = step_record_widths(dof)
+    a0 = w[0]
+    a1 = a0 + w[1]
+    a2 = a1 + w[2]
+    a3 = a2 + w[3]
+    a4 = a3 + w[4]
+    return rec[0:a0], rec[a0:a1], rec[a1:a2], rec[a2:a3], rec[a3:a4], rec[a4 : a4 + w[5]]
+
+
+def step_record_layout(dof: int) -> dict[str, slice]:
+    """Columns of a step record (a row of the trial log): what happened during one step.
+
+    ``tau`` (applied, after clipping), ``tau_disturbance`` (at the step's
+    start), ``cable_tensions``, ``lateral_forces`` [N], ``actuator_powers``
+    [W], and ``scalars`` (the :data:`STEP_SCALARS` slots).
+    """
+    return packed(tuple(zip(STEP_RECORD_FIELDS, step_record_widths(dof))))
+
+
+# ----------------------------------------------------------------- plant side
+#: The rigid-cable plant's state record.  The layout belongs to the plant: a
+#: plant whose state holds more (elastic cables: the load's own position and
+#: velocity) defines its own, keeping the names ``q``, ``qdot`` and
+#: ``load_position`` that the envs read.
+STATE_RECORD_FIELDS = ("q", "qdot", "load_position")
+
+
+@njit(**JIT_OPTIONS)
+def state_record_widths(dof):
+    """Widths of the :data:`STATE_RECORD_FIELDS`, in order."""
+    return (dof, dof, 3)
+
+
+@njit(**JIT_OPTIONS)
+def state_record_views(rec, dof):
+    """Views of a state record, in the order of :data:`STATE_RECORD_FIELDS`."""
+    w = state_record_widths(dof)
+    return rec[0 : w[0]], rec[w[0] : w[0] + w[1]], rec[w[0] + w[1] : w[0] + w[1] + w[2]]
+
+
+def state_record_layout(dof: int) -> dict[str, slice]:
+    """Columns of the rigid-cable plant's state record: q, q_dot and the load position P."""
+    return packed(tuple(zip(STATE_RECORD_FIELDS, state_record_widths(dof))))
