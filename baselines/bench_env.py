@@ -73,7 +73,7 @@ class VectorBench:
         self.env = gym.make_vec("CPMMC-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
         self.env.reset(seed=0)
         u = self.env.unwrapped if hasattr(self.env, "unwrapped") else self.env
-        G = u.model.gravity_vector(u.reference.q[0]).astype(np.float32)
+        G = u.model.gravity_vector(u.joint_reference.q[0]).astype(np.float32)
         self.action = np.ascontiguousarray(np.tile(G, (num_envs, 1)))
         self.envs_per_step = num_envs
         self.block(3)
@@ -88,7 +88,7 @@ class VectorBench:
 
 def gravity_action(env):
     u = env.unwrapped
-    return u.model.gravity_vector(u.reference.q[0]).astype(np.float32)
+    return u.model.gravity_vector(u.joint_reference.q[0]).astype(np.float32)
 
 
 class KernelBench:

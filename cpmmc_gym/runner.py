@@ -170,10 +170,15 @@ def _finish(controller, info, i: int, total: float, wall: float, results, progre
         raise RuntimeError("the vector env returned no trial_log: create it with record_log=True")
     log = info["trial_log"][i]
     controller.end_trial(log, i)
+    metrics = info["trial_metrics"]
+    if isinstance(metrics, dict):  # Gymnasium's sync/async envs stack a dict entry key by key
+        metrics = {key: np.asarray(value[i]).tolist() for key, value in metrics.items() if not key.startswith("_")}
+    else:
+        metrics = metrics[i]
     res = TrialResult(
         trial=int(log["trial"]),
         log=log,
-        metrics=info["trial_metrics"][i],
+        metrics=metrics,
         termination_reason=info["termination_reason"][i],
         total_reward=float(total),
         wall_time=float(wall),

@@ -30,7 +30,7 @@ __all__ = ["ResidualActionWrapper", "ResidualVectorWrapper", "ObservationScaler"
 OBSERVATION_SCALES = {
     "joint_error": (0.05, 0.25),  # rad, m
     "joint_velocity_error": (0.1, 0.5),  # rad/s, m/s
-    "load_error": 0.25,  # m
+    "load_position_error": 0.25,  # m
     "load_velocity_error": 0.5,  # m/s
     "cylinder_error": 0.05,  # m (9-input model)
     "cylinder_velocity_error": 0.1,  # m/s
@@ -48,7 +48,7 @@ class ObservationScaler:
     | ``joint_velocity_error`` | 0 | 0.1 rad/s, 0.5 m/s, 0.1 m/s |
     | ``q`` | middle of the reference q_d's range | half that range (at least 0.05 rad / 0.5 m) |
     | ``qdot`` | middle of q_d_dot's range | half that range (at least 0.05 rad/s / 0.5 m/s) |
-    | ``load_error`` | 0 | 0.25 m |
+    | ``load_position_error`` | 0 | 0.25 m |
     | ``load_velocity_error`` | 0 | 0.5 m/s |
     | ``phase`` t/T | 0.5 | 0.5 (so it spans [-1, 1]) |
 
@@ -76,7 +76,7 @@ class ObservationScaler:
         ctx = EnvContext(env)
         u = env.unwrapped if hasattr(env.unwrapped, "model") else env.unwrapped.envs[0].unwrapped
         lay = ctx.layout
-        ref = getattr(u, "joint_reference", None) or u.reference
+        ref = u.joint_reference
         dof = ctx.dof
         n = lay["phase"].stop
         off = np.zeros(n)
@@ -94,7 +94,7 @@ class ObservationScaler:
             lo, hi = arr.min(axis=0), arr.max(axis=0)
             off[lay[key]] = 0.5 * (lo + hi)
             sc[lay[key]] = np.maximum(0.5 * (hi - lo), floor)
-        sc[lay["load_error"]] = S["load_error"]
+        sc[lay["load_position_error"]] = S["load_position_error"]
         sc[lay["load_velocity_error"]] = S["load_velocity_error"]
         off[lay["phase"]] = 0.5
         sc[lay["phase"]] = 0.5

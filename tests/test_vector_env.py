@@ -245,7 +245,9 @@ def test_reset_envs_restarts_the_masked_envs_now_and_cancels_their_autoreset():
     for _ in range(2):
         venv.step(hold)
     assert (u.step_index == 2).all()
-    obs = u.reset_envs(np.array([True, False, True]))
+    obs, info = u.reset_envs(np.array([True, False, True]))
+    np.testing.assert_array_equal(info["k"], [0, 2, 0])  # the reset envs' info is their new trial's start
+    np.testing.assert_array_equal(info["trial"], [1, 0, 1])
     np.testing.assert_array_equal(u.step_index, [0, 2, 0])
     np.testing.assert_array_equal(u.trial_index, [1, 0, 1])
     np.testing.assert_array_equal(obs[0], obs0[0])

@@ -182,10 +182,7 @@ class EnvContext:
         self.model = u.model
         self.dof = int(u.model.dof)
         self.layout = u.observation_structure
-        reference = getattr(u, "joint_reference", None)
-        if reference is None:
-            reference = u.reference
-        self.initial_q = np.asarray(reference.q[0], dtype=np.float64)
+        self.initial_q = np.asarray(u.joint_reference.q[0], dtype=np.float64)
         space = getattr(u, "single_action_space", None)
         if space is None:
             space = u.action_space

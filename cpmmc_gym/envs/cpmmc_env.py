@@ -401,6 +401,7 @@ class CPMMCEnv(gym.Env):
             "trial": self._trial,
             "t": t,
             "k": k,
+            "payload_mass": self._mass,
             "q": rs[self._sl_q],
             "qdot": rs[self._sl_qd],
             "q_desired": des[self._sl_qdes],

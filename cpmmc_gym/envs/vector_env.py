@@ -222,19 +222,21 @@ class CPMMCVectorEnv(VectorEnv):
         """Each env's trial index j (a copy)."""
         return self._trial.copy()
 
-    def reset_envs(self, mask) -> np.ndarray:
+    def reset_envs(self, mask) -> tuple[np.ndarray, dict]:
         """Start the next trial now in the envs of ``mask`` (same-step reset).
 
         For adapters with same-step autoreset semantics (stable-baselines3's
         VecEnv): the masked envs restart at once and will not be reset again
-        by the next ``step``.  Returns a copy of every env's observation.
+        by the next ``step``.  Returns a copy of every env's observation and
+        the ``infos`` of every env (the masked ones describe their new
+        trial's initial state, as a reset's ``info`` does).
         """
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (self.num_envs,):
             raise ValueError(f"mask must be a boolean array of shape ({self.num_envs},), got {mask.shape}")
         self._reset_envs(mask)
         self._prev_done[mask] = False
-        return self._obs.astype(np.float32)
+        return self._observations().astype(np.float32), self._infos()
 
     def _reset_envs(self, mask: np.ndarray, fresh: bool = False) -> None:
         """Start the next trial in the envs of ``mask``: initial state, k = 0, new noise and masses.
