@@ -484,14 +484,13 @@ def _read_memory_file(path: Path) -> dict:
         raise FileNotFoundError(f"no RobustILC memory file at {path}")
     try:
         with np.load(path, allow_pickle=False) as z:
-            missing = [key for key in _FILE_KEYS if key not in z.files]
-            if missing:
-                raise ValueError(f"{path} is not a RobustILC memory file (missing {missing})")
-            data = {key: z[key] for key in _FILE_KEYS}
-    except ValueError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - zip, pickle and EOF errors of a corrupt file
+            files = set(getattr(z, "files", ()))
+            data = {key: z[key] for key in _FILE_KEYS if key in files}
+    except Exception as exc:  # noqa: BLE001 - zip, pickle, EOF and format errors of a corrupt or foreign file
         raise ValueError(f"{path} is not a readable RobustILC memory file ({type(exc).__name__}: {exc})") from None
+    missing = [key for key in _FILE_KEYS if key not in data]
+    if missing:
+        raise ValueError(f"{path} is not a RobustILC memory file (missing {missing})")
     if int(data["format_version"]) != _FORMAT_VERSION:
         raise ValueError(f"{path}: unknown RobustILC file version {int(data['format_version'])}")
     n, d = int(data["known"].shape[0]), int(data["dof"])
