@@ -91,6 +91,7 @@ STATUSES = (
 
 STATUS_MESSAGES: dict[int, str] = {s.code: s.message for s in STATUSES}
 TERMINATION_REASONS: dict[int, str] = {s.code: s.termination_reason for s in STATUSES if s.termination_reason}
+_REASONS: dict[int, str | None] = {s.code: s.termination_reason for s in STATUSES}
 
 
 def status_message(status: int) -> str:
@@ -99,9 +100,14 @@ def status_message(status: int) -> str:
 
 
 def termination_reason(status: int) -> str | None:
-    """The env's ``info["termination_reason"]`` of a status code (None for :data:`OK`, still running)."""
+    """The env's ``info["termination_reason"]`` of a status code.
+
+    None for a code that ends nothing (:data:`OK`, still running;
+    :data:`INVALID_ACTION`, raised as an error); ``"status_<code>"`` for a
+    code this table does not know.
+    """
     code = int(status)
-    return None if code == OK else TERMINATION_REASONS.get(code, f"status_{code}")
+    return _REASONS[code] if code in _REASONS else f"status_{code}"
 
 
 def is_model_failure(status: int) -> bool:

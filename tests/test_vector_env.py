@@ -76,7 +76,7 @@ def test_vector_env_equals_single_envs_side_by_side_across_autoresets():
     s_obs, s_info = list(s_obs), list(s_info)
     s_done = [False] * N
     np.testing.assert_array_equal(v_obs, np.array(s_obs))
-    reasons, resets = set(), 0
+    reasons, resets, logs = set(), 0, 0
     for _ in range(130):
         actions = np.array([pd_action(v_obs[i], v_info["k"][i], G[i], kp, kd, lay) for i in range(N)])
         v_obs, v_rew, v_term, v_trunc, v_info = venv.step(actions)
@@ -103,8 +103,31 @@ def test_vector_env_equals_single_envs_side_by_side_across_autoresets():
                 np.testing.assert_allclose(v_info["cable_tensions"][i], s_info[i]["cable_tensions"], rtol=1e-9)
                 assert v_info["action_clipped"][i] == s_info[i]["action_clipped"]
             assert v_info["termination_reason"][i] == s_info[i]["termination_reason"]
+            # what a controller reads, under the single env's keys (desired state at the current k)
+            for key in ("q", "qdot", "q_desired", "qdot_desired", "qddot_desired", "load_position", "load_reference"):
+                np.testing.assert_allclose(v_info[key][i], s_info[i][key], rtol=1e-12, atol=1e-12, err_msg=key)
+            if not (v_info["k"][i] == 0):
+                for key in ("tau_applied", "lateral_forces", "actuator_powers", "tau_disturbance"):
+                    np.testing.assert_allclose(v_info[key][i], s_info[i][key], rtol=1e-9, atol=1e-9, err_msg=key)
+                for key in ("slack", "constraint_tension_margin", "constraint_lateral_force", "cost"):
+                    assert v_info[key][i] == pytest.approx(s_info[i][key], rel=1e-9, abs=1e-9), key
+            # the trial log and metrics arrive with the ending step, for that env only
+            ended = bool(v_term[i] or v_trunc[i])
+            assert bool(v_info.get("_trial_log", np.zeros(N, bool))[i]) == ended == ("trial_log" in s_info[i])
+            if ended:
+                logs += 1
+                v_log, s_log = v_info["trial_log"][i], s_info[i]["trial_log"]
+                assert set(v_log) == set(s_log) and v_log["trial"] == s_log["trial"]
+                for key in s_log:
+                    if isinstance(s_log[key], np.ndarray):
+                        np.testing.assert_allclose(v_log[key], s_log[key], rtol=1e-9, atol=1e-9, err_msg=key)
+                    else:
+                        assert v_log[key] == s_log[key], key
+                assert v_info["_trial_metrics"][i] and v_info["trial_metrics"][i]["steps"] == s_info[i]["trial_metrics"]["steps"]
+                np.testing.assert_allclose(v_info["trial_metrics"][i]["max_load_error"],
+                                           s_info[i]["trial_metrics"]["max_load_error"], rtol=1e-9)
     # the comparison really covered terminations, truncations and autoresets
-    assert reasons == {None, "load_error_limit"} and resets >= 2 * N
+    assert reasons == {None, "load_error_limit"} and resets >= 2 * N and logs >= 2 * N
 
 
 def test_autoreset_is_next_step():
@@ -254,3 +277,38 @@ def test_reset_envs_restarts_the_masked_envs_now_and_cancels_their_autoreset():
     np.testing.assert_array_equal(u.step_index, [1, 3, 1])
     with pytest.raises(ValueError, match="mask"):
         u.reset_envs(np.ones(2, dtype=bool))
+
+
+def test_vector_info_has_the_controller_keys_with_shapes_and_masks():
+    N = 3
+    venv = make_vec(N, duration=0.05, payload_masses=[3000.0, 4000.0, 5000.0])
+    np.testing.assert_array_equal(venv.payload_masses, [3000.0, 4000.0, 5000.0])
+    d = venv.dof
+    G = venv.model.gravity_vector(venv.joint_reference.q[0])
+    shapes = {"q": (N, d), "qdot": (N, d), "q_desired": (N, d), "qdot_desired": (N, d), "qddot_desired": (N, d),
+              "tau_applied": (N, d), "slack": (N,), "payload_mass": (N,), "trial": (N,), "k": (N,), "t": (N,),
+              "load_error": (N,), "cable_tensions": (N, 3), "lateral_forces": (N, 3), "termination_reason": (N,)}
+    _, infos = venv.reset(seed=0)
+    for step in range(3):
+        for key, shape in shapes.items():
+            assert infos[key].shape == shape and infos["_" + key].all(), key
+        assert infos["slack"].dtype == bool and infos["trial"].dtype == np.int64 and infos["k"].dtype == np.int64
+        assert infos["termination_reason"].dtype == object
+        np.testing.assert_array_equal(infos["q_desired"], venv.joint_reference.q[infos["k"]])
+        np.testing.assert_array_equal(infos["qddot_desired"], venv.joint_reference.q_ddot[infos["k"]])
+        _, _, _, _, infos = venv.step(np.tile(G, (N, 1)) * 1.01)
+    np.testing.assert_allclose(infos["tau_applied"], np.tile(G, (N, 1)) * 1.01, rtol=1e-6)
+
+
+def test_record_log_off_delivers_no_trial_log_and_the_same_numbers():
+    runs = {}
+    for record in (True, False):
+        venv = make_vec(2, duration=0.03, record_log=record)
+        venv.reset(seed=0)
+        G = np.tile(venv.model.gravity_vector(venv.joint_reference.q[0]), (2, 1))
+        out = [venv.step(G) for _ in range(3)]
+        runs[record] = out
+    assert "trial_log" in runs[True][-1][4] and "trial_log" not in runs[False][-1][4]
+    for a, b in zip(runs[True], runs[False]):
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])

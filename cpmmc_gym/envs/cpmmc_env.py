@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import warnings
 from typing import Callable
 
 import gymnasium as gym
@@ -18,7 +17,10 @@ from . import transition as tr
 from .layouts import (
     S_CLIPPED, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_TRACK, S_REWARD, S_SLACK,
 )
-from .trial import TrialLog, TrialSetup, build_trial_log, as_action_array, check_flag, requested_trial, trial_setup_arguments
+from .trial import (
+    TrialLog, TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, requested_trial,
+    trial_setup_arguments,
+)
 
 
 class CPMMCEnv(gym.Env):
@@ -273,14 +275,7 @@ class CPMMCEnv(gym.Env):
         self._renderer = None
 
     # ------------------------------------------------------------------ API
-    @property
-    def reference(self) -> JointReference:
-        """Deprecated alias of :attr:`joint_reference` (the ``reference`` argument is :attr:`reference_path`)."""
-        warnings.warn(
-            "env.reference is deprecated: use env.joint_reference (the JointReference) or env.reference_path "
-            "(the CartesianPath given as reference=)", DeprecationWarning, stacklevel=2,
-        )
-        return self.joint_reference
+    reference = deprecated_reference_property
 
     @property
     def trial(self) -> int:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Callable
@@ -404,3 +405,16 @@ def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log_step: np.nda
         "trial": int(trial),
         "payload_mass": float(payload_mass),
     })
+
+
+def _deprecated_reference(env) -> JointReference:
+    """Deprecated alias of ``joint_reference`` (the ``reference`` argument is ``reference_path``)."""
+    warnings.warn(
+        "env.reference is deprecated: use env.joint_reference (the JointReference) or env.reference_path "
+        "(the CartesianPath given as reference=)", DeprecationWarning, stacklevel=2,
+    )
+    return env.joint_reference
+
+
+#: the envs' deprecated ``reference`` attribute (read-only), kept until every caller reads ``joint_reference``
+deprecated_reference_property = property(_deprecated_reference)

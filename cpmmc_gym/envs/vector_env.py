@@ -16,7 +16,8 @@ from ..trajectory import CartesianPath, JointReference
 from . import layouts as lay
 from . import transition as tr
 from .trial import (
-    TrialSetup, as_action_array, build_trial_log, check_flag, is_integer, requested_trial, trial_setup_arguments,
+    TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, is_integer,
+    requested_trial, trial_setup_arguments,
 )
 
 
@@ -194,6 +195,8 @@ class CPMMCVectorEnv(VectorEnv):
         self._log_step = np.zeros((N, max(K, 1), self._w_step))
 
     # ------------------------------------------------------------------ API
+    reference = deprecated_reference_property
+
     @property
     def payload_masses(self) -> np.ndarray:
         """Current per-env load masses [kg]."""
