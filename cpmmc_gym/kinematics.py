@@ -384,7 +384,10 @@ def inverse_kinematics_kernel(P, Pd, Pdd, p, actuated, q, qd, qdd):
     Returns a status code (OUTSIDE_WORKSPACE when a boom cannot reach, a
     cable would have length <= 0, or the load would not hang below the tips,
     i.e. below each tip and below the plane through them: forward kinematics
-    of the result must give P back, at a regular, non-singular configuration).
+    of the result must give P back); or the forward-kinematics code when the
+    configuration reaching P is singular (far targets put the load in the
+    plane of the tips), which :class:`cpmmc_gym.CPMMCModel` reports as outside
+    the workspace too.
     """
     L = p[IDX_L]
     s = p[IDX_S]
@@ -469,13 +472,12 @@ def inverse_kinematics_kernel(P, Pd, Pdd, p, actuated, q, qd, qdd):
         q[3 + i] = l
         qd[3 + i] = ld
         qdd[3 + i] = ldd
-    # The trilateration must return this P (hanging root, not singular).  A
-    # failure here means that no regular hanging configuration reaches P (far
-    # targets put the load in the plane of the tips): outside the workspace.
+    # The trilateration must return this P (hanging root, not singular).
     tips = np.empty((3, 3))
     Pchk = np.empty(3)
-    if forward_kinematics_kernel(q, p, actuated, tips, Pchk) != OK:
-        return OUTSIDE_WORKSPACE
+    st = forward_kinematics_kernel(q, p, actuated, tips, Pchk)
+    if st != OK:
+        return st
     # A target below every tip may still lie above the (tilted) plane of the
     # tips; the hanging root is then the other one, so P is not reachable.
     tol = 1e-7 * (1.0 + max(q[3], max(q[4], q[5])))

@@ -57,7 +57,11 @@ def _check_status(status: np.ndarray, what: str, batched: bool, error=Infeasible
         code = int(status[i])
         where = f" (state {i} of the batch)" if batched else ""
         cls = WorkspaceError if code == OUTSIDE_WORKSPACE else error
-        raise cls(f"{what}: {status_message(code)}{where}", code, i if batched else None)
+        message = status_message(code)
+        if cls is WorkspaceError and code != OUTSIDE_WORKSPACE:
+            # inverse kinematics: the configuration reaching the target is singular or infeasible
+            message = f"{status_message(OUTSIDE_WORKSPACE)}: no regular hanging configuration reaches it ({message})"
+        raise cls(f"{what}: {message}{where}", code, i if batched else None)
 
 
 class CPMMCModel:

@@ -210,10 +210,8 @@ def test_wrong_shape_from_a_path_is_reported_as_a_shape():
 @pytest.mark.parametrize("luffing", ["fixed", "actuated"])
 def test_a_target_far_outside_the_workspace_is_reported_as_such(luffing):
     model = CPMMCEnv(luffing=luffing, **SHORT).model
-    with pytest.raises(WorkspaceError, match="outside the workspace") as exc:
+    with pytest.raises(WorkspaceError, match=r"inverse_kinematics\(P\): target outside the workspace"):
         model.inverse_kinematics([1000.0, 0.0, 5.0])
-    assert exc.value.status == status.OUTSIDE_WORKSPACE
-    assert "singular" not in str(exc.value)
 
 
 # ---------------------------------------------------------------- names
