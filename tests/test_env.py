@@ -289,7 +289,7 @@ def test_trial_log_and_metrics_at_episode_end():
     np.testing.assert_allclose(metrics["max_cable_tension"], log["cable_tensions"].max(0))
     np.testing.assert_allclose(metrics["max_power"], np.abs(log["actuator_powers"]).max(0))
     assert metrics["energy_used"] == pytest.approx(np.abs(log["actuator_powers"]).sum() * 0.01)
-    assert metrics["slack_events"] == int(log["slack"].sum())
+    assert metrics["slack_steps"] == int(log["slack"].sum())
     # the log is a copy: later trials do not change it
     q_copy = log["q"].copy()
     run_episode(env, lambda o, k: np.zeros(6))

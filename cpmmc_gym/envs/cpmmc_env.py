@@ -149,7 +149,7 @@ class CPMMCEnv(gym.Env):
     ``max_joint_velocity_error`` (dof,) [rad, m], ``max_load_error`` and
     ``rms_load_error`` [m], ``max_lateral_force`` (3,) [N],
     ``max_cable_tension`` and ``min_cable_tension`` (3,) [N],
-    ``max_power`` (dof,) [W], ``energy_used`` [J] and ``slack_events``
+    ``max_power`` (dof,) [W], ``energy_used`` [J] and ``slack_steps``
     (the number of control steps with a slack cable).  ``env.n_steps`` =
     ``duration / dt`` is the full trial's number of control steps K, the
     length of a learning controller's memory (k = 0..K-1).
