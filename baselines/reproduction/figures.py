@@ -1,6 +1,6 @@
 """Figures of the reproduction, one per figure group of the paper (Figs. 6-34), for each configuration.
 
-Call :func:`make_all` with the trial logs of :mod:`baselines.reproduce_paper`;
+Call :func:`make_all` with the trial logs and summaries of :func:`~.runs.run_configuration`;
 matplotlib must already be on the Agg backend.
 """
 
@@ -9,6 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
+from .configs import HEAVY, LIGHT, payload_key
+from .paper_values import PAPER
 
 JOINTS = ("phi_1", "phi_2", "phi_3", "l_1", "l_2", "l_3")
 UNITS = ("rad",) * 3 + ("m",) * 3
@@ -215,34 +218,39 @@ def load_error_vs_payload(summary_cfg, compare, paper_values, title, path):
     return _save(fig, path, left=0.13)
 
 
-def make_all(all_logs: dict, summaries: dict, compare: int, out: Path) -> list[str]:
-    """Every figure for every configuration; returns the file names (in ``out``)."""
-    from .report import PAPER
+def _configuration_figures(logs: dict, summary: dict, compare: int, label: str, path) -> list[str]:
+    """Every figure of one configuration; ``path(stem)`` is the file of each."""
+    light, heavy = logs[payload_key(LIGHT)], logs[payload_key(HEAVY)]
+    s = summary[payload_key(LIGHT)]
+    return [
+        joint_tracking(light, label, path("joint_tracking")),
+        max_errors_per_trial(s, "max_joint_error",
+                             f"Max joint position errors per trial, 3 t (cf. Figs. 12-13) - {label}",
+                             ("max |e| [m]", "max |e| [rad]"), path("max_joint_errors"),
+                             {"cables": PAPER["joint_error"][3:], "slewing": PAPER["joint_error"][:3]}),
+        max_errors_per_trial(s, "max_joint_velocity_error",
+                             f"Max joint velocity errors per trial, 3 t (cf. Figs. 20-21) - {label}",
+                             ("max |e_dot| [m/s]", "max |e_dot| [rad/s]"), path("max_velocity_errors"),
+                             {"cables": PAPER["velocity_error_last"][3:], "slewing": PAPER["velocity_error_last"][:3]}),
+        load_path(light, compare, label, path("load_path")),
+        lateral_forces(light, compare, label, path("lateral_forces")),
+        light_vs_heavy(light, heavy, compare, lambda lg: lg["cable_tensions"], "tension [N]", "Cable force",
+                       label, path("cable_forces"), zero_line=True, figs="cf. Figs. 26-28"),
+        light_vs_heavy(light, heavy, compare, lambda lg: lg["tau"][:, 0:3], "torque [N m]", "Slewing torque",
+                       label, path("slewing_torques"), figs="cf. Figs. 29-31"),
+        driving_power(light, compare, label, path("driving_power")),
+        load_error_per_trial(summary, label, path("max_load_error_per_trial")),
+        load_error_vs_payload(summary, compare, PAPER["load_error_vs_payload"], label, path("max_load_error_vs_payload")),
+    ]
 
+
+def make_all(all_logs: dict, summaries: dict, compare: int, out: Path) -> list[str]:
+    """Every figure for every configuration (``<configuration>_<figure>.png`` in ``out``); returns the file names."""
     out = Path(out)
     names = []
     for cfg, logs in all_logs.items():
-        light, heavy = logs["3000"], logs["10000"]
-        s = summaries[cfg]
-        f = lambda stem: out / f"{cfg}_{stem}.png"  # noqa: E731
-        angle = s["3000"].get("luffing_angle_deg")
+        angle = summaries[cfg][payload_key(LIGHT)].get("luffing_angle_deg")
         label = f"{cfg} (theta = {angle:g} deg)" if angle is not None else cfg
-        names += [
-            joint_tracking(light, label, f("joint_tracking")),
-            max_errors_per_trial(s["3000"], "max_joint_error", f"Max joint position errors per trial, 3 t (cf. Figs. 12-13) - {label}",
-                                 ("max |e| [m]", "max |e| [rad]"), f("max_joint_errors"),
-                                 {"cables": PAPER["joint_error"][3:], "slewing": PAPER["joint_error"][:3]}),
-            max_errors_per_trial(s["3000"], "max_joint_velocity_error", f"Max joint velocity errors per trial, 3 t (cf. Figs. 20-21) - {label}",
-                                 ("max |e_dot| [m/s]", "max |e_dot| [rad/s]"), f("max_velocity_errors"),
-                                 {"cables": PAPER["velocity_error_last"][3:], "slewing": PAPER["velocity_error_last"][:3]}),
-            load_path(light, compare, label, f("load_path")),
-            lateral_forces(light, compare, label, f("lateral_forces")),
-            light_vs_heavy(light, heavy, compare, lambda lg: lg["cable_tensions"], "tension [N]", "Cable force",
-                           label, f("cable_forces"), zero_line=True, figs="cf. Figs. 26-28"),
-            light_vs_heavy(light, heavy, compare, lambda lg: lg["tau"][:, 0:3], "torque [N m]", "Slewing torque",
-                           label, f("slewing_torques"), figs="cf. Figs. 29-31"),
-            driving_power(light, compare, label, f("driving_power")),
-            load_error_per_trial(s, label, f("max_load_error_per_trial")),
-            load_error_vs_payload(s, compare, PAPER["load_error_vs_payload"], label, f("max_load_error_vs_payload")),
-        ]
+        names += _configuration_figures(logs, summaries[cfg], compare, label,
+                                        lambda stem, cfg=cfg: out / f"{cfg}_{stem}.png")
     return names

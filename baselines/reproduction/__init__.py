@@ -1,0 +1,19 @@
+"""The reproduction of Qian, Zi & Ding (2015): robust ILC vs PD on the CPMMC (docs/model.md s. 7-8).
+
+One job per module, in the order data flows:
+
+* :mod:`.configs` -- the payloads, the controller configurations and the env settings;
+* :mod:`.runs` -- running one configuration (PD and the ILC at each payload) into summaries and logs;
+* :mod:`.studies` -- the sensitivity table, the slack study and the long run, built from :mod:`.runs`;
+* :mod:`.claims` -- the claims the paper makes, checked on a configuration's summary;
+* :mod:`.paper_values` and :mod:`.comparison` -- the paper's printed numbers, and each paired with ours;
+* :mod:`.text_format`, :mod:`.report_text` and :mod:`.findings` -- ``report.md``: its formatting, its
+  tables and its prose;
+* :mod:`.figures` -- the PNG figures;
+* :mod:`.pipeline` -- everything above in one run, into the dict written as ``metrics.json``.
+
+``python -m baselines.reproduce_paper`` is the command line.  A second plant (an elastic-cable model)
+is one more :class:`~.configs.Configuration` in :data:`~.configs.CONFIGURATIONS` whose
+:meth:`~.configs.Configuration.env_kwargs` select it; runs, claims, the tables and the figures iterate
+over the configurations and need no change.
+"""
