@@ -1,4 +1,4 @@
-"""The paper reproduction script (baselines.reproduce_paper) in its --quick form, and its report."""
+"""The paper reproduction (baselines.reproduce_paper and baselines.reproduction) in its --quick form, and its report."""
 
 from __future__ import annotations
 
@@ -16,7 +16,10 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from baselines import reproduce_paper  # noqa: E402
-from baselines.report import PAPER, _rows_spec, comparison_rows  # noqa: E402
+from baselines.reproduction.claims import checks  # noqa: E402
+from baselines.reproduction.comparison import comparison_rows, comparison_spec  # noqa: E402
+from baselines.reproduction.configs import CONFIGURATIONS, EXACT_START, variant  # noqa: E402
+from baselines.reproduction.paper_values import PAPER  # noqa: E402
 
 REQUIRED = (
     "max_load_error", "max_joint_error", "max_joint_velocity_error", "max_lateral_force", "max_cable_tension",
@@ -54,7 +57,7 @@ def test_quick_run_writes_metrics_with_required_keys(quick_run):
 def test_report_fills_every_row(quick_run):
     out, metrics = quick_run
     rows = comparison_rows(metrics)
-    assert len(rows) == len(_rows_spec()) == 51  # every number of MODEL.md s. 8
+    assert len(rows) == len(comparison_spec()) == 51  # every number of MODEL.md s. 8
     for row in rows:
         assert len(row) == 4 + 2 * len(metrics["configurations"])
         assert all(cell.strip() and cell != "n/a" for cell in row), row
@@ -134,13 +137,13 @@ def _summary(errs_by_mass, pd_err=1.0, il_lat=1.0, pd_lat=2.0, il_pow=1.0, pd_po
 
 def test_checks_on_synthetic_summaries():
     good = _summary({"3000": [1.0, 0.5, 0.1], "7000": [1.0, 0.6, 0.15], "10000": [1.0, 0.7, 0.19]})
-    ch = reproduce_paper.checks(good, 2)
+    ch = checks(good, 2)
     assert all(ch["ilc_error_falls_every_trial"].values())
     assert all(ch["ilc_error_at_compare_trial_at_most_pd_over_5"].values())
     assert all(ch["ilc_lateral_force_below_pd"].values()) and all(ch["ilc_peak_winch_power_below_pd"].values())
     assert ch["ilc_max_load_error_grows_with_payload"] is True
     bad = _summary({"3000": [1.0, 1.1, 0.3], "7000": [1.0, 0.6, 0.2], "10000": [1.0, 0.7, 0.1]}, il_pow=3.0)
-    ch = reproduce_paper.checks(bad, 2)
+    ch = checks(bad, 2)
     assert ch["ilc_error_falls_every_trial"] == {"3000": False, "7000": True, "10000": True}
     assert ch["ilc_error_at_compare_trial_at_most_pd_over_5"]["3000"] is False
     assert not any(ch["ilc_peak_winch_power_below_pd"].values())
@@ -158,7 +161,8 @@ def _slack_row(key, kind, slack, ok):
 
 
 def test_slack_verdict_and_findings_follow_the_rows():
-    from baselines.report import slack_findings, slack_verdict
+    from baselines.reproduction.findings import slack_findings
+    from baselines.reproduction.studies import slack_verdict
 
     rows = [_slack_row("plant", "law", 5, True), _slack_row("id", "law", 0, False), _slack_row("theta85", "diagnostic", 0, True)]
     v = slack_verdict(rows)
@@ -176,8 +180,7 @@ def test_exact_start_feedforward_is_exact_at_step_0_only():
     import gymnasium as gym
     import numpy as np
 
-    cfg = reproduce_paper._variant(reproduce_paper.CONFIGURATIONS["plant"], "exact_start",
-                                   {"feedforward": reproduce_paper.EXACT_START})
+    cfg = variant(CONFIGURATIONS["plant"], "exact_start", {"feedforward": EXACT_START})
     env = gym.make("CPMMC-v0", disable_env_checker=True, **cfg.env_kwargs(3000.0, 0.05))
     u = env.unwrapped
     pd, ilc = cfg.pd(env), cfg.ilc(env)
@@ -189,3 +192,44 @@ def test_exact_start_feedforward_is_exact_at_step_0_only():
         np.testing.assert_allclose(pd.feedforward(info), want)
         np.testing.assert_allclose(ilc.feedforward(info), want)
     env.close()
+
+
+def _comparison_row(group_part: str, item: str):
+    (row,) = [r for r in comparison_spec() if group_part in r.group and r.item == item]
+    return row
+
+
+def test_comparison_rows_read_the_slot_their_label_names():
+    """Hand-picked rows read the payload, controller, trial and joint their labels name (ours in SI, kW for power)."""
+    n, compare = 3, 2
+
+    def run(mass):
+        # every value encodes where it sits: mass, trial (PD: -1) and index
+        per = lambda trial: [mass + 10.0 * trial + i for i in range(6)]  # noqa: E731
+        pd = {k: per(-1) for k in ("max_joint_velocity_error", "max_lateral_force", "max_power", "max_cable_tension")}
+        ilc = {k: [per(j) for j in range(n)] for k in ("max_joint_velocity_error", "max_lateral_force",
+                                                        "max_power", "max_cable_tension", "max_abs_torque")}
+        ilc["max_load_error"] = [mass + 10.0 * j for j in range(n)]
+        return {"pd": pd, "ilc": ilc}
+
+    payloads = {"3000": run(3000.0), "7000": run(7000.0), "10000": run(10000.0)}
+    cases = {
+        ("velocity error, ILC first iteration", "l_1"): 3000.0 + 0 + 3,
+        ("velocity error, ILC 5th iteration", "phi_2"): 3000.0 + 10 * compare + 1,
+        ("lateral force, PD", "crane 3"): 3000.0 - 10 + 2,
+        ("cable force, ILC 5th iteration, 10 t", "cable 1"): 10000.0 + 10 * compare + 0,
+        ("slewing torque, ILC 5th iteration, 3 t", "motor 2"): 3000.0 + 10 * compare + 1,
+        ("driving power, PD", "winch 1"): (3000.0 - 10 + 3) / 1e3,
+        ("driving power, robust ILC", "slewing 3"): (3000.0 + 10 * compare + 2) / 1e3,
+        ("load position error", "7 t"): 7000.0 + 10 * compare,
+    }
+    for (group, item), want in cases.items():
+        assert _comparison_row(group, item).ours(payloads, compare) == pytest.approx(want), (group, item)
+
+
+def test_run_settings_reject_too_few_trials():
+    from baselines.reproduction.pipeline import RunSettings
+
+    with pytest.raises(ValueError, match="n_trials must be > 5"):
+        RunSettings.full(0, 5)
+    assert RunSettings.full(0, 6).compare == 5 and RunSettings.smoke(0).quick
