@@ -161,7 +161,7 @@ def _slack_row(key, kind, slack, ok):
 
 
 def test_slack_verdict_and_findings_follow_the_rows():
-    from baselines.reproduction.findings import slack_findings
+    from baselines.reproduction.study_findings import slack_findings
     from baselines.reproduction.studies import slack_verdict
 
     rows = [_slack_row("plant", "law", 5, True), _slack_row("id", "law", 0, False), _slack_row("theta85", "diagnostic", 0, True)]

@@ -7,8 +7,9 @@ One job per module, in the order data flows:
 * :mod:`.studies` -- the sensitivity table, the slack study and the long run, built from :mod:`.runs`;
 * :mod:`.claims` -- the claims the paper makes, checked on a configuration's summary;
 * :mod:`.paper_values` and :mod:`.comparison` -- the paper's printed numbers, and each paired with ours;
-* :mod:`.text_format`, :mod:`.report_text` and :mod:`.findings` -- ``report.md``: its formatting, its
-  tables and its prose;
+* :mod:`.text_format`, :mod:`.report_text`, :mod:`.study_findings` and :mod:`.differences` --
+  ``report.md``: its number formatting, its sections and tables, the studies' findings, and where
+  and why our numbers differ from the paper's;
 * :mod:`.figures` -- the PNG figures;
 * :mod:`.pipeline` -- everything above in one run, into the dict written as ``metrics.json``.
 

@@ -29,6 +29,10 @@ def payload_key(payload_mass: float) -> str:
     return f"{int(payload_mass)}"
 
 
+#: Keys of the light- and heavy-duty payloads.
+LIGHT_KEY, HEAVY_KEY = payload_key(LIGHT), payload_key(HEAVY)
+
+
 def tonnes(payload: float | str) -> str:
     """A payload (mass [kg] or :func:`payload_key`) in tonnes for text, e.g. ``"3"`` or ``"0.5"``."""
     return f"{float(payload) / 1000:g}"

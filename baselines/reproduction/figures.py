@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .configs import HEAVY, LIGHT, payload_key
+from .configs import HEAVY_KEY, LIGHT_KEY
 from .paper_values import PAPER
 
 JOINTS = ("phi_1", "phi_2", "phi_3", "l_1", "l_2", "l_3")
@@ -220,8 +220,8 @@ def load_error_vs_payload(summary_cfg, compare, paper_values, title, path):
 
 def _configuration_figures(logs: dict, summary: dict, compare: int, label: str, path) -> list[str]:
     """Every figure of one configuration; ``path(stem)`` is the file of each."""
-    light, heavy = logs[payload_key(LIGHT)], logs[payload_key(HEAVY)]
-    s = summary[payload_key(LIGHT)]
+    light, heavy = logs[LIGHT_KEY], logs[HEAVY_KEY]
+    s = summary[LIGHT_KEY]
     return [
         joint_tracking(light, label, path("joint_tracking")),
         max_errors_per_trial(s, "max_joint_error",
@@ -249,7 +249,7 @@ def make_all(all_logs: dict, summaries: dict, compare: int, out: Path) -> list[s
     out = Path(out)
     names = []
     for cfg, logs in all_logs.items():
-        angle = summaries[cfg][payload_key(LIGHT)].get("luffing_angle_deg")
+        angle = summaries[cfg][LIGHT_KEY].get("luffing_angle_deg")
         label = f"{cfg} (theta = {angle:g} deg)" if angle is not None else cfg
         names += _configuration_figures(logs, summaries[cfg], compare, label,
                                         lambda stem, cfg=cfg: out / f"{cfg}_{stem}.png")

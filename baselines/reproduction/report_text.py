@@ -1,17 +1,17 @@
 """``report.md`` of the reproduction: every figure the paper reports (docs/model.md s. 8) beside ours.
 
 :func:`render` writes the whole report from ``metrics.json``'s dict; each section is one function
-returning its lines.  The prose that explains the numbers is in :mod:`.findings`.
+returning its lines.  The studies' sections are in :mod:`.study_findings`, the last section in :mod:`.differences`.
 """
 
 from __future__ import annotations
 
 import math
 
-from . import findings
+from . import differences, study_findings
 from .claims import claim_labels, winch_power_below_pd
 from .comparison import comparison_rows
-from .configs import LIGHT, payload_key
+from .configs import LIGHT, LIGHT_KEY
 from .runs import SUMMARY_SLACK
 from .text_format import fmt, kw_list, payload_label, table, yes
 
@@ -24,7 +24,7 @@ UNUSED_WITH_PAPER_GAINS = ("omega", "zeta", "gain_payload_mass")
 
 def _light(cfg: dict) -> dict:
     """A configuration's light-duty run summary."""
-    return cfg["payloads"][payload_key(LIGHT)]
+    return cfg["payloads"][LIGHT_KEY]
 
 
 def intro(metrics: dict) -> list[str]:
@@ -159,7 +159,8 @@ def _sensitivity_cells(r: dict) -> list[str]:
             f"{fmt(r['pd_max_load_error'])} / {fmt(r['ilc_max_load_error'])}",
             f"{fmt(r['pd_max_lateral_force'])} / {fmt(r['ilc_max_lateral_force'])}",
             kw_list(r["pd_max_winch_power"]), kw_list(r["ilc_max_winch_power"]),
-            yes(winch_power_below_pd(r["ilc_max_winch_power"], r["pd_max_winch_power"])), f"{r[f'pd_{SUMMARY_SLACK}']} / {r[f'ilc_{SUMMARY_SLACK}']}"]
+            yes(winch_power_below_pd(r["ilc_max_winch_power"], r["pd_max_winch_power"])),
+            f"{r[f'pd_{SUMMARY_SLACK}']} / {r[f'ilc_{SUMMARY_SLACK}']}"]
 
 
 def sensitivity_section(metrics: dict) -> list[str]:
@@ -179,9 +180,9 @@ def studies_sections(metrics: dict) -> list[str]:
     """The slack study and the long run (each empty when not run)."""
     out = []
     if metrics.get("slack_study"):
-        out += ["## Slack investigation: can the law keep every cable taut?\n"] + findings.slack_section(metrics)
+        out += ["## Slack investigation: can the law keep every cable taut?\n"] + study_findings.slack_section(metrics)
     if metrics.get("long_run"):
-        out += ["## Long run: more trials than the paper shows (3 t)\n"] + findings.long_run_section(metrics)
+        out += ["## Long run: more trials than the paper shows (3 t)\n"] + study_findings.long_run_section(metrics)
     return out
 
 
@@ -190,6 +191,6 @@ def render(metrics: dict, figures: list[str]) -> str:
     lines = intro(metrics) + configurations_section(metrics) + headline_section(metrics)
     lines += claims_section(metrics) + comparison_section(metrics) + sensitivity_section(metrics)
     lines += studies_sections(metrics)
-    lines += ["## Where and why our numbers differ\n"] + findings.discrepancies(metrics)
+    lines += ["## Where and why our numbers differ\n"] + differences.discrepancies(metrics)
     lines += ["## Figures\n"] + [f"![{f}]({f})\n" for f in figures]
     return "\n".join(lines)

@@ -41,6 +41,8 @@ SLACK_STUDY = (
     ("theta85", "theta = 85 deg (geometry)", "diagnostic", {"luffing_angle_deg": 85.0}),
 )
 
+#: A learning curve diverges when its last error exceeds this multiple of its smallest (the long run's test).
+DIVERGENCE_FACTOR = 2.0
 #: Long run: ``plant`` at LIGHT for more trials than the paper shows, with these beta slopes / feedforwards.
 LONG_RUN_TRIALS = 30
 LONG_RUN = (
@@ -162,3 +164,8 @@ def run_long(seed: int, duration: float, bar=None) -> list[dict]:
                      SUMMARY_SLACK: [slack_steps(r) for r in res],
                      "beta": [1.0 + cfg.beta_slope * j for j in range(len(res))]})
     return rows
+
+
+def diverges(errors: list[float]) -> bool:
+    """The learning curve ends far above its best trial by more than :data:`DIVERGENCE_FACTOR`."""
+    return errors[-1] > DIVERGENCE_FACTOR * min(errors)
