@@ -49,6 +49,8 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, RunSettings]:
     p.add_argument("--out", type=Path, default=Path("results/paper"), help="output directory")
     p.add_argument("--quick", action="store_true", help="tiny smoke run: 0.2 s trials, 1 ILC trial, no studies")
     args = p.parse_args(argv)
+    if args.seed < 0:
+        p.error(f"--seed must be >= 0, got {args.seed}")
     if args.quick:
         return args, RunSettings.smoke(args.seed)
     if args.trials <= COMPARE_TRIAL:

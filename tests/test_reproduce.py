@@ -67,7 +67,7 @@ def test_report_fills_every_row(quick_run):
     assert len(table) == 51
     for line in table:
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        assert len(cells) == 8 and all(cells), line
+        assert len(cells) == 4 + 2 * len(metrics["configurations"]) == 8 and all(cells), line
     assert metrics["command"] in text and "seed 3" in text
 
 
@@ -227,9 +227,24 @@ def test_comparison_rows_read_the_slot_their_label_names():
         assert _comparison_row(group, item).ours(payloads, compare) == pytest.approx(want), (group, item)
 
 
-def test_run_settings_reject_too_few_trials():
+def test_run_settings_reject_bad_input():
     from baselines.reproduction.pipeline import RunSettings
 
     with pytest.raises(ValueError, match="n_trials must be > 5"):
         RunSettings.full(0, 5)
+    with pytest.raises(ValueError, match="seed must be >= 0"):
+        RunSettings.full(-1, 8)
+    with pytest.raises(ValueError, match=r"compare must be in \[0, n_trials - 1\] = \[0, 0\]"):
+        RunSettings(0, 1, 0.2, 1)
+    with pytest.raises(ValueError, match="duration must be a positive"):
+        RunSettings(0, 1, float("nan"), 0)
+    with pytest.raises(TypeError, match="n_trials must be an int"):
+        RunSettings(0, 2.0, 0.2, 0)
     assert RunSettings.full(0, 6).compare == 5 and RunSettings.smoke(0).quick
+
+
+def test_negative_seed_is_an_error(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        reproduce_paper.main(["--seed", "-1", "--quick", "--out", str(tmp_path)])
+    assert "--seed must be >= 0" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing written before the arguments are checked

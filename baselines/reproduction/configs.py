@@ -74,7 +74,9 @@ class Configuration:
     def env_kwargs(self, payload_mass: float, duration: float) -> dict:
         """Keyword arguments of ``gym.make("CPMMC-v0", ...)`` for one payload [kg] and trial length [s].
 
-        This is the one place where a configuration chooses its plant.
+        This is the one place where a configuration chooses its plant: the geometry today, and the
+        keyword of a second plant (e.g. elastic cables) when there is one, so that such a plant is one
+        more entry of :data:`CONFIGURATIONS`.
         """
         kw = dict(ENV_KWARGS, payload_mass=float(payload_mass), duration=duration)
         if self.luffing_angle_deg is not None:

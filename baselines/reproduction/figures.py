@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .configs import HEAVY_KEY, LIGHT_KEY
+from .configs import HEAVY_KEY, LIGHT_KEY, tonnes
 from .paper_values import PAPER
 
 JOINTS = ("phi_1", "phi_2", "phi_3", "l_1", "l_2", "l_3")
@@ -189,8 +189,8 @@ def load_error_per_trial(summary_cfg, title, path):
     fig, ax = plt.subplots(figsize=(6, 3.8))
     for (key, s), c in zip(summary_cfg.items(), ("C0", "C1", "C3")):
         e = s["ilc"]["max_load_error"]
-        ax.semilogy(range(len(e)), e, "o-", color=c, label=f"ILC {int(key) / 1000:g} t")
-        ax.axhline(s["pd"]["max_load_error"], color=c, ls="--", lw=0.8, label=f"PD {int(key) / 1000:g} t")
+        ax.semilogy(range(len(e)), e, "o-", color=c, label=f"ILC {tonnes(key)} t")
+        ax.axhline(s["pd"]["max_load_error"], color=c, ls="--", lw=0.8, label=f"PD {tonnes(key)} t")
     ax.set_xlabel("trial j")
     ax.set_ylabel("max |P - P_d| [m]")
     ax.legend(fontsize=7, ncol=2)

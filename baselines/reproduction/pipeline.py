@@ -35,6 +35,20 @@ class RunSettings:
     compare: int
     quick: bool = False
 
+    def __post_init__(self):
+        for name in ("seed", "n_trials", "compare"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise TypeError(f"{name} must be an int, got {value!r}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if self.n_trials < 1:
+            raise ValueError(f"n_trials must be >= 1, got {self.n_trials}")
+        if not 0 <= self.compare < self.n_trials:
+            raise ValueError(f"compare must be in [0, n_trials - 1] = [0, {self.n_trials - 1}], got {self.compare}")
+        if not (isinstance(self.duration, (int, float)) and self.duration > 0 and self.duration == self.duration):
+            raise ValueError(f"duration must be a positive number of seconds, got {self.duration!r}")
+
     @classmethod
     def full(cls, seed: int, n_trials: int) -> RunSettings:
         """The paper's runs; ``n_trials`` must exceed :data:`~.configs.COMPARE_TRIAL`."""

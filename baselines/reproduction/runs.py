@@ -6,10 +6,16 @@ The disturbance repeats and there is no noise, so every PD trial is the same and
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .configs import PAYLOADS, Configuration, payload_key
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from cpmmc_gym.runner import TrialResult
 
 #: The key under which ``cpmmc_gym.metrics.trial_metrics`` counts the control steps with a slack cable.
 #: Read only here; the summaries keep their own name for it (``SUMMARY_SLACK``).
@@ -25,7 +31,7 @@ SUMMARY_METRICS = {
 }
 
 
-def slack_steps(result) -> int:
+def slack_steps(result: TrialResult) -> int:
     """Control steps of one trial (a ``TrialResult``) with a slack cable."""
     return result.metrics[TRIAL_METRICS_SLACK]
 
@@ -42,19 +48,19 @@ def progress_callback(bar):
     return (lambda result: bar.update(1)) if bar is not None else None
 
 
-def _max_abs_torque(result) -> list[float]:
+def _max_abs_torque(result: TrialResult) -> list[float]:
     # largest |applied control effort| per actuator [N m, N] (slewing torques of Figs. 29-31)
     tau = result.log["tau"]
     return np.abs(tau).max(axis=0).tolist() if len(tau) else [0.0] * len(result.metrics["max_power"])
 
 
-def _slack_interval(result) -> list[float] | None:
+def _slack_interval(result: TrialResult) -> list[float] | None:
     # when the slack steps happened: [first, last] step start time [s], or None
     k = np.flatnonzero(result.log["slack"])
     return [float(result.log["t"][k[0]]), float(result.log["t"][k[-1]])] if k.size else None
 
 
-def trial_summary(results) -> dict:
+def trial_summary(results: Sequence[TrialResult]) -> dict:
     """Per-trial lists of the metrics the report needs (one entry per trial)."""
     out = {name: [r.metrics[key] for r in results] for name, key in SUMMARY_METRICS.items()}
     out["max_abs_torque"] = [_max_abs_torque(r) for r in results]
@@ -63,12 +69,12 @@ def trial_summary(results) -> dict:
     return out
 
 
-def single_trial_summary(result) -> dict:
+def single_trial_summary(result: TrialResult) -> dict:
     """:func:`trial_summary` of one trial, with values instead of one-entry lists."""
     return {k: v[0] for k, v in trial_summary([result]).items()}
 
 
-def _negative_tension_until(t, tensions) -> float:
+def _negative_tension_until(t: np.ndarray, tensions: np.ndarray) -> float:
     """Start time [s] of the last step at which some ideal tension is negative (0 if none)."""
     negative = np.flatnonzero((tensions < 0).any(axis=1))
     return float(t[negative[-1]]) if negative.size else 0.0
@@ -101,7 +107,7 @@ def ideal_reference(env) -> dict:
     }
 
 
-def _trial0_minus_pd(ilc_res, pd_res) -> float:
+def _trial0_minus_pd(ilc_res: Sequence[TrialResult], pd_res: TrialResult) -> float:
     # ILC trial 0 must be PD (same T_{-1}, beta(0) = 1, no sign term): largest |tau difference| on the logs
     if not len(pd_res.log["tau"]):
         return 0.0
@@ -135,7 +141,7 @@ def run_payload(cfg: Configuration, payload_mass: float, n_trials: int, seed: in
 
 
 def run_configuration(cfg: Configuration, n_trials: int, seed: int, duration: float, bar=None,
-                      payloads=PAYLOADS) -> tuple[dict, dict]:
+                      payloads: Sequence[float] = PAYLOADS) -> tuple[dict, dict]:
     """:func:`run_payload` at every payload.  Returns ({payload key: summary}, {payload key: logs})."""
     summary, logs = {}, {}
     for mass in payloads:

@@ -77,7 +77,8 @@ def _sensitivity_row(cfg: Configuration, e_scale: float, run: dict, compare: int
     }
 
 
-def _sensitivity_rows(cfg, e_scale, payloads, n_trials, seed, duration, compare, bar) -> list[dict]:
+def _sensitivity_rows(cfg: Configuration, e_scale: float, payloads: tuple[float, ...], n_trials: int, seed: int,
+                      duration: float, compare: int, bar) -> list[dict]:
     summary, _ = run_configuration(cfg, n_trials, seed, duration, bar, payloads=payloads)
     return [_sensitivity_row(cfg, e_scale, run, compare) for run in summary.values()]
 
