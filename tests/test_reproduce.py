@@ -236,8 +236,9 @@ def test_run_settings_reject_bad_input():
         RunSettings.full(-1, 8)
     with pytest.raises(ValueError, match=r"compare must be in \[0, n_trials - 1\] = \[0, 0\]"):
         RunSettings(0, 1, 0.2, 1)
-    with pytest.raises(ValueError, match="duration must be a positive"):
-        RunSettings(0, 1, float("nan"), 0)
+    for duration in (float("nan"), float("inf"), 0.0, True):
+        with pytest.raises(ValueError, match="duration must be a finite number of seconds > 0"):
+            RunSettings(0, 1, duration, 0)
     with pytest.raises(TypeError, match="n_trials must be an int"):
         RunSettings(0, 2.0, 0.2, 0)
     assert RunSettings.full(0, 6).compare == 5 and RunSettings.smoke(0).quick

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import asdict, dataclass
 
@@ -35,7 +36,7 @@ class RunSettings:
     compare: int
     quick: bool = False
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("seed", "n_trials", "compare"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool):
@@ -46,8 +47,9 @@ class RunSettings:
             raise ValueError(f"n_trials must be >= 1, got {self.n_trials}")
         if not 0 <= self.compare < self.n_trials:
             raise ValueError(f"compare must be in [0, n_trials - 1] = [0, {self.n_trials - 1}], got {self.compare}")
-        if not (isinstance(self.duration, (int, float)) and self.duration > 0 and self.duration == self.duration):
-            raise ValueError(f"duration must be a positive number of seconds, got {self.duration!r}")
+        d = self.duration
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not (math.isfinite(d) and d > 0):
+            raise ValueError(f"duration must be a finite number of seconds > 0, got {d!r}")
 
     @classmethod
     def full(cls, seed: int, n_trials: int) -> RunSettings:
