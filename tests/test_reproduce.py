@@ -249,3 +249,11 @@ def test_negative_seed_is_an_error(tmp_path, capsys):
         reproduce_paper.main(["--seed", "-1", "--quick", "--out", str(tmp_path)])
     assert "--seed must be >= 0" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # nothing written before the arguments are checked
+
+
+def test_report_states_the_numba_cache_state_of_its_run(quick_run):
+    out, metrics = quick_run
+    assert metrics["numba_cache"] in ("warm", "cold")
+    text = (out / "report.md").read_text()
+    other = {"warm": "cold", "cold": "warm"}[metrics["numba_cache"]]
+    assert f", {metrics['numba_cache']} numba cache (" in text and f"{other} numba cache (" not in text.split("\n")[2]

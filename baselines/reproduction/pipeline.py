@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from dataclasses import asdict, dataclass
 
 from . import studies
@@ -96,6 +97,20 @@ def run_studies(summaries: dict, run: RunSettings, bar=None) -> dict:
     return out
 
 
+def numba_cache_state() -> str:
+    """"cold" if any of the package's cached numba kernels was compiled in this process so far, else "warm".
+
+    The report's timings mean different things in the two cases: a cold cache adds the one-off
+    compilation of the kernels.
+    """
+    from numba.core.registry import CPUDispatcher
+
+    compiled = sum(sum(obj.stats.cache_misses.values())
+                   for name, module in list(sys.modules.items()) if name.split(".")[0] == "cpmmc_gym"
+                   for obj in vars(module).values() if isinstance(obj, CPUDispatcher))
+    return "cold" if compiled else "warm"
+
+
 def build_metrics(command: str, run: RunSettings, summaries: dict, study_rows: dict) -> dict:
     """The dict of ``metrics.json`` (without the timings, added once the figures are drawn)."""
     return {
@@ -114,4 +129,5 @@ def build_metrics(command: str, run: RunSettings, summaries: dict, study_rows: d
         },
         **study_rows,
         "cpu_count": os.cpu_count(),
+        "numba_cache": numba_cache_state(),
     }

@@ -27,6 +27,12 @@ def _light(cfg: dict) -> dict:
     return cfg["payloads"][LIGHT_KEY]
 
 
+def _numba_cache_text(state: str) -> str:
+    if state == "cold":
+        return ", cold numba cache (the times include the one-off compilation of the kernels)."
+    return ", warm numba cache (a cold cache adds the one-off compilation of the kernels)."
+
+
 def intro(metrics: dict) -> list[str]:
     """Title, how the report was generated, and how trials are numbered."""
     c, cpu = metrics["compare_trial"], metrics.get("cpu_count")
@@ -39,7 +45,7 @@ def intro(metrics: dict) -> list[str]:
         f"{payloads}. Wall time {metrics['wall_time_s']} s "
         f"({metrics['simulation_time_s']} s of simulation, the rest figures and report)"
         + (f", {cpu}-core machine" if cpu else "")
-        + ", warm numba cache (a cold cache adds the one-off compilation of the kernels)."
+        + _numba_cache_text(metrics.get("numba_cache", "warm"))
         + (" **Quick smoke run: the numbers below mean nothing.**" if metrics.get("quick") else "") + "\n",
         f"Trial numbering: trial 0 is the ILC's first run (no memory: T_{{-1}} and beta(0) = 1, identical to "
         f"PD); the paper's \"5th iteration\" is our trial {c}, after five learning updates (Fig. 25's caption "
