@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 #: The key under which ``cpmmc_gym.metrics.trial_metrics`` counts the control steps with a slack cable.
 #: Read only here; the summaries keep their own name for it (``SUMMARY_SLACK``).
-TRIAL_METRICS_SLACK = "slack_events"
+TRIAL_METRICS_SLACK = "slack_steps"
 #: The summaries' (and ``metrics.json``'s) name for the slack-step count.
 SUMMARY_SLACK = "slack_events"
 #: Summary name -> ``trial_metrics`` key of the per-trial metrics the report needs.
