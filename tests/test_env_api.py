@@ -299,6 +299,10 @@ def test_time_limit_truncation_delivers_the_trial_log():
     log, metrics = info["trial_log"], info["trial_metrics"]
     assert log["q"].shape == (51, 6) and log["tau"].shape == (50, 6) and metrics["steps"] == 50
     assert metrics == trial_metrics(log, env.unwrapped.dt)
+    assert log == env.unwrapped.trial_log()
+    # stepping on past the wrapper's limit (without reset) logs nothing more until the trial's end
+    for _ in range(5):
+        assert "trial_log" not in env.step(a)[4]
     # a plain env (no TimeLimit) still ends, and logs, at duration
     plain = CPMMCEnv(**SHORT)
     plain.reset(seed=0)

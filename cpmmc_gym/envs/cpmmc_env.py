@@ -383,7 +383,8 @@ class CPMMCEnv(gym.Env):
             self._done = True
             self._termination_reason = self.setup.termination_reason(code)
             info["termination_reason"] = self._termination_reason
-        if (terminated or kk >= self._log_limit) and self.record_log:
+        # the trial's last step: its end, or the step a wrapping TimeLimit truncates
+        if (terminated or truncated or kk == self._log_limit) and self.record_log:
             info["trial_log"] = self.trial_log()
             info["trial_metrics"] = trial_metrics(info["trial_log"], self.dt)
         if self.render_mode == "human":

@@ -2,7 +2,10 @@
 
 :class:`TrialSetup` validates the env's keyword arguments and builds the
 model, the reference on the control grid, the repetitive disturbance table,
-the action limits, the observation bounds and the reward settings.
+the action limits, the observation bounds and the reward settings.  Also
+here, shared by both envs: the input checks (:func:`as_action_array`,
+:func:`check_flag`, :func:`requested_trial`) and the trial log
+(:class:`TrialLog`, :func:`build_trial_log`).
 """
 
 from __future__ import annotations

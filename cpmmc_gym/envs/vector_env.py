@@ -56,7 +56,7 @@ class CPMMCVectorEnv(VectorEnv):
     | `params` | CPMMCParams | None (Table 1) | as in :class:`CPMMCEnv` |
     | `payload_mass_range` | tuple | None | `(low, high)` [kg]: each env draws its load uniformly from `self.np_random` at every reset (domain randomisation); None: every env uses `payload_mass` |
     | `payload_masses` | array | None | fixed per-env masses, shape (N,) [kg] (exclusive with the range) |
-    | `record_log` | bool | True | keep each env's trial log (preallocated) and deliver `trial_log` / `trial_metrics` at its trial's end |
+    | `record_log` | bool | True | keep each env's trial log, preallocated (N (K + 1) (5 dof + 19) floats: about 160 MB for N = 1024, K = 400) and deliver `trial_log` / `trial_metrics` at its trial's end |
     | `max_episode_steps` | int | None | truncate after this many steps (at most `duration / dt`; `gym.make_vec(..., max_episode_steps=n)` passes it) |
     | `render_mode` | str | None | must be None (no rendering) |
 
@@ -80,7 +80,7 @@ class CPMMCVectorEnv(VectorEnv):
     (the keys of :meth:`CPMMCEnv.trial_log`) and ``infos["trial_metrics"]``
     its :func:`cpmmc_gym.metrics.trial_metrics` dict, with the masks
     ``_trial_log`` / ``_trial_metrics`` true only for the envs that just
-    ended.  (Gymnasium's ``SyncVectorEnv`` over single envs carries the same
+    ended (the keys are absent on a step where no env ended).  (Gymnasium's ``SyncVectorEnv`` over single envs carries the same
     ``trial_log`` object array, but merges the ``trial_metrics`` dicts key by
     key, as it does for every dict.)
 
