@@ -83,7 +83,7 @@ def _negative_tension_until(t: np.ndarray, tensions: np.ndarray) -> float:
 def ideal_reference(env) -> dict:
     """What perfect tracking would need: the inverse dynamics along q_d (no disturbance)."""
     u = env.unwrapped
-    ref, model = u.reference, u.model
+    ref, model = u.joint_reference, u.model
     tau = model.inverse_dynamics(ref.q, ref.q_dot, ref.q_ddot)
     tension = -tau[:, 3:6]
     return {
