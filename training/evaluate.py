@@ -124,7 +124,9 @@ def plot_learning_curve(run_dir: str | Path, out: str | Path, pd_rows: list[dict
         rs = [r for r in ev if float(r["payload_mass"]) == m]
         t = [int(r["timesteps"]) for r in rs]
         (line,) = a1.plot(t, [float(r["max_load_error"]) for r in rs], marker=".", label=f"residual, {m / 1000:g} t")
-        a2.plot(t, [int(float(r["slack_steps"])) for r in rs], marker=".", color=line.get_color())
+        # evaluations.csv of runs before the rename call the column slack_events
+        a2.plot(t, [int(float(r.get("slack_steps", r.get("slack_events")))) for r in rs], marker=".",
+                color=line.get_color())
         for r in pd_rows or []:
             if r["payload_mass"] == m and r["controller"] == "PD":
                 a1.axhline(r["max_load_error"], ls="--", color=line.get_color(), alpha=0.6, label=f"PD, {m / 1000:g} t")
