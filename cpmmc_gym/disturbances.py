@@ -1,4 +1,4 @@
-"""Generalized-force disturbances tau_dist(t) (MODEL.md s. 7, eq. 98).
+"""Generalized-force disturbances tau_dist(t) (docs/model.md s. 7, eq. 98).
 
 A disturbance is any callable ``d(t: (K,)) -> (K, dof)``.  The env samples it
 once per trial on the integrator's grid (:func:`sample_on_grid`), so a

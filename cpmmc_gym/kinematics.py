@@ -1,4 +1,4 @@
-"""Kinematics of the CPMMC as numba kernels (MODEL.md section 4; paper eqs. 2-35).
+"""Kinematics of the CPMMC as numba kernels (docs/model.md section 4; paper eqs. 2-35).
 
 Every kernel works on **one** state with plain float64 arrays and writes its
 results into arrays the caller provides, so that the single env, the vector
@@ -54,7 +54,7 @@ WORK_ROWS = 33
 # --------------------------------------------------------------------------- luffing
 @njit(**JIT_OPTIONS)
 def luffing_angle_from_cylinder(lc, p):
-    """theta(l_c) and its first two derivatives (eq. 5 inverted, MODEL.md s. 1).
+    """theta(l_c) and its first two derivatives (eq. 5 inverted, docs/model.md s. 1).
 
     l_c^2 = l_s^2 + f^2 + h^2 - 2 l_s R cos(theta + alpha), R = sqrt(f^2+h^2),
     alpha = atan2(h, f).  Returns (theta, dtheta/dlc, d2theta/dlc2); theta is
@@ -98,7 +98,7 @@ def luffing_state(q, qdot, i, p, actuated):
 # --------------------------------------------------------------------------- tips
 @njit(**JIT_OPTIONS)
 def crane_geometry_kernel(q, qdot, p, actuated, geo, tips):
-    """Per-crane trigonometry and the boom tips A_i (MODEL.md s. 1, eqs. 11-14).
+    """Per-crane trigonometry and the boom tips A_i (docs/model.md s. 1, eqs. 11-14).
 
     ``geo`` (3, 8) receives, per crane, [cos(psi_i + phi_i), sin(psi_i + phi_i),
     cos theta_i, sin theta_i, dtheta/dlc, d2theta/dlc2, theta_dot_i, lc_dot_i]
@@ -228,7 +228,7 @@ def forward_kinematics_kernel(q, p, actuated, tips, out):
 
 @njit(**JIT_OPTIONS)
 def lateral_force_kernel(q, P, tips, tensions, p, out):
-    """Lateral force on each boom tip (MODEL.md s. 6, Figs. 24-25) into ``out`` (3,).
+    """Lateral force on each boom tip (docs/model.md s. 6, Figs. 24-25) into ``out`` (3,).
 
     F_lat,i = T_i (P - A_i)/l_i . n_i with n_i = e_z x u_i, the component of
     cable i's pull normal to boom i's vertical plane [N].
@@ -264,7 +264,7 @@ def _inv3(a, out):
 
 @njit(**JIT_OPTIONS)
 def load_kinematics_kernel(q, qdot, p, actuated, work, P, Pdot, J, Jdot):
-    """Load position, velocity, Jacobian and its time derivative (MODEL.md s. 4).
+    """Load position, velocity, Jacobian and its time derivative (docs/model.md s. 4).
 
     Differentiating |P - A_i(q)|^2 = l_i^2 gives Phi Pdot = W qdot, with Phi
     the 3x3 matrix of rows r_i = (P - A_i)^T and W row i equal to

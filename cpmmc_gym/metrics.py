@@ -1,4 +1,4 @@
-"""Summary metrics of one trial, the quantities the paper's figures plot (MODEL.md s. 6, 8)."""
+"""Summary metrics of one trial, the quantities the paper's figures plot (docs/model.md s. 6, 8)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Desired load paths and their image in joint space (MODEL.md s. 4 and 7).
+"""Desired load paths and their image in joint space (docs/model.md s. 4 and 7).
 
 A Cartesian path gives the load's desired position, velocity and acceleration
 at an array of times.  :class:`JointReference` maps it through the paper's

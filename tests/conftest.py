@@ -1,6 +1,6 @@
 """Shared fixtures: both model variants, sample load positions around the
 paper's helix (eq. 97), random joint velocities, and an independent numpy
-implementation of the geometry of MODEL.md s. 1 (used as the reference, so the
+implementation of the geometry of docs/model.md s. 1 (used as the reference, so the
 tests check physics against physics rather than the code against itself).
 """
 
@@ -53,7 +53,7 @@ def random_qdot(rng: np.random.Generator, dof: int, n: int | None = None) -> np.
 
 # ---------------------------------------------- independent numpy geometry
 def ref_theta(params: CPMMCParams, lc):
-    """theta(l_c), closed form of MODEL.md s. 1: arccos(k/R) - alpha."""
+    """theta(l_c), closed form of docs/model.md s. 1: arccos(k/R) - alpha."""
     ls, f, h = params.cylinder_pivot_distance, params.cylinder_foot_offset, params.cylinder_foot_height
     k = (ls**2 + f**2 + h**2 - np.asarray(lc) ** 2) / (2.0 * ls)
     R = math.hypot(f, h)
@@ -78,7 +78,7 @@ def ref_thetas(params: CPMMCParams, q) -> np.ndarray:
 
 
 def ref_tips(params: CPMMCParams, q) -> np.ndarray:
-    """Boom tips A_i = B_i + L cos(theta) u_i + L sin(theta) e_z, B_i = O_i - s u_i (MODEL.md s. 1)."""
+    """Boom tips A_i = B_i + L cos(theta) u_i + L sin(theta) e_z, B_i = O_i - s u_i (docs/model.md s. 1)."""
     q = np.asarray(q, dtype=float)
     O = REF_O(params.crane_spacing)
     th = ref_thetas(params, q)

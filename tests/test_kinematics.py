@@ -1,4 +1,4 @@
-"""Kinematics (MODEL.md s. 1 and 4): FK/IK, the hanging root, exact IK
+"""Kinematics (docs/model.md s. 1 and 4): FK/IK, the hanging root, exact IK
 derivatives, the load Jacobian and its derivative, and input/workspace errors.
 Both variants (6-dof fixed luffing, 9-dof actuated luffing) via the ``model`` fixture.
 """
@@ -34,7 +34,7 @@ def test_fk_of_ik_is_identity(model, points):
 
 
 def test_boom_tips_follow_the_geometry(model, configs):
-    """boom_tips against an independent numpy implementation of MODEL.md s. 1."""
+    """boom_tips against an independent numpy implementation of docs/model.md s. 1."""
     for q in configs:
         np.testing.assert_allclose(model.boom_tips(q), ref_tips(model.params, q), rtol=0, atol=1e-12)
 

@@ -57,7 +57,7 @@ def test_quick_run_writes_metrics_with_required_keys(quick_run):
 def test_report_fills_every_row(quick_run):
     out, metrics = quick_run
     rows = comparison_rows(metrics)
-    assert len(rows) == len(comparison_spec()) == 51  # every number of MODEL.md s. 8
+    assert len(rows) == len(comparison_spec()) == 51  # every number of docs/model.md s. 8
     for row in rows:
         assert len(row) == 4 + 2 * len(metrics["configurations"])
         assert all(cell.strip() and cell != "n/a" for cell in row), row
@@ -71,7 +71,7 @@ def test_report_fills_every_row(quick_run):
     assert metrics["command"] in text and "seed 3" in text
 
 
-# MODEL.md section 8 as written there (a second, independent transcription of the paper's figures).
+# docs/model.md section 8 as written there (a second, independent transcription of the paper's figures).
 MODEL_MD_SECTION_8 = """
 - ILC after 5 iterations, max joint errors: cables 0.027, 0.025, 0.024 m;
   slewing 0.0046, 0.0038, 0.0015 rad (Figs. 12-13).
@@ -92,7 +92,7 @@ MODEL_MD_SECTION_8 = """
 
 
 def test_paper_values_match_model_md_section_8():
-    """Every number of the report's paper column is one MODEL.md s. 8 gives, and none is missing."""
+    """Every number of the report's paper column is one docs/model.md s. 8 gives, and none is missing."""
     labels = r"\(Figs?\. [0-9-]+\)|Table 2|winches 1-3|motors 1-3|5th iteration|after 5|3, 7, 10 t|(?<![\d.])(?:3|7|10) t\b"
     text = re.sub(labels, "", MODEL_MD_SECTION_8)
     quoted = sorted(float(x) for x in re.findall(r"(?<![\w.])\d+(?:\.\d+)?(?:e\d+)?", text))

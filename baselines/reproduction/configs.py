@@ -172,7 +172,7 @@ CONFIGURATIONS = {
             "the payload effect of Fig. 34. Gravity feedforward as T_{-1}, not the exact inverse dynamics: with "
             "it PD alone already tracks closely and there is little left to learn but the disturbance (slack "
             "study, row `id`). Geometry, beta, E and Lambda as in 'paper'. omega = 2 rad/s is the default of "
-            "plant_scaled_gains and the value of MODEL.md's prototype, not a value searched for; the sensitivity "
+            "plant_scaled_gains and the value of docs/model.md's prototype, not a value searched for; the sensitivity "
             "table shows which conclusions depend on it and on theta."
         ),
     ),

@@ -36,7 +36,7 @@ _FILE_KEYS = ("format_version", "dof", "trial", "T_prev", "sgn_prev", "known", "
 
 
 def linear_beta(slope: float = 0.2) -> Callable[[int], float]:
-    """beta(j) = 1 + slope j, the default gain schedule (slope 0.2, MODEL.md s. 7).
+    """beta(j) = 1 + slope j, the default gain schedule (slope 0.2, docs/model.md s. 7).
 
     The paper only requires beta(j+1) > beta(j) >= 1 and gives no values;
     a linear growth of 20 % per trial doubles the feedback gains by trial 5,
