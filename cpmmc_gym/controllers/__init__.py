@@ -5,6 +5,7 @@ from .feedforward import FEEDFORWARD_KINDS, Feedforward
 from .ilc import RobustILC, default_robust_gain, linear_beta
 from .pd import PDController, PlantGainSchedule, paper_gains, plant_scaled_gains
 from .registry import controller_names, make_controller, register_controller
+from . import policy  # noqa: F401,E402  (registers policy:DIR; stable-baselines3 loads only with a policy)
 from .residual import (
     ResidualController,
     ResidualRule,

@@ -162,6 +162,8 @@ class EnvContext:
         ``env.unwrapped.model``: the model controllers see.
     layout : dict
         ``observation_structure``.
+    joint_reference : JointReference
+        The env's reference on the control grid (q_d, q_d_dot, q_d_ddot, P_d).
     initial_q : (dof,) array
         q_d(0) of the env's reference (the pose plant-scaled gains are taken at).
     action_limit : (dof,) array
@@ -182,6 +184,7 @@ class EnvContext:
         self.model = u.model
         self.dof = int(u.model.dof)
         self.layout = u.observation_structure
+        self.joint_reference = u.joint_reference
         self.initial_q = np.asarray(u.joint_reference.q[0], dtype=np.float64)
         space = getattr(u, "single_action_space", None)
         if space is None:

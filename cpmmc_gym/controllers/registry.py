@@ -11,7 +11,7 @@ A controller spec is one of:
 | ``ilc-paper`` | ``RobustILC.from_env(env, gains="paper")`` |
 | ``ilc:PATH`` | ``RobustILC.load(PATH, ...)``: a saved memory, learning on from its trial |
 | ``none`` | no controller (None): a residual policy acts alone |
-| ``policy:DIR`` or a ``DIR`` holding ``policy.json`` | a trained residual policy (``training.load_controller``; needs the ``rl`` extra) |
+| ``policy:DIR`` or a ``DIR`` holding ``policy.json`` | a trained residual policy (registered by ``cpmmc_gym.controllers.policy``; needs the ``rl`` extra) |
 | ``package.module:ClassName`` | your own :class:`~cpmmc_gym.controllers.Controller` |
 
 A user class is built as ``ClassName.from_env(env)`` if it has a
@@ -133,22 +133,10 @@ def _none(env, argument=None, **options):
     return None
 
 
-def _policy(env, argument=None, **options):
-    if argument is None:
-        raise ValueError("policy:DIR needs the policy directory")
-    if not Path(argument).is_dir():
-        raise ValueError(f"policy:DIR: no such policy directory {argument!r}")
-    try:
-        from training import load_controller
-    except ImportError as exc:  # training/ lives beside the package, and needs the rl extra
-        raise ValueError(f"policy:{argument} needs the repository's training package and the rl extra: {exc}") from exc
-    return load_controller(argument, env, **options)
-
-
 register_controller("pd", _pd("plant", "gravity", "pd"))
 register_controller("pd-paper", _pd("paper", "gravity", "pd-paper"))
 register_controller("ct", _pd("plant", "inverse_dynamics", "ct"))
 register_controller("ilc", _ilc("plant", "ilc"))
 register_controller("ilc-paper", _ilc("paper", "ilc-paper"))
 register_controller("none", _none)
-register_controller("policy", _policy)
+# "policy" (policy:DIR) is registered by cpmmc_gym.controllers.policy.
