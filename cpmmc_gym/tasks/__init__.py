@@ -25,6 +25,7 @@ from .paths import (
     load_waypoints,
     path_parameters_from_dict,
 )
+from .suites import SUITE_NAMES, TRAIN, TaskSuite, load_suite, paper_task
 from .task import PHYSICAL_BOUNDS, DisturbanceSpec, ModelError, ScaledPaperDisturbance, Task
 
 __all__ = [
@@ -49,4 +50,9 @@ __all__ = [
     "Feasibility",
     "check_feasibility",
     "TaskDistribution",
+    "TRAIN",
+    "SUITE_NAMES",
+    "TaskSuite",
+    "load_suite",
+    "paper_task",
 ]
