@@ -24,6 +24,7 @@ from .paths import (
     load_path_file,
     load_waypoints,
     path_parameters_from_dict,
+    workspace_violation,
 )
 from .suites import SUITE_NAMES, TRAIN, TaskSuite, load_suite, paper_task
 from .task import PHYSICAL_BOUNDS, DisturbanceSpec, ModelError, ScaledPaperDisturbance, Task
@@ -43,6 +44,7 @@ __all__ = [
     "path_parameters_from_dict",
     "load_path_file",
     "load_waypoints",
+    "workspace_violation",
     "DisturbanceSpec",
     "ModelError",
     "ScaledPaperDisturbance",

@@ -131,8 +131,11 @@ class TaskDistribution:
         object.__setattr__(self, "max_tries", check_integer(o, "max_tries", self.max_tries, 1, 10**6))
 
     # ------------------------------------------------------------------ sampling
-    def draw(self, rng: np.random.Generator) -> Task:
-        """One draw from the ranges, **not** checked for feasibility (use :meth:`sample`)."""
+    def draw(self, rng: np.random.Generator, params: CPMMCParams | None = None) -> Task:
+        """One draw from the ranges, **not** checked for feasibility (use :meth:`sample`).
+
+        ``params`` gives the cranes' geometry (the centroid the paths are placed about); default Table 1.
+        """
         v = {}
         for name in _RANGE_FIELDS:
             draw = log_uniform if name in _LOG_UNIFORM else uniform
@@ -142,7 +145,7 @@ class TaskDistribution:
         if self.rope_stiffness is not None:
             stiffness = log_uniform(rng, self.rope_stiffness, _DECIMALS["rope_stiffness"])
         family = self.helix if float(rng.random()) < self.helix_probability else self.lift
-        path = family.sample(rng, v["duration"])
+        path = family.sample(rng, v["duration"], params)
         return Task(
             path=path,
             duration=v["duration"],
@@ -178,7 +181,7 @@ class TaskDistribution:
         reasons: Counter[str] = Counter()
         example = ""
         for _ in range(self.max_tries):
-            task = self.draw(rng)
+            task = self.draw(rng, nominals[0])
             result = check_feasibility(task, nominals, self.tension_margin, CONTROL_DT)
             if result.feasible:
                 return task
@@ -189,7 +192,7 @@ class TaskDistribution:
     def _accepts(self, nominals, tries: int) -> int:
         """How many of ``tries`` draws (fixed seed) are feasible."""
         rng = np.random.default_rng(0)
-        return sum(check_feasibility(self.draw(rng), nominals, self.tension_margin, CONTROL_DT).feasible
+        return sum(check_feasibility(self.draw(rng, nominals[0]), nominals, self.tension_margin, CONTROL_DT).feasible
                    for _ in range(tries))
 
     def _failure_message(self, nominals, reasons: Counter, example: str) -> str:

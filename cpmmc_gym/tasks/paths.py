@@ -44,6 +44,7 @@ __all__ = [
     "HelixFamily",
     "LiftFamily",
     "path_parameters_from_dict",
+    "workspace_violation",
     "load_waypoints",
     "load_path_file",
 ]
@@ -614,6 +615,43 @@ def _read_mapping(path: Path) -> dict:
     return data
 
 
+def workspace_violation(model, P: np.ndarray, tension_margin: float | None = None) -> tuple[int, str] | None:
+    """The first load position of ``P`` (N, 3) outside the workspace, with the reason, or None.
+
+    A position is in the workspace (s. 12.1) when it is above the ground, the
+    paper's inverse kinematics reaches it, and the three cables can hold the
+    load there at rest with every tension at least ``tension_margin`` of a
+    cable's static share ``m g / 3`` (default :data:`~cpmmc_gym.tasks.TENSION_MARGIN`).
+    ``model`` is a :class:`~cpmmc_gym.CPMMCModel`.
+    """
+    if tension_margin is None:
+        from .feasibility import TENSION_MARGIN as tension_margin
+    P = np.asarray(P, dtype=float).reshape(-1, 3)
+    first: tuple[int, str] | None = None
+
+    def keep(k: int, reason: str) -> None:
+        nonlocal first
+        if first is None or k < first[0]:
+            first = (k, reason)
+
+    below = np.flatnonzero(~(P[:, 2] > 0))
+    if below.size:
+        keep(int(below[0]), "it is not above the ground (Z <= 0)")
+    try:
+        q = model.inverse_kinematics(P)
+    except WorkspaceError as exc:
+        keep(exc.index if exc.index is not None else 0, str(exc))
+        return first
+    share = model.payload_mass * model.params.gravity / 3.0
+    ratio = model.cable_tensions(model.gravity_vector(q)).reshape(-1, 3).min(axis=1) / share
+    low = np.flatnonzero(ratio < tension_margin)
+    if low.size:
+        k = int(low[0])
+        keep(k, f"the cables cannot hold the load there at rest (smallest static tension {ratio[k]:.3f} m g/3, "
+                f"below {tension_margin:g})")
+    return first
+
+
 def load_waypoints(path: str | Path, params: CPMMCParams | None = None, dt: float = 0.01) -> WaypointParameters:
     """Read a path file into :class:`WaypointParameters`, checked against the workspace.
 
@@ -634,10 +672,11 @@ def load_waypoints(path: str | Path, params: CPMMCParams | None = None, dt: floa
     ------
     ValueError
         A bad shape, a non-finite value, non-increasing times, a first time
-        other than 0, or a point outside the workspace (inverse kinematics fails
-        there, or it is not above the ground): the message names the point's
-        index and its time. A spline that leaves the workspace between two valid
-        points names those two points and the time.
+        other than 0, or a point outside the workspace
+        (:func:`workspace_violation`): the message names the point's index and
+        its time. A spline that leaves the workspace between two valid points
+        names those two points and the time. Whether the *motion* is
+        feasible is :func:`cpmmc_gym.tasks.check_feasibility`'s question.
     """
     from ..model import CPMMCModel
 
@@ -646,31 +685,19 @@ def load_waypoints(path: str | Path, params: CPMMCParams | None = None, dt: floa
     times, points = _validated_waypoints(data["times"], data["points"], str(path))
     model = CPMMCModel(params)
     for i, (t, p) in enumerate(zip(times, points)):
-        reason = None
-        if p[2] <= 0:
-            reason = "it is not above the ground (Z <= 0)"
-        else:
-            try:
-                model.inverse_kinematics(p)
-            except WorkspaceError as exc:
-                reason = str(exc)
-        if reason is not None:
-            raise ValueError(f"{path}: point {i} (t = {t:g} s, P = {p.tolist()} m) is outside the workspace: {reason}")
+        bad = workspace_violation(model, p[None, :])
+        if bad is not None:
+            raise ValueError(f"{path}: point {i} (t = {t:g} s, P = {p.tolist()} m) is outside the workspace: {bad[1]}")
     waypoints = WaypointParameters(times=tuple(times), points=tuple(map(tuple, points)))
-    grid = np.arange(int(math.floor(times[-1] / dt)) + 1) * dt
-    spline = waypoints.build()
-    P = spline.position(grid)
-    below = np.flatnonzero(P[:, 2] <= 0)
-    k = int(below[0]) if below.size else None
-    try:
-        model.joint_trajectory(P, spline.velocity(grid), spline.acceleration(grid))
-    except WorkspaceError as exc:
-        k = exc.index if k is None or (exc.index is not None and exc.index < k) else k
-    if k is not None:
-        j = int(np.searchsorted(times, grid[k], side="right")) - 1
+    grid = np.arange(int(math.floor(times[-1] / dt + 1e-9)) + 1) * dt
+    P = waypoints.build().position(grid)
+    bad = workspace_violation(model, P)
+    if bad is not None:
+        k = bad[0]
+        j = min(int(np.searchsorted(times, grid[k], side="right")) - 1, len(times) - 2)
         raise ValueError(f"{path}: the spline between point {j} (t = {times[j]:g} s) and point {j + 1} "
                          f"(t = {times[j + 1]:g} s) leaves the workspace at t = {grid[k]:.2f} s, "
-                         f"P = {np.round(P[k], 3).tolist()} m")
+                         f"P = {np.round(P[k], 3).tolist()} m: {bad[1]}")
     return waypoints
 
 
