@@ -26,16 +26,23 @@ class PaperDisturbance:
     the slewing motors and the force term t2 (100) to the winches.  The paper
     is silent on the luffing cylinders of the 9-input model; we apply t2 to
     them too (a cylinder is a linear actuator like a winch).
+
+    ``frequency_scale`` f and ``phase`` phi generalise it for task suites
+    (docs/model.md s. 12): t1 = a1 sin(5 f t + phi)(1 - e^{-t}),
+    t2 = a2 sin(20 f t + phi); f = 1, phi = 0 is eq. 98.
     """
 
     dof: int = 6
     slewing_amplitude: float = 200.0
     cable_amplitude: float = 100.0
+    frequency_scale: float = 1.0
+    phase: float = 0.0
 
     def __call__(self, t) -> np.ndarray:
         t = np.asarray(t, dtype=float)
-        t1 = self.slewing_amplitude * np.sin(5.0 * t) * (1.0 - np.exp(-t))
-        t2 = self.cable_amplitude * np.sin(20.0 * t)
+        f, phi = self.frequency_scale, self.phase
+        t1 = self.slewing_amplitude * np.sin(5.0 * f * t + phi) * (1.0 - np.exp(-t))
+        t2 = self.cable_amplitude * np.sin(20.0 * f * t + phi)
         out = np.empty(t.shape + (self.dof,))
         out[..., 0:3] = t1[..., None]
         out[..., 3:] = t2[..., None]

@@ -33,7 +33,6 @@ from cpmmc_gym.tasks import (
     LiftFamily,
     LiftParameters,
     ModelError,
-    ScaledPaperDisturbance,
     Task,
     TaskDistribution,
     WaypointParameters,
@@ -202,8 +201,9 @@ def test_helix_parameters_build_the_papers_helix():
 def test_scaled_paper_disturbance_is_eq98_scaled_and_shifted():
     t = np.linspace(0.0, 4.0, 801)
     for dof in (6, 9):
-        np.testing.assert_array_equal(ScaledPaperDisturbance(dof)(t), PaperDisturbance(dof=dof)(t))
-    d = ScaledPaperDisturbance(6, amplitude_scale=3.0, frequency_scale=0.5, phase=0.4)(np.array([1.3]))[0]
+        np.testing.assert_array_equal(DisturbanceSpec().repetitive(dof)(t), PaperDisturbance(dof=dof)(t))
+    spec = DisturbanceSpec(amplitude_scale=3.0, frequency_scale=0.5, phase=0.4)
+    d = spec.repetitive(6)(np.array([1.3]))[0]
     np.testing.assert_allclose(d[:3], 600.0 * math.sin(2.5 * 1.3 + 0.4) * (1 - math.exp(-1.3)), rtol=1e-14)
     np.testing.assert_allclose(d[3:], 300.0 * math.sin(10.0 * 1.3 + 0.4), rtol=1e-14)
 

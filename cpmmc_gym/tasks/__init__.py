@@ -27,7 +27,7 @@ from .paths import (
     workspace_violation,
 )
 from .suites import SUITE_NAMES, TRAIN, TaskSuite, load_suite, paper_task
-from .task import PHYSICAL_BOUNDS, DisturbanceSpec, ModelError, ScaledPaperDisturbance, Task
+from .task import PHYSICAL_BOUNDS, DisturbanceSpec, ModelError, Task
 
 __all__ = [
     "CONTROL_DT",
@@ -47,7 +47,6 @@ __all__ = [
     "workspace_violation",
     "DisturbanceSpec",
     "ModelError",
-    "ScaledPaperDisturbance",
     "Task",
     "Feasibility",
     "check_feasibility",

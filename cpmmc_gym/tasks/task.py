@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from ..disturbances import SmoothNoise
+from ..disturbances import PaperDisturbance, SmoothNoise
 from ..params import CPMMCParams
 from ._checks import check_integer, check_number
 from .paths import HelixParameters, LiftParameters, PathParameters, WaypointParameters, path_parameters_from_dict
 
-__all__ = ["PHYSICAL_BOUNDS", "ScaledPaperDisturbance", "DisturbanceSpec", "ModelError", "Task"]
+__all__ = ["PHYSICAL_BOUNDS", "DisturbanceSpec", "ModelError", "Task"]
 
 #: (low, high, unit) of every bounded scalar field of :class:`DisturbanceSpec`,
 #: :class:`ModelError` and :class:`Task`; values outside are rejected. Limits
@@ -56,33 +56,6 @@ def _check_field(owner: str, name: str, value) -> float:
 def _check_fields(obj, names) -> None:
     for name in names:
         object.__setattr__(obj, name, _check_field(type(obj).__name__, name, getattr(obj, name)))
-
-
-@dataclass(frozen=True)
-class ScaledPaperDisturbance:
-    """Eq. 98 with an amplitude scale, a frequency scale and a phase (s. 12.2).
-
-    ``tau_a(t) = [t1, t1, t1, t2, t2, t2(, t2, t2, t2)]`` with
-    ``t1 = a 200 sin(5 f t + phi) (1 - e^{-t})`` [N m] on the slewing joints
-    and ``t2 = a 100 sin(20 f t + phi)`` [N] on the winches (and cylinders),
-    read as :class:`cpmmc_gym.disturbances.PaperDisturbance`, which it equals
-    for ``a = f = 1``, ``phi = 0``.
-    """
-
-    dof: int = 6
-    amplitude_scale: float = 1.0
-    frequency_scale: float = 1.0
-    phase: float = 0.0
-
-    def __call__(self, t) -> np.ndarray:
-        t = np.asarray(t, dtype=float)
-        a, f, phi = self.amplitude_scale, self.frequency_scale, self.phase
-        t1 = a * 200.0 * np.sin(5.0 * f * t + phi) * (1.0 - np.exp(-t))
-        t2 = a * 100.0 * np.sin(20.0 * f * t + phi)
-        out = np.empty(t.shape + (self.dof,))
-        out[..., 0:3] = t1[..., None]
-        out[..., 3:] = t2[..., None]
-        return out
 
 
 @dataclass(frozen=True)
@@ -123,9 +96,11 @@ class DisturbanceSpec:
         """Whether any noise std is positive."""
         return self.noise_std_slewing > 0 or self.noise_std_cable > 0
 
-    def repetitive(self, dof: int) -> ScaledPaperDisturbance:
-        """The repetitive part, the same in every trial: a callable ``t (K,) -> (K, dof)``."""
-        return ScaledPaperDisturbance(dof, self.amplitude_scale, self.frequency_scale, self.phase)
+    def repetitive(self, dof: int) -> PaperDisturbance:
+        """The repetitive part, the same in every trial: eq. 98 scaled and shifted, ``t (K,) -> (K, dof)``."""
+        a = self.amplitude_scale
+        return PaperDisturbance(dof=dof, slewing_amplitude=200.0 * a, cable_amplitude=100.0 * a,
+                                frequency_scale=self.frequency_scale, phase=self.phase)
 
     def noise_std(self, dof: int) -> np.ndarray:
         """Per-joint noise std, shape (dof,) [N m, N]: the env's ``disturbance_noise_std``."""
