@@ -1,4 +1,8 @@
-"""Batched loops over the per-state kernels (serial; the integrator's batch is threaded).
+"""Batched loops over the per-state kernels (serial).
+
+The forward dynamics and the integrator have their own threaded,
+vectorised batch kernels (:func:`cpmmc_gym.closed_form.forward_dynamics_soa`,
+:func:`cpmmc_gym.integrator.rk4_step_soa`).
 
 Each function loops over the leading axis and calls the one per-state kernel
 of :mod:`cpmmc_gym.kinematics` / :mod:`cpmmc_gym.dynamics`; they hold no
@@ -11,12 +15,7 @@ import numpy as np
 from numba import njit
 
 from ._jit import JIT_OPTIONS
-from .dynamics import (
-    dynamics_terms_kernel,
-    forward_dynamics_kernel,
-    make_scratch,
-    potential_energy_kernel,
-)
+from .dynamics import dynamics_terms_kernel, potential_energy_kernel
 from .kinematics import (
     WORK_ROWS,
     boom_tips_kernel,
@@ -60,13 +59,6 @@ def dynamics_terms_batch(q, qdot, mass, p, actuated, M, C, G, P, Pdot, J, Jdot, 
         status[n] = dynamics_terms_kernel(
             q[n], qdot[n], mass[n], p, actuated, work, M[n], C[n], G[n], P[n], Pdot[n], J[n], Jdot[n]
         )
-
-
-@njit(**JIT_OPTIONS)
-def forward_dynamics_batch(q, qdot, tau, mass, p, actuated, qddot, status):
-    scratch = make_scratch()
-    for n in range(q.shape[0]):
-        status[n] = forward_dynamics_kernel(q[n], qdot[n], tau[n], mass[n], p, actuated, scratch, qddot[n])
 
 
 @njit(**JIT_OPTIONS)

@@ -12,21 +12,27 @@ load's flat space, the Christoffel symbols of the first kind are
 Gamma_{i,jk} = sum_a J_ai d2P_a/dq_j dq_k, so C_ij = sum_k Gamma_{i,jk} qdot_k
 = (J^T Jdot)_ij exactly, and Mdot - 2C = m (Jdot^T J - J^T Jdot) is skew.
 The booms' diagonal, l_c-dependent inertias add their own Christoffel terms.
+
+This is the form model-based controllers use (M, C, G, inverse dynamics).
+The forward dynamics q_ddot = M^{-1}(tau - C q_dot - G) is *not* computed
+from it: the closed form of :mod:`cpmmc_gym.closed_form` gives the same
+result without a solve, and the tests check that the two agree.
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from ._jit import JIT_OPTIONS
 
-from .kinematics import NON_FINITE, OK, WORK_ROWS, load_kinematics_kernel, luffing_state
+from .kinematics import OK, load_kinematics_kernel, luffing_state
 from .params import IDX_BOOM_MASS, IDX_G, IDX_L, IDX_LG, IDX_THETA, IDX_TURRET_INERTIA
 
 
+#: status of the closed-form forward dynamics when a slewing or luffing
+#: inertia is not > 0, i.e. M(q) is singular (docs/model.md s. 5)
 SINGULAR_MASS_MATRIX = 6
 
 
@@ -71,78 +77,6 @@ def dynamics_terms_kernel(q, qdot, mass, p, actuated, work, M, C, G, P, Pdot, J,
             C[s, s] += 0.5 * c_p * lcd
             G[s] += mL * g * p[IDX_LG] * cth * d1
     return OK
-
-
-@njit(**JIT_OPTIONS)
-def cholesky_solve(A, b, x):
-    """Solve A x = b for symmetric positive definite A (overwrites A with L).
-
-    Returns False when A is not numerically positive definite.
-    """
-    n = A.shape[0]
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= A[j, k] * A[j, k]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        A[j, j] = d
-        for i in range(j + 1, n):
-            t = A[i, j]
-            for k in range(j):
-                t -= A[i, k] * A[j, k]
-            A[i, j] = t / d
-    for i in range(n):
-        t = b[i]
-        for k in range(i):
-            t -= A[i, k] * x[k]
-        x[i] = t / A[i, i]
-    for i in range(n - 1, -1, -1):
-        t = x[i]
-        for k in range(i + 1, n):
-            t -= A[k, i] * x[k]
-        x[i] = t / A[i, i]
-    return True
-
-
-@njit(**JIT_OPTIONS)
-def forward_dynamics_kernel(q, qdot, tau, mass, p, actuated, scratch, qddot):
-    """q_ddot = M^{-1} (tau - C q_dot - G).  ``scratch`` from :func:`make_scratch`.
-
-    Returns a status code.
-    """
-    dof = q.shape[0]
-    w = WORK_ROWS
-    work = scratch[0:w]
-    M = scratch[w : w + dof, 0:dof]
-    C = scratch[w + 9 : w + 9 + dof, 0:dof]
-    J = scratch[w + 18 : w + 21, 0:dof]
-    Jdot = scratch[w + 21 : w + 24, 0:dof]
-    G = scratch[w + 24, 0:dof]
-    rhs = scratch[w + 25, 0:dof]
-    P = scratch[w + 26, 0:3]
-    Pdot = scratch[w + 26, 3:6]
-    st = dynamics_terms_kernel(q, qdot, mass, p, actuated, work, M, C, G, P, Pdot, J, Jdot)
-    if st != OK:
-        return st
-    for a in range(dof):
-        acc = tau[a] - G[a]
-        for b in range(dof):
-            acc -= C[a, b] * qdot[b]
-        rhs[a] = acc
-    if not cholesky_solve(M, rhs, qddot):
-        return SINGULAR_MASS_MATRIX
-    for a in range(dof):
-        if not math.isfinite(qddot[a]):
-            return NON_FINITE
-    return OK
-
-
-@njit(cache=True)
-def make_scratch():
-    """Scratch rows for one state's dynamics evaluation (any dof <= 9)."""
-    return np.empty((WORK_ROWS + 27, 9))
 
 
 @njit(**JIT_OPTIONS)

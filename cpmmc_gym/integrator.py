@@ -12,22 +12,46 @@ plant is not stiff (no springs; the fastest content is the 20 rad/s
 disturbance and the closed loop), so the env's default is one RK4 step per
 10 ms control step: over a 4 s trial it stays within nanometres of a run with
 16 sub-steps (``tests/test_env_accuracy.py``).
+
+The accelerations are the closed form of :mod:`cpmmc_gym.closed_form`; every
+kernel here runs the one per-state step :func:`cpmmc_gym.closed_form.rk4_substep`:
+
+* :func:`rk4_step_kernel`, one state on (dof,) arrays (the single env, the
+  controllers, :meth:`CPMMCModel.step` on one state);
+* :func:`rk4_step_soa`, a batch in structure-of-arrays layout ((dof, N)
+  arrays, states along the contiguous axis), threads over chunks of states
+  and SIMD over the states of a chunk (the vector env, :meth:`CPMMCModel.step`
+  on a batch).
+
+Status codes: those of :mod:`cpmmc_gym.kinematics` plus
+:data:`SINGULAR_MASS_MATRIX`; a state that fails keeps the last valid
+sub-step's state and the first failure's code.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
-from ._jit import JIT_OPTIONS
-from .dynamics import forward_dynamics_kernel, make_scratch
-from .kinematics import NON_FINITE, OK
+from ._jit import FAST_JIT_OPTIONS
+from .closed_form import SINGULAR_MASS_MATRIX  # noqa: F401  (re-exported status code)
+from .closed_form import (
+    SOA_CHUNK,
+    ZERO9,
+    load_column,
+    load_state,
+    plant_constants,
+    rk4_substep,
+    store_column,
+    store_state,
+)
+from .kinematics import NON_FINITE, OK  # noqa: F401  (re-exported status codes)
+
+__all__ = ["rk4_step_kernel", "rk4_step_soa"]
 
 
-
-@njit(**JIT_OPTIONS)
+# ------------------------------------------------------------- one state
+@njit(**FAST_JIT_OPTIONS)
 def rk4_step_kernel(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, qdot_out):
     """Advance one control step of length ``dt`` with ``n_substeps`` RK4 steps.
 
@@ -37,86 +61,74 @@ def rk4_step_kernel(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out
         State at the start of the step and the generalized force held over it.
     dist : (2 * n_substeps + 1, dof) array
         Disturbance tau_dist at t0 + k h / 2, k = 0 .. 2 n_substeps, h = dt / n_substeps.
+    mass : float
+        Payload mass [kg].
+    p : (N_PARAMS,) array
+        :meth:`CPMMCParams.vector`.
+    actuated : bool
+        9-input model (dof 9) rather than the 6-input one.
     q_out, qdot_out : (dof,) arrays
         Receive the state at t0 + dt (may alias q, qdot).
 
     Returns a status code (0 ok); on failure the outputs hold the last valid
     sub-step's state.
     """
-    dof = q.shape[0]
+    k = plant_constants(p)
     h = dt / n_substeps
-    scratch = make_scratch()
-    buf = np.empty((11, dof))
-    x = buf[0]
-    v = buf[1]
-    xs = buf[2]
-    vs = buf[3]
-    f = buf[4]
-    a1 = buf[5]
-    a2 = buf[6]
-    a3 = buf[7]
-    a4 = buf[8]
-    v2 = buf[9]
-    v3 = buf[10]
-    for j in range(dof):
-        x[j] = q[j]
-        v[j] = qdot[j]
-    status = OK
-    for k in range(n_substeps):
-        d0 = dist[2 * k]
-        dm = dist[2 * k + 1]
-        d1 = dist[2 * k + 2]
-        for j in range(dof):
-            f[j] = tau[j] + d0[j]
-        status = forward_dynamics_kernel(x, v, f, mass, p, actuated, scratch, a1)
-        if status != OK:
-            break
-        for j in range(dof):
-            xs[j] = x[j] + 0.5 * h * v[j]
-            vs[j] = v[j] + 0.5 * h * a1[j]
-            v2[j] = vs[j]
-            f[j] = tau[j] + dm[j]
-        status = forward_dynamics_kernel(xs, vs, f, mass, p, actuated, scratch, a2)
-        if status != OK:
-            break
-        for j in range(dof):
-            xs[j] = x[j] + 0.5 * h * v2[j]
-            vs[j] = v[j] + 0.5 * h * a2[j]
-            v3[j] = vs[j]
-        status = forward_dynamics_kernel(xs, vs, f, mass, p, actuated, scratch, a3)
-        if status != OK:
-            break
-        for j in range(dof):
-            xs[j] = x[j] + h * v3[j]
-            vs[j] = v[j] + h * a3[j]
-            f[j] = tau[j] + d1[j]
-        status = forward_dynamics_kernel(xs, vs, f, mass, p, actuated, scratch, a4)
-        if status != OK:
-            break
-        for j in range(dof):
-            x[j] += h / 6.0 * (v[j] + 2.0 * v2[j] + 2.0 * v3[j] + vs[j])
-            v[j] += h / 6.0 * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j])
-            if not (math.isfinite(x[j]) and math.isfinite(v[j])):
-                status = NON_FINITE
-        if status != OK:
-            break
-    for j in range(dof):
-        q_out[j] = x[j]
-        qdot_out[j] = v[j]
-    return status
-
-
-@njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def rk4_step_batch(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, qdot_out, status):
-    """:func:`rk4_step_kernel` over a batch, threads over states.
-
-    q, qdot, tau, q_out, qdot_out: (N, dof); dist: (N, 2 n + 1, dof) or
-    (1, 2 n + 1, dof) shared by all states; mass: (N,); status: (N,) int.
-    """
-    n = q.shape[0]
-    shared = dist.shape[0] == 1
-    for i in prange(n):
-        di = dist[0] if shared else dist[i]
-        status[i] = rk4_step_kernel(
-            q[i], qdot[i], tau[i], di, mass[i], p, actuated, dt, n_substeps, q_out[i], qdot_out[i]
+    x = load_state(q, actuated)
+    v = load_state(qdot, actuated)
+    f = load_state(tau, actuated)
+    code = OK
+    for s in range(n_substeps):
+        x, v, code = rk4_substep(
+            x, v, code, f, load_state(dist[2 * s], actuated), load_state(dist[2 * s + 1], actuated),
+            load_state(dist[2 * s + 2], actuated), h, mass, k, actuated,
         )
+        if code != OK:
+            break
+    store_state(q_out, x, actuated)
+    store_state(qdot_out, v, actuated)
+    return code
+
+
+# ---------------------------------------------------------------- batch
+@njit(parallel=True, **FAST_JIT_OPTIONS)
+def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, qdot_out, status):
+    """:func:`rk4_step_kernel` on a batch in structure-of-arrays layout, threads over states.
+
+    Parameters
+    ----------
+    q, qdot, tau : (dof, N) arrays
+        States along the last, contiguous axis.
+    dist : (2 * n_substeps + 1, dof, N) array or None
+        Per-state disturbance at the stage times; None for no disturbance.
+    mass : (N,) array
+        Payload mass per state [kg].
+    q_out, qdot_out : (dof, N) arrays
+        Receive the states at t0 + dt (may alias q, qdot).
+    status : (N,) int64 array
+        Receives each state's status code.
+    """
+    h = dt / n_substeps
+    n = q.shape[1]
+    n_chunks = (n + SOA_CHUNK - 1) // SOA_CHUNK
+    for c in prange(n_chunks):
+        k = plant_constants(p)  # per chunk: parfor bodies cannot receive the namedtuple
+        for i in range(c * SOA_CHUNK, min(n, (c + 1) * SOA_CHUNK)):
+            x = load_column(q, i, actuated)
+            v = load_column(qdot, i, actuated)
+            f = load_column(tau, i, actuated)
+            code = OK
+            for s in range(n_substeps):
+                if dist is None:
+                    d0 = ZERO9
+                    dm = ZERO9
+                    d1 = ZERO9
+                else:
+                    d0 = load_column(dist[2 * s], i, actuated)
+                    dm = load_column(dist[2 * s + 1], i, actuated)
+                    d1 = load_column(dist[2 * s + 2], i, actuated)
+                x, v, code = rk4_substep(x, v, code, f, d0, dm, d1, h, mass[i], k, actuated)
+            store_column(q_out, i, x, actuated)
+            store_column(qdot_out, i, v, actuated)
+            status[i] = code

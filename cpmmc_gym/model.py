@@ -3,7 +3,10 @@
 Every method accepts one state (``q`` of shape ``(dof,)``) or a batch
 (``(N, dof)``) and returns results of matching rank.  All of them call the one
 implementation of the equations in :mod:`cpmmc_gym.kinematics`,
-:mod:`cpmmc_gym.dynamics` and :mod:`cpmmc_gym.integrator`.
+:mod:`cpmmc_gym.dynamics` (M, C, G), :mod:`cpmmc_gym.closed_form` (forward
+dynamics) and :mod:`cpmmc_gym.integrator`.  Batches of the forward dynamics
+and of :meth:`CPMMCModel.step` run the threaded structure-of-arrays kernels:
+the (N, dof) arrays are transposed to (dof, N) on the way in and out.
 """
 
 from __future__ import annotations
@@ -16,9 +19,10 @@ from numba import njit
 
 from . import batch as _batch
 from .errors import InfeasibleConfigurationError, WorkspaceError
-from .integrator import rk4_step_batch, rk4_step_kernel
-from .kinematics import OK, OUTSIDE_WORKSPACE, STATUS_MESSAGES
+from .closed_form import forward_dynamics_kernel, forward_dynamics_soa
 from .dynamics import SINGULAR_MASS_MATRIX
+from .integrator import rk4_step_kernel, rk4_step_soa
+from .kinematics import OK, OUTSIDE_WORKSPACE, STATUS_MESSAGES
 from .params import CPMMCParams
 
 __all__ = ["CPMMCModel", "status_message"]
@@ -58,6 +62,11 @@ def _all_finite(a) -> bool:
         if not math.isfinite(x):
             return False
     return True
+
+
+def _soa(a: np.ndarray) -> np.ndarray:
+    """(N, dof) -> contiguous (dof, N), the layout of the batch kernels."""
+    return np.ascontiguousarray(a.T)
 
 
 def _check_status(status: np.ndarray, what: str, batched: bool, error=InfeasibleConfigurationError) -> None:
@@ -291,15 +300,21 @@ class CPMMCModel:
         return self.dynamics_terms(q, np.zeros_like(np.asarray(q, dtype=float)), payload_mass)[2]
 
     def forward_dynamics(self, q, qdot, tau, payload_mass=None) -> np.ndarray:
-        """q_ddot = M^{-1} (tau - C q_dot - G). (dof,) or (N, dof)."""
+        """q_ddot = M^{-1} (tau - C q_dot - G), by the closed form (docs/model.md s. 5). (dof,) or (N, dof)."""
         q2, v2, t2, b = self._state_and_force(q, qdot, tau)
         n = q2.shape[0]
         m = self._mass(payload_mass, n)
-        a = np.empty_like(q2)
+        if not b:
+            a = np.empty(self.dof)
+            code = forward_dynamics_kernel(q2[0], v2[0], t2[0], m[0], self._p, self._actuated, a)
+            if code != OK:
+                _check_status(np.array([code]), "forward_dynamics", b)
+            return a
+        a = np.empty((self.dof, n))
         st = np.empty(n, dtype=np.int64)
-        _batch.forward_dynamics_batch(q2, v2, t2, m, self._p, self._actuated, a, st)
+        forward_dynamics_soa(_soa(q2), _soa(v2), _soa(t2), m, self._p, self._actuated, a, st)
         _check_status(st, "forward_dynamics", b)
-        return self._out(a, b)
+        return a.T.copy()
 
     def inverse_dynamics(self, q, qdot, qddot, payload_mass=None) -> np.ndarray:
         """tau = M q_ddot + C q_dot + G. (dof,) or (N, dof)."""
@@ -411,18 +426,27 @@ class CPMMCModel:
             )
         dist = np.ascontiguousarray(dist)
         m = self._mass(payload_mass, n)
-        qo = np.empty_like(q2)
-        vo = np.empty_like(v2)
-        if n == 1:
+        if not b:
+            qo = np.empty(self.dof)
+            vo = np.empty(self.dof)
             code = rk4_step_kernel(q2[0], v2[0], t2[0], dist[0], m[0], self._p, self._actuated,
-                                   float(dt), int(n_substeps), qo[0], vo[0])
+                                   float(dt), int(n_substeps), qo, vo)
             if code != OK:
                 _check_status(np.array([code]), "step", b)
-            return self._out(qo, b), self._out(vo, b)
+            return qo, vo
+        if disturbance is None:
+            dist_soa = None
+        elif dist.shape[0] == 1:
+            dist_soa = np.ascontiguousarray(np.broadcast_to(dist[0][:, :, None], (rows, self.dof, n)))
+        else:
+            dist_soa = np.ascontiguousarray(dist.transpose(1, 2, 0))
+        qo = np.empty((self.dof, n))
+        vo = np.empty((self.dof, n))
         st = np.empty(n, dtype=np.int64)
-        rk4_step_batch(q2, v2, t2, dist, m, self._p, self._actuated, float(dt), int(n_substeps), qo, vo, st)
+        rk4_step_soa(_soa(q2), _soa(v2), _soa(t2), dist_soa, np.ascontiguousarray(m), self._p, self._actuated,
+                     float(dt), int(n_substeps), qo, vo, st)
         _check_status(st, "step", b)
-        return self._out(qo, b), self._out(vo, b)
+        return qo.T.copy(), vo.T.copy()
 
     def __repr__(self) -> str:
         return f"CPMMCModel(dof={self.dof}, payload_mass={self.payload_mass}, luffing={self.params.luffing!r})"

@@ -1,0 +1,514 @@
+"""Closed-form (Newton-Euler) forward dynamics of the rigid CPMMC (docs/model.md s. 5).
+
+The Lagrange form M(q) q_ddot + C q_dot + G = tau (:mod:`cpmmc_gym.dynamics`)
+hides a structure that makes the forward dynamics explicit.  Write the load
+position P as three extra coordinates tied to q by the holonomic constraints
+g_i = |P - A_i(q)|^2 - l_i^2 = 0 with multipliers lambda_i.  A winch
+coordinate l_i carries no inertia of its own (massless cable and drum), so
+its equation reads 0 = tau_{l_i} - 2 lambda_i l_i: the multiplier, i.e. the
+cable tension T_i = -tau_{l_i}, is known before anything is solved.  With
+r_i = P - A_i and w_i = tau_{l_i} / l_i = -T_i / l_i:
+
+* **load** (Newton):  m P_ddot = sum_i w_i r_i - m g e_z;
+* **slewing** (Euler about the slewing axis):
+  d/dt(a_i phi_dot_i) = tau_{phi_i} - w_i k_i, with k_i = r_i . dA_i/dphi_i and
+  a_i = Jbar cos^2(theta_i) + J_r (eq. 50 plus the turret), so
+  a_i phi_ddot_i = tau_{phi_i} - w_i k_i - a_i' l_c_dot_i phi_dot_i;
+* **luffing** (9-input model only, Lagrange in l_ci with c_i = Jbar theta_i'^2,
+  eq. 49): c_i l_c_ddot_i = tau_{l_ci} - w_i r_i . dA_i/dl_ci
+  - 1/2 c_i' l_c_dot_i^2 + 1/2 a_i' phi_dot_i^2 - m_L g l_g cos(theta_i) theta_i';
+* **cables**: differentiating |r_i|^2 = l_i^2 twice,
+  l_ddot_i = (|r_dot_i|^2 + r_i . (P_ddot - A_ddot_i) - l_dot_i^2) / l_i.
+
+(' is d/dl_ci.)  Each crane is its own 1x1 (6-input) or two decoupled 1x1
+(9-input) block; nothing couples the cranes except through P, whose
+acceleration is explicit.  The only linear solve is the 3x3 one for the
+load velocity (Phi P_dot = (r_i . A_dot_i + l_i l_dot_i)_i, Phi rows r_i),
+done by Cramer's rule.  The result equals M^{-1}(tau - C q_dot - G) of the
+Lagrange form exactly (``tests/test_closed_form.py`` checks 1e-12).
+
+Implementation: every function works on scalars and tuples of scalars (no
+arrays, no scratch), so that the one per-state step :func:`rk4_substep` is
+shared by the single-state kernel (:func:`cpmmc_gym.integrator.rk4_step_kernel`)
+and the structure-of-arrays batch kernels (:mod:`cpmmc_gym.integrator`),
+whose inner loop over states LLVM vectorises.  State tuples always have 9
+entries; in the 6-input model the last three are zero and unused.  Status
+checks are selects, not branches, in the order of the kinematics kernels'
+checks, so a state gets the same code here as there.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+
+from numba import njit, prange
+
+from ._jit import FAST_JIT_OPTIONS
+from .dynamics import SINGULAR_MASS_MATRIX
+from .fast_trig import sincos
+from .kinematics import (
+    COLLINEAR_TIPS,
+    LOAD_IN_TIP_PLANE,
+    NO_INTERSECTION,
+    NON_FINITE,
+    OK,
+    OUTSIDE_WORKSPACE,
+)
+from .params import (
+    IDX_BOOM_MASS,
+    IDX_COS_THETA,
+    IDX_F,
+    IDX_G,
+    IDX_H,
+    IDX_L,
+    IDX_LG,
+    IDX_LS,
+    IDX_OX,
+    IDX_OY,
+    IDX_PSI,
+    IDX_S,
+    IDX_SIN_THETA,
+    IDX_SINGULAR_TOL,
+    IDX_TURRET_INERTIA,
+)
+
+# The helpers of one state are inlined by numba into :func:`accelerations`,
+# which is compiled once and called (not inlined) by the RK4 step: numba's
+# compile time grows steeply with inlined code (inlining the four RK4 stages
+# as well took 110 s to compile one kernel, against a few seconds now).
+_INLINE = dict(inline="always", **FAST_JIT_OPTIONS)
+
+#: states per chunk of the batch kernels: one thread's unit of work (the
+#: parfor body then sets up the plant constants once per chunk, not per state)
+SOA_CHUNK = 64
+
+PlantConstants = namedtuple(
+    "PlantConstants",
+    [
+        "g",  # gravity [m/s^2]
+        "boom_inertia",  # Jbar = m_L L^2 / 3 (eq. 49)
+        "turret_inertia",  # J_r
+        "fixed_slewing_inertia",  # Jbar cos^2(theta) + J_r at the fixed luffing angle
+        "boom_length",  # L
+        "boom_foot_offset",  # s
+        "ox0", "ox1", "ox2", "oy0", "oy1", "oy2",  # slewing centres O_i
+        "psi0", "psi1", "psi2",  # home headings psi_i
+        "singular_tol",
+        "cos_theta", "sin_theta",  # fixed luffing angle
+        "cyl_sum",  # l_s^2 + f^2 + h^2 (eq. 5)
+        "inv_2ls_r",  # 1 / (2 l_s R), R = sqrt(f^2 + h^2)
+        "inv_ls_r",  # 1 / (l_s R)
+        "cos_alpha", "sin_alpha",  # alpha = atan2(h, f)
+        "boom_weight_moment",  # m_L g l_g
+    ],
+)
+
+
+@njit(**FAST_JIT_OPTIONS)
+def plant_constants(p) -> PlantConstants:
+    """The constants the closed form reads, from the parameter vector ``p`` (:meth:`CPMMCParams.vector`)."""
+    L = p[IDX_L]
+    jbar = p[IDX_BOOM_MASS] * L * L / 3.0
+    ls = p[IDX_LS]
+    f = p[IDX_F]
+    h = p[IDX_H]
+    R = math.sqrt(f * f + h * h)
+    cth = p[IDX_COS_THETA]
+    return PlantConstants(
+        p[IDX_G], jbar, p[IDX_TURRET_INERTIA], jbar * cth * cth + p[IDX_TURRET_INERTIA], L, p[IDX_S],
+        p[IDX_OX], p[IDX_OX + 1], p[IDX_OX + 2], p[IDX_OY], p[IDX_OY + 1], p[IDX_OY + 2],
+        p[IDX_PSI], p[IDX_PSI + 1], p[IDX_PSI + 2], p[IDX_SINGULAR_TOL],
+        cth, p[IDX_SIN_THETA], ls * ls + f * f + h * h, 1.0 / (2.0 * ls * R), 1.0 / (ls * R),
+        f / R, h / R, p[IDX_BOOM_MASS] * p[IDX_G] * p[IDX_LG],
+    )
+
+
+# ------------------------------------------------------------------ selects
+@njit(**_INLINE)
+def _where(condition, if_true, if_false):
+    """``if_true if condition else if_false`` as one select."""
+    return if_true if condition else if_false
+
+
+@njit(**_INLINE)
+def _first_failure(earlier, later):
+    """The status of the earlier check if it failed, else the later one."""
+    return later if earlier == OK else earlier
+
+
+# ------------------------------------------------------------------ one crane
+@njit(**_INLINE)
+def _crane_kinematics(phi, lc, phid, lcd, psi, ox, oy, k, actuated):
+    """Trigonometry, tip A_i and tip velocity of one crane (docs/model.md s. 1, 4).
+
+    theta(l_c) without acos: cos(beta) = (l_s^2 + f^2 + h^2 - l_c^2) / (2 l_s R),
+    beta = theta + alpha, sin(beta) = +sqrt(1 - cos^2) (beta in (0, pi)), then
+    cos/sin(theta) = cos/sin(beta - alpha); theta' = l_c / (l_s R sin beta).
+    Returns (cu, su, cth, sth, d1, d2, rho, A_x, A_y, A_z, Ad_x, Ad_y, Ad_z,
+    cylinder_in_range) with u = (cu, su, 0) the heading, d1 = theta',
+    d2 = theta'', rho = L cos(theta) - s the tip's horizontal reach.
+    """
+    su, cu = sincos(psi + phi)
+    L = k.boom_length
+    if actuated:
+        cb = (k.cyl_sum - lc * lc) * k.inv_2ls_r
+        in_range = (cb > -1.0) & (cb < 1.0)
+        sb = math.sqrt((1.0 - cb) * (1.0 + cb))
+        cth = cb * k.cos_alpha + sb * k.sin_alpha
+        sth = sb * k.cos_alpha - cb * k.sin_alpha
+        d1 = lc * k.inv_ls_r / sb
+        d2 = (1.0 - lc * cb * d1 / sb) * k.inv_ls_r / sb
+        thd = d1 * lcd
+    else:
+        in_range = True
+        cth = k.cos_theta
+        sth = k.sin_theta
+        d1 = 0.0
+        d2 = 0.0
+        thd = 0.0
+    rho = L * cth - k.boom_foot_offset
+    rhod = -L * sth * thd
+    # A = O + rho u + L sin(theta) e_z; A_dot = rho_dot u + rho phi_dot n + L cos(theta) theta_dot e_z, n = (-su, cu, 0)
+    return (
+        cu, su, cth, sth, d1, d2, rho,
+        ox + rho * cu, oy + rho * su, L * sth,
+        rhod * cu - rho * su * phid, rhod * su + rho * cu * phid, L * cth * thd,
+        in_range,
+    )
+
+
+@njit(**_INLINE)
+def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
+    """Hanging root P of |P - A_i| = l_i (eqs. 15-31), the same steps and checks as
+    :func:`cpmmc_gym.kinematics.trilaterate`, with selects for the status.
+
+    Returns (P_x, P_y, P_z, status).
+    """
+    ax = b0 - a0
+    ay = b1 - a1
+    az = b2 - a2
+    d = math.sqrt(ax * ax + ay * ay + az * az)
+    ex0 = ax / d
+    ex1 = ay / d
+    ex2 = az / d
+    bx = c0 - a0
+    by = c1 - a1
+    bz = c2 - a2
+    i_ = ex0 * bx + ex1 * by + ex2 * bz
+    cx = bx - i_ * ex0
+    cy = by - i_ * ex1
+    cz = bz - i_ * ex2
+    j_ = math.sqrt(cx * cx + cy * cy + cz * cz)
+    ey0 = cx / j_
+    ey1 = cy / j_
+    ey2 = cz / j_
+    ez0 = ex1 * ey2 - ex2 * ey1
+    ez1 = ex2 * ey0 - ex0 * ey2
+    ez2 = ex0 * ey1 - ex1 * ey0
+    x = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d)
+    y = (l1 * l1 - l3 * l3 + i_ * i_ + j_ * j_) / (2.0 * j_) - i_ * x / j_
+    z2 = l1 * l1 - x * x - y * y
+    zabs = math.sqrt(z2)
+    z = _where(ez2 > 0.0, -zabs, zabs)  # the root whose offset along the plane normal points down
+    lmin = min(l1, min(l2, l3))
+    # the first failing check wins, as in the sequential kernel: assign in reverse order
+    code = _where(zabs < tol * lmin, LOAD_IN_TIP_PLANE, OK)
+    code = _where(z2 < 0.0, NO_INTERSECTION, code)
+    code = _where(math.isfinite(z2), code, NON_FINITE)
+    code = _where(j_ < 1e-6 * d, COLLINEAR_TIPS, code)
+    code = _where(d > 0.0, code, COLLINEAR_TIPS)
+    return a0 + x * ex0 + y * ey0 + z * ez0, a1 + x * ex1 + y * ey1 + z * ez1, a2 + x * ex2 + y * ey2 + z * ez2, code
+
+
+@njit(**_INLINE)
+def _crane_dynamics(px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, geo, phid, l, ld, lcd, w, f_phi, f_lc, k, actuated):
+    """Slewing, luffing and cable accelerations of one crane, given the load's motion.
+
+    ``geo`` is the tuple of :func:`_crane_kinematics`; w = tau_l / l.  Returns
+    (phi_ddot, l_ddot, lc_ddot, inertias_positive).
+    """
+    cu, su, cth, sth, d1, d2, rho, ax, ay, az, adx, ady, adz, _ = geo
+    L = k.boom_length
+    rx = px - ax
+    ry = py - ay
+    rz = pz - az
+    r_n = -rx * su + ry * cu  # r . n
+    k_phi = rho * r_n  # r . dA/dphi, dA/dphi = rho n
+    if actuated:
+        jbar = k.boom_inertia
+        a = jbar * cth * cth + k.turret_inertia
+        a_p = -2.0 * jbar * cth * sth * d1  # da/dl_c
+        c = jbar * d1 * d1
+        c_p = 2.0 * jbar * d1 * d2  # dc/dl_c
+        phidd = (f_phi - w * k_phi - a_p * lcd * phid) / a
+        r_u = rx * cu + ry * su
+        k_lc = d1 * L * (cth * rz - sth * r_u)  # r . dA/dl_c, dA/dtheta = (-L sth u, L cth)
+        lcdd = (f_lc - w * k_lc - 0.5 * c_p * lcd * lcd + 0.5 * a_p * phid * phid
+                - k.boom_weight_moment * cth * d1) / c
+        thd = d1 * lcd
+        thdd = d1 * lcdd + d2 * lcd * lcd
+        rhod = -L * sth * thd
+        rhodd = -L * (cth * thd * thd + sth * thdd)
+        inertias_ok = (a > 0.0) & (c > 0.0)
+    else:
+        a = k.fixed_slewing_inertia
+        phidd = (f_phi - w * k_phi) / a
+        lcdd = 0.0
+        thd = 0.0
+        thdd = 0.0
+        rhod = 0.0
+        rhodd = 0.0
+        inertias_ok = a > 0.0
+    # A_ddot = (rho_ddot - rho phi_dot^2) u + (2 rho_dot phi_dot + rho phi_ddot) n + L (cth thdd - sth thd^2) e_z
+    au = rhodd - rho * phid * phid
+    an = 2.0 * rhod * phid + rho * phidd
+    addx = au * cu - an * su
+    addy = au * su + an * cu
+    addz = L * (cth * thdd - sth * thd * thd)
+    rdx = pdx - adx
+    rdy = pdy - ady
+    rdz = pdz - adz
+    ldd = (rdx * rdx + rdy * rdy + rdz * rdz
+           + rx * (pddx - addx) + ry * (pddy - addy) + rz * (pddz - addz) - ld * ld) / l
+    return phidd, ldd, lcdd, inertias_ok
+
+
+# ------------------------------------------------------------------ one state
+@njit(**FAST_JIT_OPTIONS)
+def accelerations(q, v, f, mass, k, actuated):
+    """q_ddot of one state by the closed form (module docstring).
+
+    Parameters
+    ----------
+    q, v, f : 9-tuples of float
+        Coordinates, velocities and the total generalized force
+        (control plus disturbance); entries 6-8 are ignored (zero) in the
+        6-input model.
+    mass : float
+        Payload mass m [kg].
+    k : PlantConstants
+        From :func:`plant_constants`.
+    actuated : bool
+        9-input (actuated luffing) model.
+
+    Returns
+    -------
+    (qddot, status) : (9-tuple, int)
+        ``status`` as the kinematics kernels' codes, plus
+        :data:`SINGULAR_MASS_MATRIX`; qddot is meaningless unless status is 0.
+    """
+    g0 = _crane_kinematics(q[0], q[6], v[0], v[6], k.psi0, k.ox0, k.oy0, k, actuated)
+    g1 = _crane_kinematics(q[1], q[7], v[1], v[7], k.psi1, k.ox1, k.oy1, k, actuated)
+    g2 = _crane_kinematics(q[2], q[8], v[2], v[8], k.psi2, k.ox2, k.oy2, k, actuated)
+    l0 = q[3]
+    l1 = q[4]
+    l2 = q[5]
+    px, py, pz, tri_code = _trilaterate(
+        g0[7], g0[8], g0[9], g1[7], g1[8], g1[9], g2[7], g2[8], g2[9], l0, l1, l2, k.singular_tol
+    )
+    # load velocity: r_i . (P_dot - A_dot_i) = l_i l_dot_i, solved by Cramer's rule
+    r0x = px - g0[7]
+    r0y = py - g0[8]
+    r0z = pz - g0[9]
+    r1x = px - g1[7]
+    r1y = py - g1[8]
+    r1z = pz - g1[9]
+    r2x = px - g2[7]
+    r2y = py - g2[8]
+    r2z = pz - g2[9]
+    b0 = r0x * g0[10] + r0y * g0[11] + r0z * g0[12] + l0 * v[3]
+    b1 = r1x * g1[10] + r1y * g1[11] + r1z * g1[12] + l1 * v[4]
+    b2 = r2x * g2[10] + r2y * g2[11] + r2z * g2[12] + l2 * v[5]
+    c12x = r1y * r2z - r1z * r2y  # columns of adj(Phi): r1 x r2, r2 x r0, r0 x r1
+    c12y = r1z * r2x - r1x * r2z
+    c12z = r1x * r2y - r1y * r2x
+    c20x = r2y * r0z - r2z * r0y
+    c20y = r2z * r0x - r2x * r0z
+    c20z = r2x * r0y - r2y * r0x
+    c01x = r0y * r1z - r0z * r1y
+    c01y = r0z * r1x - r0x * r1z
+    c01z = r0x * r1y - r0y * r1x
+    det = r0x * c12x + r0y * c12y + r0z * c12z
+    inv_det = 1.0 / det
+    pdx = (b0 * c12x + b1 * c20x + b2 * c01x) * inv_det
+    pdy = (b0 * c12y + b1 * c20y + b2 * c01y) * inv_det
+    pdz = (b0 * c12z + b1 * c20z + b2 * c01z) * inv_det
+    # Newton on the load: m P_ddot = sum_i (tau_l_i / l_i) r_i - m g e_z
+    w0 = f[3] / l0
+    w1 = f[4] / l1
+    w2 = f[5] / l2
+    inv_m = 1.0 / mass
+    pddx = (w0 * r0x + w1 * r1x + w2 * r2x) * inv_m
+    pddy = (w0 * r0y + w1 * r1y + w2 * r2y) * inv_m
+    pddz = (w0 * r0z + w1 * r1z + w2 * r2z) * inv_m - k.g
+    phidd0, ldd0, lcdd0, ok0 = _crane_dynamics(
+        px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, g0, v[0], l0, v[3], v[6], w0, f[0], f[6], k, actuated
+    )
+    phidd1, ldd1, lcdd1, ok1 = _crane_dynamics(
+        px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, g1, v[1], l1, v[4], v[7], w1, f[1], f[7], k, actuated
+    )
+    phidd2, ldd2, lcdd2, ok2 = _crane_dynamics(
+        px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, g2, v[2], l2, v[5], v[8], w2, f[2], f[8], k, actuated
+    )
+    acc = (phidd0, phidd1, phidd2, ldd0, ldd1, ldd2, lcdd0, lcdd1, lcdd2)
+    # status: the first failing check of the sequential kernels wins; assign in reverse order
+    code = _where(_all_finite9(acc), OK, NON_FINITE)
+    code = _where(ok0 & ok1 & ok2, code, SINGULAR_MASS_MATRIX)
+    code = _where((det != 0.0) & math.isfinite(det), code, LOAD_IN_TIP_PLANE)
+    code = _first_failure(tri_code, code)
+    code = _where(g0[13] & g1[13] & g2[13], code, OUTSIDE_WORKSPACE)
+    code = _where((l0 > 0.0) & (l1 > 0.0) & (l2 > 0.0), code, NO_INTERSECTION)
+    code = _where(_all_finite9(q) & _all_finite9(v), code, NON_FINITE)
+    return acc, code
+
+
+@njit(**_INLINE)
+def _all_finite9(x) -> bool:
+    return (
+        math.isfinite(x[0]) & math.isfinite(x[1]) & math.isfinite(x[2])
+        & math.isfinite(x[3]) & math.isfinite(x[4]) & math.isfinite(x[5])
+        & math.isfinite(x[6]) & math.isfinite(x[7]) & math.isfinite(x[8])
+    )
+
+
+# ------------------------------------------------------------ array <-> tuple
+@njit(**_INLINE)
+def load_column(a, i, actuated):
+    """9-tuple of state i from a (dof, N) structure-of-arrays array."""
+    if actuated:
+        return (a[0, i], a[1, i], a[2, i], a[3, i], a[4, i], a[5, i], a[6, i], a[7, i], a[8, i])
+    return (a[0, i], a[1, i], a[2, i], a[3, i], a[4, i], a[5, i], 0.0, 0.0, 0.0)
+
+
+@njit(**_INLINE)
+def store_column(a, i, x, actuated):
+    """Write the 9-tuple ``x`` as state i of the (dof, N) array ``a``."""
+    a[0, i] = x[0]
+    a[1, i] = x[1]
+    a[2, i] = x[2]
+    a[3, i] = x[3]
+    a[4, i] = x[4]
+    a[5, i] = x[5]
+    if actuated:
+        a[6, i] = x[6]
+        a[7, i] = x[7]
+        a[8, i] = x[8]
+
+
+ZERO9 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit(**_INLINE)
+def _axpy9(x, a, y):
+    """x + a y for 9-tuples."""
+    return (
+        x[0] + a * y[0], x[1] + a * y[1], x[2] + a * y[2], x[3] + a * y[3], x[4] + a * y[4],
+        x[5] + a * y[5], x[6] + a * y[6], x[7] + a * y[7], x[8] + a * y[8],
+    )
+
+
+@njit(**_INLINE)
+def _rk4_combine9(x, h6, a, b, c, d):
+    """x + h/6 (a + 2 b + 2 c + d) for 9-tuples (h6 = h / 6)."""
+    return (
+        x[0] + h6 * (a[0] + 2.0 * (b[0] + c[0]) + d[0]), x[1] + h6 * (a[1] + 2.0 * (b[1] + c[1]) + d[1]),
+        x[2] + h6 * (a[2] + 2.0 * (b[2] + c[2]) + d[2]), x[3] + h6 * (a[3] + 2.0 * (b[3] + c[3]) + d[3]),
+        x[4] + h6 * (a[4] + 2.0 * (b[4] + c[4]) + d[4]), x[5] + h6 * (a[5] + 2.0 * (b[5] + c[5]) + d[5]),
+        x[6] + h6 * (a[6] + 2.0 * (b[6] + c[6]) + d[6]), x[7] + h6 * (a[7] + 2.0 * (b[7] + c[7]) + d[7]),
+        x[8] + h6 * (a[8] + 2.0 * (b[8] + c[8]) + d[8]),
+    )
+
+
+@njit(**_INLINE)
+def _select9(keep_new, new, old):
+    return (
+        _where(keep_new, new[0], old[0]), _where(keep_new, new[1], old[1]), _where(keep_new, new[2], old[2]),
+        _where(keep_new, new[3], old[3]), _where(keep_new, new[4], old[4]), _where(keep_new, new[5], old[5]),
+        _where(keep_new, new[6], old[6]), _where(keep_new, new[7], old[7]), _where(keep_new, new[8], old[8]),
+    )
+
+
+@njit(**FAST_JIT_OPTIONS)
+def rk4_substep(x, v, status, tau, d_start, d_mid, d_end, h, mass, k, actuated):
+    """One classical RK4 step of length h of one state: the one RK4 implementation.
+
+    Zero-order hold on tau; the disturbance is sampled per stage: tau + d_start
+    (stage 1), tau + d_mid (stages 2, 3), tau + d_end (stage 4), the
+    disturbance at t, t + h/2 and t + h.  A state that already failed
+    (``status`` != 0) is carried through unchanged, and so is one whose step
+    fails: the result keeps the last valid state and the first failure's
+    code.  x, v, tau, d_*: 9-tuples.  Returns (x, v, status).
+    """
+    a1, s1 = accelerations(x, v, _axpy9(tau, 1.0, d_start), mass, k, actuated)
+    f_mid = _axpy9(tau, 1.0, d_mid)
+    xs = _axpy9(x, 0.5 * h, v)
+    v2 = _axpy9(v, 0.5 * h, a1)
+    a2, s2 = accelerations(xs, v2, f_mid, mass, k, actuated)
+    xs = _axpy9(x, 0.5 * h, v2)
+    v3 = _axpy9(v, 0.5 * h, a2)
+    a3, s3 = accelerations(xs, v3, f_mid, mass, k, actuated)
+    xs = _axpy9(x, h, v3)
+    v4 = _axpy9(v, h, a3)
+    a4, s4 = accelerations(xs, v4, _axpy9(tau, 1.0, d_end), mass, k, actuated)
+    h6 = h / 6.0
+    x_new = _rk4_combine9(x, h6, v, v2, v3, v4)
+    v_new = _rk4_combine9(v, h6, a1, a2, a3, a4)
+    code = _where(_all_finite9(x_new) & _all_finite9(v_new), OK, NON_FINITE)
+    code = _first_failure(s4, code)
+    code = _first_failure(s3, code)
+    code = _first_failure(s2, code)
+    code = _first_failure(s1, code)
+    code = _first_failure(status, code)
+    ok = code == OK
+    return _select9(ok, x_new, x), _select9(ok, v_new, v), code
+
+
+# ------------------------------------------------------------ array <-> tuple
+@njit(**_INLINE)
+def load_state(a, actuated):
+    """9-tuple from a (dof,) array (zeros for the absent l_c entries of the 6-input model)."""
+    if actuated:
+        return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8])
+    return (a[0], a[1], a[2], a[3], a[4], a[5], 0.0, 0.0, 0.0)
+
+
+@njit(**_INLINE)
+def store_state(a, x, actuated):
+    """Write the dof entries of the 9-tuple ``x`` into the (dof,) array ``a``."""
+    for j in range(6):
+        a[j] = x[j]
+    if actuated:
+        a[6] = x[6]
+        a[7] = x[7]
+        a[8] = x[8]
+
+
+# ----------------------------------------------------------- forward dynamics
+@njit(**FAST_JIT_OPTIONS)
+def forward_dynamics_kernel(q, qdot, tau, mass, p, actuated, qddot):
+    """q_ddot of one state, (dof,) arrays, into ``qddot``.  Returns a status code."""
+    acc, code = accelerations(
+        load_state(q, actuated), load_state(qdot, actuated), load_state(tau, actuated),
+        mass, plant_constants(p), actuated,
+    )
+    store_state(qddot, acc, actuated)
+    return code
+
+
+@njit(parallel=True, **FAST_JIT_OPTIONS)
+def forward_dynamics_soa(q, qdot, tau, mass, p, actuated, qddot, status):
+    """:func:`forward_dynamics_kernel` on a batch: (dof, N) arrays, mass (N,), status (N,) int64; threads over states."""
+    n = q.shape[1]
+    n_chunks = (n + SOA_CHUNK - 1) // SOA_CHUNK
+    for c in prange(n_chunks):
+        k = plant_constants(p)  # per chunk: parfor bodies cannot receive the namedtuple
+        for i in range(c * SOA_CHUNK, min(n, (c + 1) * SOA_CHUNK)):
+            acc, code = accelerations(
+                load_column(q, i, actuated), load_column(qdot, i, actuated), load_column(tau, i, actuated),
+                mass[i], k, actuated,
+            )
+            store_column(qddot, i, acc, actuated)
+            status[i] = code
