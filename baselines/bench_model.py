@@ -8,13 +8,21 @@ Measured side by side, interleaved repeat by repeat (medians reported):
          :func:`cpmmc_gym.integrator.rk4_step_kernel` on preallocated arrays,
     (b2) through the public, validated :meth:`CPMMCModel.step` (one state);
 (c) a batch of 1024 states through :meth:`CPMMCModel.step` with (1024, 6)
-    arrays (threaded kernel :func:`cpmmc_gym.integrator.rk4_step_batch`),
-    reported per state.
+    arrays (threaded kernel :func:`cpmmc_gym.integrator.rk4_step_soa`),
+    reported per state;
+(d) the physics kernel alone, per state per RK4 step (one sub-step of 10 ms,
+    no disturbance), N = 1024 and 16384, with 1 and 2 numba threads: the
+    closed-form kernel :func:`cpmmc_gym.integrator.rk4_step_soa` against a copy
+    of the previous algorithm (M, C, G and a Cholesky solve per stage,
+    ``_old_rk4_step_batch`` below, kept only here for the ratio);
+(e) :meth:`CPMMCModel.forward_dynamics` on one state and on a (1024, 6)
+    batch, per state.
 
 Targets: IDP step / integrator step >= 3 (env path, b1), and single-call time
 per state / batch time per state >= 20 (given for both the public single call
 b2 and the raw kernel b1; the batch speed-up over the raw kernel is bounded by
-numba's thread count).
+numba's thread count).  Issue 11: physics kernel <= 0.05 us per state per RK4
+step on 2 threads (6-input plant), forward-dynamics batch >= 20x single per state.
 
 Usage: ``python -m baselines.bench_model [--repeats 9] [--json PATH]``.
 """
@@ -31,14 +39,106 @@ import sys
 import time
 
 import numpy as np
+from numba import njit, prange
 
+from cpmmc_gym.dynamics import dynamics_terms_kernel
 from cpmmc_gym.envs.trial import TrialSetup
+from cpmmc_gym.kinematics import NON_FINITE, OK, WORK_ROWS
 
 TARGET_IDP_RATIO = 3.0
 TARGET_BATCH_RATIO = 20.0
+TARGET_KERNEL_US = 0.05  # issue 11, 2 threads, 6-input plant
 BATCH = 1024
+KERNEL_BATCHES = (1024, 16384)
 DT = 0.01
 N_SUBSTEPS = TrialSetup.n_substeps  # the env's default
+
+
+# ---------------------------------------------------------------------------
+# The previous algorithm (before the closed form), kept only for the ratio:
+# M, C, G per RK4 stage and a Cholesky solve, per-state scratch arrays.
+@njit(cache=True, nogil=True, error_model="numpy")
+def _old_forward_dynamics(q, qdot, tau, mass, p, actuated, scratch, qddot):
+    dof = q.shape[0]
+    w = WORK_ROWS
+    M = scratch[w : w + dof, 0:dof]
+    C = scratch[w + 9 : w + 9 + dof, 0:dof]
+    J = scratch[w + 18 : w + 21, 0:dof]
+    Jdot = scratch[w + 21 : w + 24, 0:dof]
+    G = scratch[w + 24, 0:dof]
+    rhs = scratch[w + 25, 0:dof]
+    st = dynamics_terms_kernel(q, qdot, mass, p, actuated, scratch[0:w], M, C, G,
+                               scratch[w + 26, 0:3], scratch[w + 26, 3:6], J, Jdot)
+    if st != OK:
+        return st
+    for a in range(dof):
+        acc = tau[a] - G[a]
+        for b in range(dof):
+            acc -= C[a, b] * qdot[b]
+        rhs[a] = acc
+    for j in range(dof):  # Cholesky M = L L^T in place, then two triangular solves
+        s = M[j, j]
+        for k in range(j):
+            s -= M[j, k] * M[j, k]
+        if not s > 0.0:
+            return 6
+        d = math.sqrt(s)
+        M[j, j] = d
+        for i in range(j + 1, dof):
+            t = M[i, j]
+            for k in range(j):
+                t -= M[i, k] * M[j, k]
+            M[i, j] = t / d
+    for i in range(dof):
+        t = rhs[i]
+        for k in range(i):
+            t -= M[i, k] * qddot[k]
+        qddot[i] = t / M[i, i]
+    for i in range(dof - 1, -1, -1):
+        t = qddot[i]
+        for k in range(i + 1, dof):
+            t -= M[k, i] * qddot[k]
+        qddot[i] = t / M[i, i]
+    return OK
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _old_rk4_step(q, qdot, tau, mass, p, actuated, dt, q_out, qdot_out):
+    dof = q.shape[0]
+    scratch = np.empty((WORK_ROWS + 27, 9))
+    buf = np.empty((9, dof))
+    x, v, xs, vs, a1, a2, a3, a4, v2 = buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], buf[8]
+    for j in range(dof):
+        x[j] = q[j]
+        v[j] = qdot[j]
+    h = dt
+    st = _old_forward_dynamics(x, v, tau, mass, p, actuated, scratch, a1)
+    for j in range(dof):
+        xs[j] = x[j] + 0.5 * h * v[j]
+        vs[j] = v[j] + 0.5 * h * a1[j]
+    st |= _old_forward_dynamics(xs, vs, tau, mass, p, actuated, scratch, a2)
+    for j in range(dof):
+        v2[j] = vs[j]
+        xs[j] = x[j] + 0.5 * h * vs[j]
+        vs[j] = v[j] + 0.5 * h * a2[j]
+    st |= _old_forward_dynamics(xs, vs, tau, mass, p, actuated, scratch, a3)
+    for j in range(dof):
+        x[j] += h / 6.0 * (v[j] + 2.0 * v2[j] + 2.0 * vs[j])
+        xs[j] = q[j] + h * vs[j]
+        vs[j] = v[j] + h * a3[j]
+    st |= _old_forward_dynamics(xs, vs, tau, mass, p, actuated, scratch, a4)
+    for j in range(dof):
+        q_out[j] = x[j] + h / 6.0 * vs[j]
+        qdot_out[j] = v[j] + h / 6.0 * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j])
+        if not (math.isfinite(q_out[j]) and math.isfinite(qdot_out[j])):
+            st = NON_FINITE
+    return st
+
+
+@njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+def _old_rk4_step_batch(q, qdot, tau, mass, p, actuated, dt, q_out, qdot_out, status):
+    for i in prange(q.shape[0]):
+        status[i] = _old_rk4_step(q[i], qdot[i], tau[i], mass[i], p, actuated, dt, q_out[i], qdot_out[i])
 
 
 def _time_per_call(fn, n: int) -> float:
@@ -109,6 +209,49 @@ def build_benchmarks():
     def batch_step():
         model.step(qb, qdb, taub, dt=DT, n_substeps=N_SUBSTEPS)
 
+    # ---- (d) the physics kernels alone, one RK4 step of DT, N states
+    from cpmmc_gym.integrator import rk4_step_soa
+
+    max_threads = int(numba.config.NUMBA_NUM_THREADS)
+    thread_counts = sorted({1, min(2, max_threads)})
+    kernel_benches = {}
+    for n_states in KERNEL_BATCHES:
+        reps = -(-n_states // BATCH)
+        q_aos = np.tile(qb, (reps, 1))[:n_states]
+        v_aos = np.tile(qdb, (reps, 1))[:n_states]
+        t_aos = np.tile(taub, (reps, 1))[:n_states]
+        m_all = np.full(n_states, mass)
+        q_soa, v_soa, t_soa = (np.ascontiguousarray(a.T) for a in (q_aos, v_aos, t_aos))
+        qo_soa, vo_soa = np.empty_like(q_soa), np.empty_like(v_soa)
+        qo_aos, vo_aos = np.empty_like(q_aos), np.empty_like(v_aos)
+        st = np.empty(n_states, dtype=np.int64)
+
+        def new_kernel(q_soa=q_soa, v_soa=v_soa, t_soa=t_soa, m_all=m_all, qo=qo_soa, vo=vo_soa, st=st):
+            rk4_step_soa(q_soa, v_soa, t_soa, None, m_all, p, False, DT, 1, qo, vo, st)
+
+        def old_kernel(q_aos=q_aos, v_aos=v_aos, t_aos=t_aos, m_all=m_all, qo=qo_aos, vo=vo_aos, st=st):
+            _old_rk4_step_batch(q_aos, v_aos, t_aos, m_all, p, False, DT, qo, vo, st)
+
+        # the two algorithms agree (same RK4 step, two forms of the dynamics)
+        new_kernel()
+        assert (st == 0).all()
+        old_kernel()
+        assert (st == 0).all()
+        assert np.abs(qo_soa.T - qo_aos).max() < 1e-9 and np.abs(vo_soa.T - vo_aos).max() < 1e-7
+        for th in thread_counts:
+            kernel_benches[f"kernel_new_N{n_states}_t{th}"] = (new_kernel, n_states, th)
+            kernel_benches[f"kernel_old_N{n_states}_t{th}"] = (old_kernel, n_states, th)
+
+    # ---- (e) CPMMCModel.forward_dynamics, one state and a batch
+    def fd_single():
+        model.forward_dynamics(q0, qd0, tau0)
+
+    def fd_batch():
+        model.forward_dynamics(qb, qdb, taub)
+
+    np.testing.assert_allclose(model.forward_dynamics(qb, qdb, taub)[7], model.forward_dynamics(qb[7], qdb[7], taub[7]),
+                               rtol=1e-12, atol=1e-12)
+
     # sanity: the three integrator paths agree, and the batch is valid
     kernel_step()
     qs, vs = model.step(q0, qd0, tau0, dt=DT, n_substeps=N_SUBSTEPS)
@@ -125,21 +268,29 @@ def build_benchmarks():
         "cpu_count": os.cpu_count(),
         "load_average_1min_at_start": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
     }
+    default_threads = int(numba.get_num_threads())
     benches = {
-        "idp_step": (idp_step, 1),
-        "kernel_single": (kernel_step, 1),
-        "public_single": (public_step, 1),
-        "public_batch": (batch_step, BATCH),
+        "idp_step": (idp_step, 1, default_threads),
+        "kernel_single": (kernel_step, 1, default_threads),
+        "public_single": (public_step, 1, default_threads),
+        "public_batch": (batch_step, BATCH, default_threads),
+        "fd_single": (fd_single, 1, default_threads),
+        "fd_batch": (fd_batch, BATCH, default_threads),
     }
+    benches.update(kernel_benches)
+    info["thread_counts"] = thread_counts
     return benches, info, env
 
 
 def run(repeats: int, block_s: float) -> dict:
     t_start = time.perf_counter()
+    import numba
+
     benches, info, env = build_benchmarks()
     # warm-up (JIT, caches, MuJoCo) and calibration of the calls per timed block
     counts = {}
-    for name, (fn, _) in benches.items():
+    for name, (fn, _, threads) in benches.items():
+        numba.set_num_threads(threads)
         _time_per_call(fn, 20)
         counts[name] = _calibrate(fn, block_s)
     samples = {name: [] for name in benches}
@@ -148,18 +299,27 @@ def run(repeats: int, block_s: float) -> dict:
         if r % 2:
             order.reverse()  # interleave, alternating order against drift
         for name in order:
-            fn, per = benches[name]
+            fn, per, threads = benches[name]
+            numba.set_num_threads(threads)
             samples[name].append(_time_per_call(fn, counts[name]) / per)
+    numba.set_num_threads(int(info["numba_threads"]))
     env.close()
     med = {name: statistics.median(v) for name, v in samples.items()}
     spread = {name: (min(v), max(v)) for name, v in samples.items()}
+    t_max = max(info["thread_counts"])
     ratios = {
+        "fd_single_over_batch": med["fd_single"] / med["fd_batch"],
+        **{f"old_over_new_N{n}_t{t}": med[f"kernel_old_N{n}_t{t}"] / med[f"kernel_new_N{n}_t{t}"]
+           for n in KERNEL_BATCHES for t in info["thread_counts"]},
         "idp_over_kernel": med["idp_step"] / med["kernel_single"],
         "idp_over_public": med["idp_step"] / med["public_single"],
         "public_single_over_batch": med["public_single"] / med["public_batch"],
         "kernel_single_over_batch": med["kernel_single"] / med["public_batch"],
     }
     targets = {
+        f"physics kernel <= {TARGET_KERNEL_US} us/state/RK4 step, N {BATCH}, {t_max} threads":
+            med[f"kernel_new_N{BATCH}_t{t_max}"] * 1e6 <= TARGET_KERNEL_US,
+        "forward_dynamics batch >= 20x single per state": ratios["fd_single_over_batch"] >= TARGET_BATCH_RATIO,
         "idp_over_kernel >= 3 (env path)": ratios["idp_over_kernel"] >= TARGET_IDP_RATIO,
         "idp_over_public >= 3 (public API)": ratios["idp_over_public"] >= TARGET_IDP_RATIO,
         "public_single_over_batch >= 20": ratios["public_single_over_batch"] >= TARGET_BATCH_RATIO,
@@ -185,6 +345,12 @@ def report(res: dict) -> str:
         ("(b1) rk4_step_kernel, 1 state (env path)", "kernel_single"),
         ("(b2) CPMMCModel.step, 1 state (public)", "public_single"),
         (f"(c) CPMMCModel.step, batch {BATCH}, per state", "public_batch"),
+        *[(f"(d) rk4_step_soa (closed form), N {n}, {t} thr, per state", f"kernel_new_N{n}_t{t}")
+          for n in KERNEL_BATCHES for t in res["info"]["thread_counts"]],
+        *[(f"(d) previous algorithm (M,C,G+Cholesky), N {n}, {t} thr", f"kernel_old_N{n}_t{t}")
+          for n in KERNEL_BATCHES for t in res["info"]["thread_counts"]],
+        ("(e) CPMMCModel.forward_dynamics, 1 state", "fd_single"),
+        (f"(e) CPMMCModel.forward_dynamics, batch {BATCH}, per state", "fd_batch"),
     ]
     s = res["settings"]
     i = res["info"]
@@ -196,15 +362,24 @@ def report(res: dict) -> str:
         f"python {i['python']} on {i['machine']}, {i['cpu_count']} CPUs, "
         f"1-min load average at start {i['load_average_1min_at_start']}",
         "",
-        f"{'measurement':<52} {'median [us]':>12} {'min..max [us]':>18}",
-        "-" * 84,
+        f"{'measurement':<62} {'median [us]':>12} {'min..max [us]':>18}",
+        "-" * 94,
     ]
     for label, key in rows:
         lo, hi = mm[key]
-        out.append(f"{label:<52} {med[key] * 1e6:>12.3f} {lo * 1e6:>8.3f}..{hi * 1e6:<8.3f}")
+        out.append(f"{label:<62} {med[key] * 1e6:>12.4f} {lo * 1e6:>8.4f}..{hi * 1e6:<8.4f}")
     r = res["ratios"]
     t = res["targets_met"]
     yes = lambda ok: "MET" if ok else "NOT MET"  # noqa: E731
+    out += ["", "physics kernel (d), previous algorithm / closed form, same run:"]
+    for n in KERNEL_BATCHES:
+        for th in i["thread_counts"]:
+            out.append(f"  N {n:>6}, {th} thread(s): {r[f'old_over_new_N{n}_t{th}']:8.2f}x")
+    out += ["", "targets (issue 11):"]
+    for name, ok in t.items():
+        if "physics kernel" in name or "forward_dynamics" in name:
+            out.append(f"  {name}: {yes(ok)}")
+    out.append(f"  forward_dynamics single / batch per state (e): {r['fd_single_over_batch']:8.1f}x")
     out += [
         "",
         "ratios:",

@@ -30,11 +30,23 @@ Lagrange form exactly (``tests/test_closed_form.py`` checks 1e-12).
 Implementation: every function works on scalars and tuples of scalars (no
 arrays, no scratch), so that the one per-state step :func:`rk4_substep` is
 shared by the single-state kernel (:func:`cpmmc_gym.integrator.rk4_step_kernel`)
-and the structure-of-arrays batch kernels (:mod:`cpmmc_gym.integrator`),
-whose inner loop over states LLVM vectorises.  State tuples always have 9
-entries; in the 6-input model the last three are zero and unused.  Status
-checks are selects, not branches, in the order of the kinematics kernels'
-checks, so a state gets the same code here as there.
+and the structure-of-arrays batch kernel (:func:`cpmmc_gym.integrator.rk4_step_soa`),
+and :func:`accelerations` by the forward-dynamics kernels below.  State
+tuples always have 9 entries; in the 6-input model the last three are zero
+and unused.  Status checks are selects, not branches, in the order of the
+kinematics kernels' checks, so a state gets the same code here as there.
+
+Why the state loop is threaded but not SIMD-vectorised: LLVM vectorises a
+loop only when the whole state update is inlined into it.  numba's own
+inliner (``inline="always"``) is the only way to force that, and its compile
+time grows steeply with the inlined size: the four RK4 stages inlined into
+one loop took 110 s to compile for one variant (one forward-dynamics
+evaluation 8-10 s), against the issue's limit of +30 % on the package's
+whole cold compile (about 40 s).  So the helpers of one evaluation are
+inlined into :func:`accelerations`, which is compiled once; the RK4 step
+calls it four times.  The branch-free polynomial :func:`cpmmc_gym.fast_trig.sincos`
+and the select-based status checks are kept: they cost nothing in scalar
+code and are what a vectorised loop would need.
 """
 
 from __future__ import annotations

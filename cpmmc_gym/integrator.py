@@ -20,8 +20,7 @@ kernel here runs the one per-state step :func:`cpmmc_gym.closed_form.rk4_substep
   controllers, :meth:`CPMMCModel.step` on one state);
 * :func:`rk4_step_soa`, a batch in structure-of-arrays layout ((dof, N)
   arrays, states along the contiguous axis), threads over chunks of states
-  and SIMD over the states of a chunk (the vector env, :meth:`CPMMCModel.step`
-  on a batch).
+  (the vector env, :meth:`CPMMCModel.step` on a batch).
 
 Status codes: those of :mod:`cpmmc_gym.kinematics` plus
 :data:`SINGULAR_MASS_MATRIX`; a state that fails keeps the last valid
