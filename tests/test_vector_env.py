@@ -44,13 +44,13 @@ def test_one_batched_kernel_call_per_step(monkeypatch):
     venv = make_vec(8)
     venv.reset(seed=0)
     calls = []
-    original = tr.transition_batch
+    original = tr.vector_step_kernel
 
     def counting(*args):
         calls.append(args[0].shape[0])
         return original(*args)
 
-    monkeypatch.setattr(tr, "transition_batch", counting)
+    monkeypatch.setattr(tr, "vector_step_kernel", counting)
     G = venv.model.gravity_vector(venv.joint_reference.q[0])
     for _ in range(5):
         venv.step(np.tile(G, (8, 1)))

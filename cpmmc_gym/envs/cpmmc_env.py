@@ -14,8 +14,17 @@ from ..metrics import trial_metrics
 from ..params import CPMMCParams
 from ..trajectory import CartesianPath, JointReference
 from . import transition as tr
+from ..status import termination_reason
+from . import layouts as lay
 from .layouts import (
     S_CLIPPED, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_TRACK, S_REWARD, S_SLACK,
+)
+
+#: ``info`` entries of a state (reset and step): read-only views of the env's info record
+STATE_INFO_ARRAY_KEYS = ("q", "qdot", "q_desired", "qdot_desired", "qddot_desired", "load_position", "load_reference")
+#: ``info`` entries of a step: the state's, then the step's forces
+INFO_ARRAY_KEYS = STATE_INFO_ARRAY_KEYS + (
+    "tau_applied", "tau_disturbance", "cable_tensions", "lateral_forces", "actuator_powers",
 )
 from .trial import (
     TrialLog, TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, requested_trial,
@@ -241,26 +250,28 @@ class CPMMCEnv(gym.Env):
         self._n_obs = s.n_obs
         self._state = np.array(s.initial_state)  # rows q, q_dot; updated in place by the kernel
         self._scratch = tr.make_scratch(d)
-        # the kernel's per-env constants, bound once (reference, mass, parameters, settings, bounds, scratch)
+        self._min_tension = s.min_tension
+        self._dist = s.disturbance_table
+        self._obs_noise = bool(np.any(s.observation_noise_std > 0))
+        self._action_shape = (d,)
+        # the trial log, preallocated once (a trial's log is copied out of it at the trial's end)
+        K = self.n_steps if self.record_log else 0
+        self._log_state = np.empty((K + 1, lay.width(s.state_layout)))
+        self._log64 = np.empty((max(K, 1), lay.width(s.log_step64_layout)))
+        self._log32 = np.empty((max(K, 1), lay.width(s.log_step32_layout)), dtype=np.float32)
+        # the kernel's arguments but the state, action, step, disturbance and outputs, bound once
         self._kernel_constants = (
             s.ref_table, self._mass, self._p, self._actuated, s.settings, s.action_limit, s.obs_low, s.obs_high,
             self._scratch,
         )
-        self._min_tension = s.min_tension
-        self._dist = s.disturbance_table
-        self._obs_noise = bool(np.any(s.observation_noise_std > 0))
-        self._times = s.times.tolist()
-        self._action_shape = (d,)
-        # record and reference columns, named in layouts.py
-        sl, st, de = s.state_layout, s.step_layout, s.desired_layout
-        self._w_state = max(x.stop for x in sl.values())
-        self._w_step = max(x.stop for x in st.values())
-        self._sc = st["scalars"]
-        self._sl_q, self._sl_qd, self._sl_P = sl["q"], sl["qdot"], sl["load_position"]
-        self._sl_tau, self._sl_dist = st["tau"], st["tau_disturbance"]
-        self._sl_ten, self._sl_lat, self._sl_pow = st["cable_tensions"], st["lateral_forces"], st["actuator_powers"]
-        self._sl_qdes, self._sl_qddes = de["q_desired"], de["qdot_desired"]
-        self._sl_qdd, self._sl_Pd = de["qddot_desired"], de["load_reference"]
+        self._log_args = (self._log_state, self._log64, self._log32, self.record_log)
+        # info entries: slices of the info record (layouts.info_record_layout), bound once
+        il = s.info_layout
+        self._w_info = lay.width(il)
+        self._info_arrays = tuple((key, il[key]) for key in INFO_ARRAY_KEYS)
+        self._state_arrays = tuple((key, il[key]) for key in STATE_INFO_ARRAY_KEYS)
+        self._sc = il["scalars"]
+        self._t_slot = il["t"].start
         self._log_limit = self.n_steps  # the step that ends the trial, TimeLimit included (set at reset)
         self._trial = -1
         self._k = 0
@@ -268,10 +279,7 @@ class CPMMCEnv(gym.Env):
         self._was_reset = False
         self._termination_reason = None
         self._last_obs = s.initial_observation.copy()
-        self._rec_state = s.initial_state_record  # latest state record (read-only)
-        self._log_state = None  # (K + 1, 2 d + 3) per trial, fresh at every reset
-        self._log_step = None  # (K, 3 d + 6 + N_SCALARS)
-        self._desired = None  # this trial's read-only copy of setup.desired_table
+        self._row = s.initial_info_record  # latest info record (read-only)
         self._renderer = None
 
     # ------------------------------------------------------------------ API
@@ -295,24 +303,14 @@ class CPMMCEnv(gym.Env):
         self._termination_reason = None
         limit = _time_limit_of(self)
         self._log_limit = self.n_steps if limit is None else min(limit, self.n_steps)
-        # Fresh arrays every trial: the (read-only) views handed out in info are
-        # never shared between two calls, and stay valid after the trial.
-        self._desired = np.array(s.desired_table)
-        self._desired.flags.writeable = False
         if self.record_log:
-            self._log_state = np.empty((self.n_steps + 1, self._w_state))
-            self._log_step = np.empty((self.n_steps, self._w_step))
             self._log_state[0] = s.initial_state_record
-            self._log_state_ro = self._log_state.view()
-            self._log_state_ro.flags.writeable = False
-            self._log_step_ro = self._log_step.view()
-            self._log_step_ro.flags.writeable = False
-            self._rec_state = self._log_state_ro[0]
-        else:
-            self._rec_state = s.initial_state_record.copy()
-        rs = self._rec_state
-        des = self._desired[0]
-        info = self._state_info(0, 0.0, rs, des, s.initial_load_error)
+        self._row = row = s.initial_info_record.copy()
+        row.flags.writeable = False
+        info = {"trial": self._trial, "t": 0.0, "k": 0, "payload_mass": self._mass}
+        for key, sl in self._state_arrays:
+            info[key] = row[sl]
+        info["load_error"] = s.initial_load_error
         info["termination_reason"] = None
         self._last_obs = self._observation(s.initial_observation.copy())
         if self.render_mode == "human":
@@ -337,76 +335,46 @@ class CPMMCEnv(gym.Env):
                 "termination_reason": self._termination_reason
             }
         k = self._k
-        if self.record_log:
-            rs_w, rp_w = self._log_state[k + 1], self._log_step[k]
-        else:
-            rs_w, rp_w = np.empty(self._w_state), np.empty(self._w_step)
+        row = np.empty(self._w_info)
         obs = np.empty(self._n_obs, dtype=np.float32)
-        code = tr.transition_kernel(self._state, a, k, self._dist, *self._kernel_constants, obs, rs_w, rp_w)
+        code = tr.env_step_kernel(self._state, a, k, self._dist, *self._kernel_constants, obs, row, 0.0,
+                                  *self._log_args)
         if code < 0:
             raise ValueError(f"action must be finite [N m, N]; got {np.asarray(action).tolist()}")
-        if self.record_log:
-            rs, rp = self._log_state_ro[k + 1], self._log_step_ro[k]
-        else:
-            rs, rp = rs_w.view(), rp_w.view()
-            rs.flags.writeable = False
-            rp.flags.writeable = False
-        self._rec_state = rs
+        row.flags.writeable = False
+        self._row = row
         if self._obs_noise:
             obs = self._observation(obs)
         self._last_obs = obs
         kk = k + 1
         self._k = kk
-        sc = rp_w[self._sc].tolist()
+        sc = row[self._sc].tolist()
         terminated = code != 0
         truncated = (not terminated) and kk >= self.n_steps
-        reward = sc[S_REWARD]
-        des = self._desired[kk]
-        info = self._state_info(kk, self._times[kk], rs, des, sc[S_LOAD_ERROR])
-        info.update({
-            "tau_applied": rp[self._sl_tau],
-            "tau_disturbance": rp[self._sl_dist],
-            "action_clipped": sc[S_CLIPPED] > 0.0,
-            "cable_tensions": rp[self._sl_ten],
-            "lateral_forces": rp[self._sl_lat],
-            "actuator_powers": rp[self._sl_pow],
-            "reward_tracking": sc[S_R_TRACK],
-            "reward_effort": sc[S_R_EFFORT],
-            "reward_lateral": sc[S_R_LATERAL],
-            "slack": sc[S_SLACK] > 0.0,
-            "cost": sc[S_SLACK],
-            "constraint_tension_margin": sc[S_MIN_TENSION] - self._min_tension,
-            "constraint_lateral_force": sc[S_MAX_LATERAL],
-            "termination_reason": None,
-        })
+        info = {"trial": self._trial, "t": row[self._t_slot].item(), "k": kk, "payload_mass": self._mass}
+        for key, sl in self._info_arrays:
+            info[key] = row[sl]
+        info["load_error"] = sc[S_LOAD_ERROR]
+        info["action_clipped"] = sc[S_CLIPPED] > 0.0
+        info["reward_tracking"] = sc[S_R_TRACK]
+        info["reward_effort"] = sc[S_R_EFFORT]
+        info["reward_lateral"] = sc[S_R_LATERAL]
+        info["slack"] = sc[S_SLACK] > 0.0
+        info["cost"] = sc[S_SLACK]
+        info["constraint_tension_margin"] = sc[S_MIN_TENSION] - self._min_tension
+        info["constraint_lateral_force"] = sc[S_MAX_LATERAL]
+        info["termination_reason"] = None
         if terminated or truncated:
             self._done = True
-            self._termination_reason = self.setup.termination_reason(code)
+            self._termination_reason = termination_reason(code)
             info["termination_reason"] = self._termination_reason
         # the trial's last step: its end, or the step a wrapping TimeLimit truncates
         if (terminated or truncated or kk == self._log_limit) and self.record_log:
-            info["trial_log"] = self.trial_log()
-            info["trial_metrics"] = trial_metrics(info["trial_log"], self.dt)
+            info["trial_log"] = log = self.trial_log()
+            info["trial_metrics"] = trial_metrics(log, self.dt)
         if self.render_mode == "human":
             self.render()
-        return obs, reward, terminated, truncated, info
-
-    def _state_info(self, k, t, rs, des, load_error) -> dict:
-        """The info entries of a state: trial, time, step, true and desired state (read-only views)."""
-        return {
-            "trial": self._trial,
-            "t": t,
-            "k": k,
-            "payload_mass": self._mass,
-            "q": rs[self._sl_q],
-            "qdot": rs[self._sl_qd],
-            "q_desired": des[self._sl_qdes],
-            "qdot_desired": des[self._sl_qddes],
-            "qddot_desired": des[self._sl_qdd],
-            "load_position": rs[self._sl_P],
-            "load_reference": des[self._sl_Pd],
-            "load_error": load_error,
-        }
+        return obs, sc[S_REWARD], terminated, truncated, info
 
     def trial_log(self) -> TrialLog:
         """Copies of the current trial's log arrays, up to the last step taken, as a read-only mapping.
@@ -424,11 +392,11 @@ class CPMMCEnv(gym.Env):
         """
         if not self.record_log:
             raise RuntimeError("trial_log() needs record_log=True")
-        if self._log_state is None:
+        if not self._was_reset:
             raise RuntimeError("trial_log() needs a reset() first")
         return build_trial_log(
-            self.setup, self._log_state, self._log_step, self._k, self._termination_reason, self._trial,
-            self.setup.params.payload_mass,
+            self.setup, self._log_state, self._log64, self._log32, self._k, self._termination_reason, self._trial,
+            self._mass,
         )
 
     # ------------------------------------------------------------ internals
@@ -452,7 +420,7 @@ class CPMMCEnv(gym.Env):
             from .render import CPMMCRenderer
 
             self._renderer = CPMMCRenderer(self.model, self.joint_reference, self.render_mode)
-        P = np.asarray(self._rec_state[self._sl_P])
+        P = np.asarray(self._row[self.setup.info_layout["load_position"]])
         return self._renderer.draw(self._state[0].copy(), P, self._k * self.dt)
 
     def close(self):

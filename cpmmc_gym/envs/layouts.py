@@ -27,6 +27,12 @@ from numba import njit
 
 from .._jit import JIT_OPTIONS
 
+#: numba options of the env's hot kernels (plant step, task, batch loops):
+#: fastmath restricted to flags that keep NaN/Inf semantics ('contract',
+#: 'reassoc', 'arcp', 'nsz'; never 'nnan'/'ninf'), so that the validity
+#: checks (``math.isfinite``, comparisons with NaN) still see what they test.
+ENV_JIT_OPTIONS = dict(cache=True, nogil=True, fastmath={"contract", "reassoc", "arcp", "nsz"}, error_model="numpy")
+
 __all__ = [
     "packed",
     "width",
@@ -37,9 +43,11 @@ __all__ = [
     "observation_layout",
     "observation_size",
     "reference_layout",
-    "desired_layout",
     "state_record_layout",
     "step_record_layout",
+    "info_record_layout",
+    "log_step64_layout",
+    "log_step32_layout",
     "STEP_SCALARS",
     "TASK_SETTINGS",
 ]
@@ -99,13 +107,13 @@ def observation_size(dof: int) -> int:
     return width(observation_layout(dof))
 
 
-REFERENCE_FIELDS = ("q", "qdot", "P", "P_dot", "phase")
+REFERENCE_FIELDS = ("q", "qdot", "qddot", "P", "P_dot", "phase")
 
 
 @njit(**JIT_OPTIONS)
 def reference_widths(dof):
     """Widths of the :data:`REFERENCE_FIELDS`, in order."""
-    return (dof, dof, 3, 3, 1)
+    return (dof, dof, dof, 3, 3, 1)
 
 
 @njit(**JIT_OPTIONS)
@@ -116,20 +124,21 @@ def reference_views(row, dof):
     a1 = a0 + w[1]
     a2 = a1 + w[2]
     a3 = a2 + w[3]
-    return row[0:a0], row[a0:a1], row[a1:a2], row[a2:a3], row[a3 : a3 + w[4]]
+    a4 = a3 + w[4]
+    return row[0:a0], row[a0:a1], row[a1:a2], row[a2:a3], row[a3:a4], row[a4 : a4 + w[5]]
 
 
 def reference_layout(dof: int) -> dict[str, slice]:
-    """Columns of the reference table the task kernel reads, one row per control instant t_k.
+    """Columns of a reference table, one row per control instant t_k, k = 0..K.
 
-    q_d, q_d_dot, P_d, P_d_dot and the phase t_k / T.
+    q_d, q_d_dot, q_d_ddot (the joint image of the path, ``JointReference``),
+    P_d, P_d_dot and the phase t_k / T.  The task kernel reads it for the
+    observation and the envs report its row k in ``info`` (``q_desired``,
+    ``qdot_desired``, ``qddot_desired``, ``load_reference``).  A vector env
+    holds R such tables, (R, K + 1, width), and env i reads table
+    ``ref_index[i]`` (one path for all, or one per env).
     """
     return packed(tuple(zip(REFERENCE_FIELDS, reference_widths(dof))))
-
-
-def desired_layout(dof: int) -> dict[str, slice]:
-    """Columns of the desired-state table the envs report in ``info`` (python side only)."""
-    return packed((("q_desired", dof), ("qdot_desired", dof), ("qddot_desired", dof), ("load_reference", 3)))
 
 
 #: Per-step scalars at the tail of a step record (slot ``S_<NAME>``).  The
@@ -241,3 +250,91 @@ def state_record_views(rec, dof):
 def state_record_layout(dof: int) -> dict[str, slice]:
     """Columns of the rigid-cable plant's state record: q, q_dot and the load position P."""
     return packed(tuple(zip(STATE_RECORD_FIELDS, state_record_widths(dof))))
+
+
+# ------------------------------------------------------------------ env side
+#: Scalars of an env's info record after the step and desired-state fields.
+INFO_EXTRA_FIELDS = ("t", "payload_mass", "episode_max_load_error", "constraint_tension_margin")
+I_T = 0
+I_PAYLOAD_MASS = 1
+I_EPISODE_MAX_LOAD_ERROR = 2
+I_TENSION_MARGIN = 3
+N_INFO_EXTRAS = len(INFO_EXTRA_FIELDS)
+
+#: The float64 info record of one env after a step: the state record, the
+#: step record, the desired state at the new k (q_d, q_d_dot, q_d_ddot, P_d)
+#: and the :data:`INFO_EXTRA_FIELDS` (slot ``I_<NAME>``).  Every float entry of
+#: ``info`` is a view of it (``CPMMCEnv``: a (W,) row; ``CPMMCVectorEnv``: (N, W)).
+INFO_RECORD_FIELDS = ("state", "step", "desired", "extras")
+
+
+@njit(**JIT_OPTIONS)
+def info_record_widths(dof):
+    """Widths of the :data:`INFO_RECORD_FIELDS`, in order."""
+    return (2 * dof + 3, 3 * dof + 6 + N_SCALARS, 3 * dof + 3, N_INFO_EXTRAS)
+
+
+@njit(**JIT_OPTIONS)
+def info_record_views(rec, dof):
+    """Views of an info record: state record, step record, desired (q_d, q_d_dot, q_d_ddot, P_d), extras."""
+    w = info_record_widths(dof)
+    a0 = w[0]
+    a1 = a0 + w[1]
+    a2 = a1 + w[2]
+    return rec[0:a0], rec[a0:a1], rec[a1:a2], rec[a2 : a2 + w[3]]
+
+
+def info_record_layout(dof: int) -> dict[str, slice]:
+    """Named columns of the info record, by their ``info`` key.
+
+    ``q``, ``qdot``, ``load_position``; the step record's ``tau_applied``,
+    ``tau_disturbance``, ``cable_tensions``, ``lateral_forces``,
+    ``actuator_powers`` and its scalars (``scalars``, the :data:`STEP_SCALARS`
+    slots); ``q_desired``, ``qdot_desired``, ``qddot_desired``,
+    ``load_reference``; then ``t``, ``payload_mass``,
+    ``episode_max_load_error``, ``constraint_tension_margin``.
+    """
+    sw = state_record_widths(dof)
+    pw = step_record_widths(dof)
+    fields = (
+        ("q", sw[0]), ("qdot", sw[1]), ("load_position", sw[2]),
+        ("tau_applied", pw[0]), ("tau_disturbance", pw[1]), ("cable_tensions", pw[2]), ("lateral_forces", pw[3]),
+        ("actuator_powers", pw[4]), ("scalars", pw[5]),
+        ("q_desired", dof), ("qdot_desired", dof), ("qddot_desired", dof), ("load_reference", 3),
+    ) + tuple((name, 1) for name in INFO_EXTRA_FIELDS)
+    out = packed(fields)
+    assert width(out) == sum(info_record_widths(dof))
+    return out
+
+
+#: The trial log keeps, per step, the state record (float64: q, q_dot and P;
+#: the ILC and the metrics take joint errors of 1e-4 rad from them, which
+#: float32 would cut to 3 digits) and two step records.  Float64: the applied
+#: tau (the ILC's memory), the disturbance, the tensions, the powers (the log
+#: states T = -(tau_l + d_l) and p = tau q_dot to 1e-12, tests/test_env.py) and
+#: the reward (equal to the returned one).  Float32: the lateral forces (a
+#: diagnostic; metrics to 7 digits) and the slack flag (0 or 1, exact).
+LOG_STEP64_FIELDS = ("tau", "tau_disturbance", "cable_tensions", "actuator_powers", "reward")
+LOG_STEP32_FIELDS = ("lateral_forces", "slack")
+
+
+@njit(**JIT_OPTIONS)
+def log_step64_widths(dof):
+    """Widths of the :data:`LOG_STEP64_FIELDS`, in order."""
+    return (dof, dof, 3, dof, 1)
+
+
+@njit(**JIT_OPTIONS)
+def log_step32_widths(dof):
+    """Widths of the :data:`LOG_STEP32_FIELDS`, in order."""
+    return (3, 1)
+
+
+def log_step64_layout(dof: int) -> dict[str, slice]:
+    """Columns of the trial log's float64 step record (:data:`LOG_STEP64_FIELDS`)."""
+    return packed(tuple(zip(LOG_STEP64_FIELDS, log_step64_widths(dof))))
+
+
+def log_step32_layout(dof: int) -> dict[str, slice]:
+    """Columns of the trial log's float32 step record (:data:`LOG_STEP32_FIELDS`)."""
+    return packed(tuple(zip(LOG_STEP32_FIELDS, log_step32_widths(dof))))

@@ -30,11 +30,11 @@ import math
 import numpy as np
 from numba import njit
 
-from .._jit import JIT_OPTIONS
+
 from ..integrator import rk4_step_kernel
 from ..kinematics import WORK_ROWS, forward_kinematics_kernel, lateral_force_kernel, load_kinematics_kernel
 from ..status import OK
-from .layouts import S_MAX_LATERAL, S_MIN_TENSION, state_record_views, step_record_views
+from .layouts import ENV_JIT_OPTIONS, S_MAX_LATERAL, S_MIN_TENSION, state_record_views, step_record_views
 
 #: scratch rows of one plant step (9 columns): kinematics work, J, J_dot, the start state
 PLANT_SCRATCH_ROWS = WORK_ROWS + 7
@@ -45,7 +45,7 @@ def make_plant_scratch(dof: int) -> np.ndarray:
     return np.empty((PLANT_SCRATCH_ROWS, max(9, 2 * dof)))
 
 
-@njit(**JIT_OPTIONS)
+@njit(**ENV_JIT_OPTIONS)
 def rigid_load_state_kernel(state, p, actuated, scratch, load):
     """The load's position and velocity (rows of ``load``) of a plant state (2, dof).  Returns a status code."""
     dof = state.shape[1]
@@ -56,7 +56,7 @@ def rigid_load_state_kernel(state, p, actuated, scratch, load):
     )
 
 
-@njit(**JIT_OPTIONS)
+@njit(**ENV_JIT_OPTIONS)
 def rigid_plant_step_kernel(state, tau, d_k, mass, p, actuated, dt, n_substeps, scratch, load, rec_state, rec_step):
     """Advance the rigid-cable plant by one control step of ``n_substeps`` RK4 steps.  Returns the validity code.
 

@@ -13,7 +13,6 @@ import math
 
 from numba import njit
 
-from .._jit import JIT_OPTIONS
 from ..status import CABLE_SLACK, FIRST_TASK_CODE, LOAD_BELOW_GROUND, LOAD_ERROR_LIMIT, OK, STATE_OUT_OF_BOUNDS
 from .layouts import (
     C_LATERAL_SCALE,
@@ -24,6 +23,7 @@ from .layouts import (
     C_W_EFFORT,
     C_W_LATERAL,
     C_W_TRACK,
+    ENV_JIT_OPTIONS,
     S_CLIPPED,
     S_CODE,
     S_LOAD_ERROR,
@@ -39,7 +39,7 @@ from .layouts import (
 )
 
 
-@njit(**JIT_OPTIONS)
+@njit(**ENV_JIT_OPTIONS)
 def apply_action_kernel(action, action_limit, tau):
     """Clip the raw action (float32 or float64) to ``action_limit`` into ``tau``.
 
@@ -61,12 +61,12 @@ def apply_action_kernel(action, action_limit, tau):
     return True, clipped
 
 
-@njit(**JIT_OPTIONS)
+@njit(**ENV_JIT_OPTIONS)
 def observation_kernel(q, qdot, ref_row, P, Pdot, obs):
     """Fill the float64 observation (:func:`layouts.observation_layout`); return the load error |P_d - P| [m]."""
     dof = q.shape[0]
     e, ed, o_q, o_qdot, e_P, e_Pdot, phase = observation_views(obs, dof)
-    r_q, r_qdot, r_P, r_Pdot, r_phase = reference_views(ref_row, dof)
+    r_q, r_qdot, _, r_P, r_Pdot, r_phase = reference_views(ref_row, dof)
     e2 = 0.0
     for c in range(3):
         ec = r_P[c] - P[c]
@@ -82,7 +82,7 @@ def observation_kernel(q, qdot, ref_row, P, Pdot, obs):
     return math.sqrt(e2)
 
 
-@njit(**JIT_OPTIONS)
+@njit(**ENV_JIT_OPTIONS)
 def task_step_kernel(code, clipped, state, load, ref_row, settings, action_limit, obs_low, obs_high, obs64, obs, rec_step):
     """Observation, termination and reward of a step the plant has just taken.  Returns the final code.
 
@@ -101,22 +101,20 @@ def task_step_kernel(code, clipped, state, load, ref_row, settings, action_limit
     P = load[0]
     err = observation_kernel(state[0], state[1], ref_row, P, load[1], obs64)
     out_of_bounds = False
-    for j in range(nobs):
+    for j in range(nobs):  # branch-free: clip into the bounds, a non-finite entry becomes 0
         v = obs64[j]
-        if not (obs_low[j] <= v <= obs_high[j]):
-            out_of_bounds = True
-            v = min(max(v, obs_low[j]), obs_high[j]) if math.isfinite(v) else 0.0
-        obs[j] = v
+        lo = obs_low[j]
+        hi = obs_high[j]
+        out_of_bounds |= not ((lo <= v) & (v <= hi))
+        obs[j] = min(max(v, lo), hi) if math.isfinite(v) else 0.0
     slack = sc[S_MIN_TENSION] < settings[C_MIN_TENSION]
-    if code == OK:
-        if out_of_bounds:
-            code = STATE_OUT_OF_BOUNDS
-        elif slack and settings[C_TERMINATE_ON_SLACK] > 0.0:
-            code = CABLE_SLACK
-        elif err > settings[C_MAX_LOAD_ERROR]:
-            code = LOAD_ERROR_LIMIT
-        elif P[2] < 0.0:
-            code = LOAD_BELOW_GROUND
+    # termination by precedence (out of bounds, slack, load error, below ground), as selects:
+    # assigned from the lowest precedence up, so that the highest that holds wins
+    task_code = LOAD_BELOW_GROUND if P[2] < 0.0 else OK
+    task_code = LOAD_ERROR_LIMIT if err > settings[C_MAX_LOAD_ERROR] else task_code
+    task_code = CABLE_SLACK if (slack and settings[C_TERMINATE_ON_SLACK] > 0.0) else task_code
+    task_code = STATE_OUT_OF_BOUNDS if out_of_bounds else task_code
+    code = task_code if code == OK else code
     # --- reward (docs/model.md s. 8): no tracking reward for a state outside the model's validity
     effort = 0.0
     for j in range(dof):

@@ -1,45 +1,62 @@
-"""One env transition as a numba kernel, shared by the single and the vector env.
+"""One env transition as numba kernels, shared by the single and the vector env.
 
 :func:`transition_kernel` composes the two halves of a step: the action
 (:func:`task.apply_action_kernel`: clipping, zero-order hold), the **plant**
 (:func:`plant.rigid_plant_step_kernel`: state, generalized force,
 disturbance -> next state, validity, tensions, lateral forces, powers) and
 the **task** (:func:`task.task_step_kernel`: observation against the
-reference, termination, reward).  The single env calls it on one state, the
-vector env :func:`transition_batch` on all of them: one implementation.
+reference, termination, reward).  :func:`env_step_kernel` adds what an env
+reports of the step (its info record and its trial-log rows) and
+:func:`env_reset_kernel` starts a trial.  The single env calls these two on
+its one state; the vector env calls :func:`vector_step_kernel` (and
+:func:`vector_reset_kernel`), which runs the same two per state over all N
+envs in threaded chunks: one implementation.
 
-Data layout (all float64 unless said otherwise; ``d`` = dof; the columns are
+Data layout (float64 unless said otherwise; ``d`` = dof; the columns are
 named in :mod:`cpmmc_gym.envs.layouts`):
 
-* ``state`` (2, d): row 0 is q, row 1 is q_dot; updated in place.
+* ``state`` (2, d): row 0 is q, row 1 is q_dot; updated in place.  The
+  vector env holds its states as structure of arrays, (2, d, N), states
+  along the contiguous axis, the layout of the batched RK4 kernels.
 * ``ref`` (K + 1, :func:`~layouts.reference_layout`): one row per control
-  instant t_k (q_d, q_d_dot, P_d, P_d_dot, phase t/T).
+  instant t_k (q_d, q_d_dot, q_d_ddot, P_d, P_d_dot, phase t/T).  The vector
+  env holds R tables (R, K + 1, .), env i reads ``ref[ref_index[i]]``.
 * ``dist`` (2 n K + 1, d): the trial's disturbance at every RK4 stage time
   (:func:`cpmmc_gym.disturbances.sample_on_grid`); step k reads rows
-  2 n k .. 2 n (k + 1).
+  2 n k .. 2 n (k + 1).  The vector env holds T tables (T, ., d), env i
+  reads ``dist[dist_index[i]]``.
 * ``settings`` (:data:`~layouts.N_SETTINGS`,): the ``C_*`` slots.
-* ``rec_state`` (:func:`~layouts.state_record_layout`): receives the state
-  record after the step; a row of the trial log.
-* ``rec_step`` (:func:`~layouts.step_record_layout`): receives what happened
-  during the step (applied tau, disturbance, tensions, lateral forces,
-  powers and the ``S_*`` scalars); a row of the trial log.
+* ``info_row`` (:func:`~layouts.info_record_layout`): receives the state
+  record, the step record, the desired state at the new k and the
+  ``I_*`` extras; every float entry of the env's ``info`` is a view of it.
+* ``log_state`` (K + 1, state record), ``log64`` (K, :func:`~layouts.log_step64_layout`),
+  ``log32`` (K, :func:`~layouts.log_step32_layout`, float32): the trial log,
+  written row k + 1 (state) and row k (step) when ``record``.
 * ``obs`` (:func:`~layouts.observation_size`,) float32: receives the observation.
 * ``scratch``: :func:`make_scratch` (no allocation per call).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
-from .._jit import JIT_OPTIONS
-from ..status import INVALID_ACTION
-from .layouts import C_DT, C_N_SUBSTEPS, observation_size, step_record_views
+from ..status import INVALID_ACTION, OK
+from .layouts import (
+    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS,
+    I_TENSION_MARGIN, I_T, S_CLIPPED, S_LOAD_ERROR, S_MIN_TENSION, S_REWARD, S_SLACK, info_record_views, observation_size,
+    reference_views, state_record_views, step_record_views,
+)
 from .plant import PLANT_SCRATCH_ROWS, rigid_load_state_kernel, rigid_plant_step_kernel
 from .task import apply_action_kernel, observation_kernel, task_step_kernel
 
-#: scratch rows of one transition: the plant's, then the load (P, P_dot) and the float64 observation
-SCRATCH_ROWS = PLANT_SCRATCH_ROWS + 3
+#: scratch rows of one transition: the plant's, then the load (P, P_dot), the float64 observation and a state
+SCRATCH_ROWS = PLANT_SCRATCH_ROWS + 5
+
+#: states per chunk of :func:`vector_step_kernel`: one thread's unit of work (the batched RK4 kernels' chunk)
+CHUNK = 32
 
 
 def make_scratch(dof: int) -> np.ndarray:
@@ -47,7 +64,7 @@ def make_scratch(dof: int) -> np.ndarray:
     return np.empty((SCRATCH_ROWS, max(9, 2 * dof, observation_size(dof))))
 
 
-@njit(**JIT_OPTIONS)
+@njit(**ENV_JIT_OPTIONS)
 def observe_kernel(state, p, actuated, ref_row, obs, load, scratch):
     """Float64 observation of a plant state without stepping (the reset state).
 
@@ -60,7 +77,7 @@ def observe_kernel(state, p, actuated, ref_row, obs, load, scratch):
     return st
 
 
-@njit(**JIT_OPTIONS)
+@njit(**ENV_JIT_OPTIONS)
 def transition_kernel(
     state, tau_in, k, dist, ref, mass, p, actuated, settings,
     action_limit, obs_low, obs_high, scratch, obs, rec_state, rec_step,
@@ -95,36 +112,211 @@ def transition_kernel(
     )
 
 
-@njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def transition_batch(
-    state, tau, k, active, dist, dist_index, ref, mass, p, actuated, settings,
-    action_limit, obs_low, obs_high, obs, rec_state, rec_step, codes, record, log_state, log_step, n_chunks,
-):
-    """:func:`transition_kernel` over a batch, threaded over ``n_chunks`` contiguous chunks of states.
+@njit(**ENV_JIT_OPTIONS)
+def _desired_at(ref_row, desired, dof):
+    """Copy q_d, q_d_dot, q_d_ddot and P_d of a reference row into the info record's desired fields."""
+    r_q, r_qdot, r_qddot, r_P, _, _ = reference_views(ref_row, dof)
+    for j in range(dof):
+        desired[j] = r_q[j]
+        desired[dof + j] = r_qdot[j]
+        desired[2 * dof + j] = r_qddot[j]
+    for c in range(3):
+        desired[3 * dof + c] = r_P[c]
 
-    Leading axis N on ``state`` (N, 2, dof), ``tau`` (N, dof), ``k`` (N,),
-    ``mass`` (N,), ``obs``, ``rec_state``, ``rec_step`` and ``codes`` (N,).
-    ``dist`` (T, rows, dof) holds T disturbance tables, env i uses
-    ``dist[dist_index[i]]``; ``ref`` is shared.  Envs with ``active[i]``
-    False are skipped (their outputs are left untouched, ``codes[i]`` = 0).
-    With ``record``, env i's records of a valid action are also written to its
-    trial log: ``log_state[i, k[i] + 1]`` (N, K + 1, .) and
-    ``log_step[i, k[i]]`` (N, K, .).  Each chunk allocates one scratch array.
+
+@njit(**ENV_JIT_OPTIONS)
+def env_reset_kernel(state, ref, mass, p, actuated, settings, scratch, obs, info_row, log_state, record):
+    """Start a trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0) from row 0 of ``ref``.  Returns the plant's status.
+
+    Fills the float32 observation ``obs``, the info record (no forces: the
+    step record is 0 but for the load error |P_d(0) - P(0)|; t = 0, the
+    episode's max load error 0) and, with ``record``, row 0 of ``log_state``.
     """
-    n = state.shape[0]
-    nobs = obs.shape[1]
-    n_chunks = max(1, min(n, n_chunks))
+    dof = state.shape[1]
+    rs, rp, desired, extras = info_record_views(info_row, dof)
+    r_q, r_qdot, _, _, _, _ = reference_views(ref[0], dof)
+    for j in range(dof):
+        state[0, j] = r_q[j]
+        state[1, j] = r_qdot[j]
+    load = scratch[PLANT_SCRATCH_ROWS : PLANT_SCRATCH_ROWS + 2, 0:3]
+    obs64 = scratch[PLANT_SCRATCH_ROWS + 2, 0 : obs.shape[0]]
+    code = rigid_load_state_kernel(state, p, actuated, scratch[0:PLANT_SCRATCH_ROWS], load)
+    err = observation_kernel(state[0], state[1], ref[0], load[0], load[1], obs64)
+    for j in range(obs.shape[0]):
+        obs[j] = obs64[j]
+    rs_q, rs_qdot, rs_P = state_record_views(rs, dof)
+    for j in range(dof):
+        rs_q[j] = state[0, j]
+        rs_qdot[j] = state[1, j]
+    for c in range(3):
+        rs_P[c] = load[0, c]
+    for j in range(rp.shape[0]):
+        rp[j] = 0.0
+    sc = step_record_views(rp, dof)[5]
+    sc[S_LOAD_ERROR] = err
+    _desired_at(ref[0], desired, dof)
+    extras[I_T] = 0.0
+    extras[I_PAYLOAD_MASS] = mass
+    extras[I_EPISODE_MAX_LOAD_ERROR] = 0.0
+    extras[I_TENSION_MARGIN] = -settings[C_MIN_TENSION]
+    if record:
+        for j in range(rs.shape[0]):
+            log_state[0, j] = rs[j]
+    return code
+
+
+@njit(**ENV_JIT_OPTIONS)
+def env_step_kernel(
+    state, action, k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch, obs,
+    info_row, max_load_error_before, log_state, log64, log32, record,
+):
+    """:func:`transition_kernel` plus what the env reports of the step.  Returns the code.
+
+    Fills ``info_row`` (state record, step record, the desired state at
+    k + 1, t_{k+1}, the payload mass, the episode's running max load error
+    from ``max_load_error_before``, the tension margin) and, with ``record``,
+    the trial log's rows: state k + 1, step k.  A non-finite action returns
+    :data:`~cpmmc_gym.status.INVALID_ACTION` and changes nothing but the
+    applied-tau field of the info record.
+    """
+    dof = state.shape[1]
+    rs, rp, desired, extras = info_record_views(info_row, dof)
+    code = transition_kernel(
+        state, action, k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch, obs, rs, rp
+    )
+    if code == INVALID_ACTION:
+        return code
+    kk = k + 1
+    tau, d0, tension, lateral, power, sc = step_record_views(rp, dof)
+    _desired_at(ref[kk], desired, dof)
+    err = sc[S_LOAD_ERROR]
+    extras[I_T] = kk * settings[C_DT]
+    extras[I_PAYLOAD_MASS] = mass
+    extras[I_EPISODE_MAX_LOAD_ERROR] = max(max_load_error_before, err) if math.isfinite(err) else max_load_error_before
+    extras[I_TENSION_MARGIN] = sc[S_MIN_TENSION] - settings[C_MIN_TENSION]
+    if record:
+        for j in range(rs.shape[0]):
+            log_state[kk, j] = rs[j]
+        row = log64[k]
+        for j in range(dof):
+            row[j] = tau[j]
+            row[dof + j] = d0[j]
+            row[2 * dof + 3 + j] = power[j]
+        for c in range(3):
+            row[2 * dof + c] = tension[c]
+            log32[k, c] = lateral[c]
+        row[3 * dof + 3] = sc[S_REWARD]
+        log32[k, 3] = sc[S_SLACK]
+    return code
+
+
+@njit(parallel=True, **ENV_JIT_OPTIONS)
+def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated, settings, obs, info, record,
+                        log_state):
+    """Start the next trial of the envs with ``mask[i]``: :func:`env_reset_kernel` per env, trial + 1, k = 0.
+
+    ``state`` (2, dof, N) structure of arrays; ``obs`` (N, n_obs) float32,
+    ``info`` (N, info record), ``log_state`` (N, K + 1, .).  Returns the
+    number of envs whose initial state is not valid (0 for every reference
+    :class:`~cpmmc_gym.envs.trial.TrialSetup` accepts).
+    """
+    dof = state.shape[1]
+    n = state.shape[2]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    bad = 0
     for c in prange(n_chunks):
-        scratch = np.empty((SCRATCH_ROWS, max(9, 2 * state.shape[2], nobs)))
-        for i in range(c * n // n_chunks, (c + 1) * n // n_chunks):
-            if active[i]:
-                code = transition_kernel(
-                    state[i], tau[i], k[i], dist[dist_index[i]], ref, mass[i], p, actuated, settings,
-                    action_limit, obs_low, obs_high, scratch, obs[i], rec_state[i], rec_step[i],
-                )
-                codes[i] = code
-                if record and code >= 0:
-                    log_state[i, k[i] + 1] = rec_state[i]
-                    log_step[i, k[i]] = rec_step[i]
+        scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, obs.shape[1])))
+        x = np.empty((2, dof))
+        for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+            if mask[i]:
+                code = env_reset_kernel(x, ref[ref_index[i]], mass[i], p, actuated, settings, scratch, obs[i],
+                                        info[i], log_state[i], record)
+                bad += code != OK
+                for j in range(dof):
+                    state[0, j, i] = x[0, j]
+                    state[1, j, i] = x[1, j]
+                trial[i] += 1
+                k[i] = 0
+    return bad
+
+
+@njit(parallel=True, **ENV_JIT_OPTIONS)
+def vector_step_kernel(
+    actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p, actuated,
+    settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated, truncated, slack, clipped, codes,
+    record, log_state, log64, log32,
+):
+    """One step of N envs with Gymnasium's NEXT_STEP autoreset: the whole vector env's step in one call.
+
+    Env i with ``pending[i]`` (it ended on the previous step) starts its next
+    trial (:func:`env_reset_kernel`; trial + 1, k = 0, reward 0, flags False)
+    and ignores its action; every other env takes :func:`env_step_kernel`
+    with ``actions[i]`` from its step ``k[i]``, is ``terminated`` on a nonzero
+    code and ``truncated`` at ``episode_steps[i]``; ``pending`` then marks the
+    envs that ended.  Per env ``i``: the disturbance table
+    ``dist[dist_index[i]]``, the reference table ``ref[ref_index[i]]``, the
+    payload mass ``mass[i]``.  ``state`` is (2, dof, N), structure of arrays;
+    ``obs`` (N, n_obs) float32, ``info`` (N, info record) (its running max
+    load error is read and updated), ``rewards`` (N,), the flags (N,) bool,
+    ``codes`` (N,) int64; the logs (N, K + 1, .), (N, K, .).
+
+    Returns the number of envs that ended, or -1 (and nothing is changed)
+    if an action is not finite.  Threads run over chunks of :data:`CHUNK`
+    envs; each chunk allocates its scratch once.
+    """
+    dof = state.shape[1]
+    n = state.shape[2]
+    n_bad = 0
+    for i in prange(n):
+        for j in range(dof):
+            n_bad += not math.isfinite(actions[i, j])
+    if n_bad > 0:
+        return -1
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    n_ended = 0
+    for c in prange(n_chunks):
+        scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, obs.shape[1])))
+        x = np.empty((2, dof))
+        ended_here = 0
+        for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+            row = info[i]
+            if pending[i]:
+                env_reset_kernel(x, ref[ref_index[i]], mass[i], p, actuated, settings, scratch, obs[i], row,
+                                 log_state[i], record)
+                trial[i] += 1
+                k[i] = 0
+                rewards[i] = 0.0
+                codes[i] = OK
+                terminated[i] = False
+                truncated[i] = False
+                slack[i] = False
+                clipped[i] = False
+                pending[i] = False
             else:
-                codes[i] = 0
+                for j in range(dof):
+                    x[0, j] = state[0, j, i]
+                    x[1, j] = state[1, j, i]
+                ki = k[i]
+                code = env_step_kernel(
+                    x, actions[i], ki, dist[dist_index[i]], ref[ref_index[i]], mass[i], p, actuated, settings,
+                    action_limit, obs_low, obs_high, scratch, obs[i], row,
+                    info_record_views(row, dof)[3][I_EPISODE_MAX_LOAD_ERROR], log_state[i], log64[i], log32[i],
+                    record,
+                )
+                k[i] = ki + 1
+                sc = step_record_views(info_record_views(row, dof)[1], dof)[5]
+                rewards[i] = sc[S_REWARD]
+                codes[i] = code
+                term = code != OK
+                trunc = (not term) & (ki + 1 >= episode_steps[i])
+                terminated[i] = term
+                truncated[i] = trunc
+                slack[i] = sc[S_SLACK] > 0.0
+                clipped[i] = sc[S_CLIPPED] > 0.0
+                pending[i] = term | trunc
+                ended_here += term | trunc
+            for j in range(dof):
+                state[0, j, i] = x[0, j]
+                state[1, j, i] = x[1, j]
+        n_ended += ended_here
+    return n_ended

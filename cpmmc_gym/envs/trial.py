@@ -266,21 +266,18 @@ class TrialSetup:
         path = self.reference if self.reference is not None else HelixPath()
         self.reference = path
         self.times = np.arange(self.n_steps + 1) * self.dt
+        self.times_ro = self.times.view()
+        self.times_ro.flags.writeable = False
         self.joint_reference = JointReference.from_path(self.model, path, self.times)
         self.phase = np.ascontiguousarray(self.times / self.duration)
         jr = self.joint_reference
-        ref_cols = lay.reference_layout(dof)  # the columns the task kernel reads
+        ref_cols = lay.reference_layout(dof)  # what the task kernel reads and info reports of the path
         self.ref_table = np.empty((self.n_steps + 1, lay.width(ref_cols)))
-        for key, values in (("q", jr.q), ("qdot", jr.q_dot), ("P", jr.P), ("P_dot", jr.P_dot), ("phase", self.phase[:, None])):
+        for key, values in (("q", jr.q), ("qdot", jr.q_dot), ("qddot", jr.q_ddot), ("P", jr.P), ("P_dot", jr.P_dot),
+                            ("phase", self.phase[:, None])):
             self.ref_table[:, ref_cols[key]] = values
         self.ref_table.setflags(write=False)
-        # what info reports of the reference: q_d, q_d_dot, q_d_ddot, P_d (copied once per trial by the env)
-        self.desired_layout = lay.desired_layout(dof)
-        self.desired_table = np.empty((self.n_steps + 1, lay.width(self.desired_layout)))
-        for key, values in (("q_desired", jr.q), ("qdot_desired", jr.q_dot), ("qddot_desired", jr.q_ddot),
-                            ("load_reference", jr.P)):
-            self.desired_table[:, self.desired_layout[key]] = values
-        self.desired_table.setflags(write=False)
+        self.ref_layout = ref_cols
         # repetitive disturbance, sampled once on the RK4 stage grid
         if isinstance(self.disturbance, str):
             if self.disturbance == "paper":
@@ -315,24 +312,28 @@ class TrialSetup:
         self.n_obs = n_obs
         self.state_layout = lay.state_record_layout(dof)
         self.step_layout = lay.step_record_layout(dof)
+        self.info_layout = lay.info_record_layout(dof)
+        self.log_step64_layout = lay.log_step64_layout(dof)
+        self.log_step32_layout = lay.log_step32_layout(dof)
         self.obs_low, self.obs_high = self._observation_bounds(dof)
         self.obs_low_f32 = self.obs_low.astype(np.float32)
         self.obs_high_f32 = self.obs_high.astype(np.float32)
-        # the initial state, the same in every trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0)
-        self.initial_state = np.ascontiguousarray(np.stack([jr.q[0], jr.q_dot[0]]))
-        obs0 = np.empty(n_obs)
-        load0 = np.empty((2, 3))
-        st = tr.observe_kernel(self.initial_state, self.params.vector(), dof == 9, self.ref_table[0], obs0, load0,
-                               tr.make_scratch(dof))
-        if st != 0 or not (np.all(obs0 >= self.obs_low) and np.all(obs0 <= self.obs_high)):
+        # the initial state, the same in every trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0), by the envs' own reset kernel
+        state0 = np.empty((2, dof))
+        obs0 = np.empty(n_obs, dtype=np.float32)
+        info0 = np.empty(lay.width(self.info_layout))
+        st = tr.env_reset_kernel(state0, self.ref_table, self.params.payload_mass, self.params.vector(), dof == 9,
+                                 self.settings, tr.make_scratch(dof), obs0, info0, np.empty((1, 1)), False)
+        if st != 0 or not (np.all(obs0 >= self.obs_low_f32) and np.all(obs0 <= self.obs_high_f32)):
             raise ValueError(f"the reference's initial state is not a valid configuration (status {st})")
-        self.initial_observation = obs0.astype(np.float32)
-        self.initial_state_record = np.empty(lay.width(self.state_layout))
-        for key, values in (("q", jr.q[0]), ("qdot", jr.q_dot[0]), ("load_position", load0[0])):
-            self.initial_state_record[self.state_layout[key]] = values
+        self.initial_state = state0
+        self.initial_observation = obs0
+        #: the info record of a trial's start (:func:`layouts.info_record_layout`)
+        self.initial_info_record = info0
+        self.initial_state_record = np.ascontiguousarray(info0[: lay.width(self.state_layout)])
         #: |P_d(0) - P(0)| of the initial state [m]
-        self.initial_load_error = float(np.linalg.norm(jr.P[0] - load0[0]))
-        for a in (self.initial_state, self.initial_observation, self.initial_state_record):
+        self.initial_load_error = float(info0[self.info_layout["scalars"]][lay.S_LOAD_ERROR])
+        for a in (self.initial_state, self.initial_observation, self.initial_state_record, self.initial_info_record):
             a.setflags(write=False)
 
     @property
@@ -375,35 +376,44 @@ def trial_setup_arguments(namespace: dict) -> dict:
     return {f.name: namespace[f.name] for f in fields(TrialSetup) if f.init}
 
 
-def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log_step: np.ndarray, k: int,
-                    termination_reason: str | None, trial: int, payload_mass: float) -> TrialLog:
-    """The :class:`TrialLog` of one env's trial from its log buffers, up to step ``k`` (copies).
+def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarray, log32: np.ndarray, k: int,
+                    termination_reason: str | None, trial: int, payload_mass: float,
+                    ref_table: np.ndarray | None = None) -> TrialLog:
+    """The :class:`TrialLog` of one env's trial from its log buffers, up to step ``k``.
 
-    ``log_state`` (K + 1, state record) and ``log_step`` (K, step record) are
-    the env's preallocated buffers (:mod:`cpmmc_gym.envs.layouts`); one
-    implementation for the single and the vector env.
+    ``log_state`` (K + 1, state record), ``log64`` (K, float64 step record)
+    and ``log32`` (K, float32 step record) are the env's preallocated buffers
+    (:mod:`cpmmc_gym.envs.layouts`); their first rows are copied once each,
+    and every array of the log is a read-only view of those copies (so later
+    trials never change it).  The desired path comes from ``ref_table``
+    (default: the setup's), read-only itself.  One implementation for the
+    single and the vector env.
     """
-    ls = log_state[: k + 1]
-    lp = log_step[:k]
-    ref = setup.joint_reference
+    ls = log_state[: k + 1].copy()
+    lp = log64[:k].copy()
+    l32 = log32[:k].copy()
+    for a in (ls, lp, l32):
+        a.flags.writeable = False
+    ref = setup.ref_table if ref_table is None else ref_table
+    rl = setup.ref_layout
     sl = setup.state_layout
-    st = setup.step_layout
-    sc = lp[:, st["scalars"]]
+    st = setup.log_step64_layout
+    s32 = setup.log_step32_layout
     return TrialLog({
-        "t": setup.times[: k + 1].copy(),
-        "q": ls[:, sl["q"]].copy(),
-        "qdot": ls[:, sl["qdot"]].copy(),
-        "q_desired": ref.q[: k + 1].copy(),
-        "qdot_desired": ref.q_dot[: k + 1].copy(),
-        "load_position": ls[:, sl["load_position"]].copy(),
-        "load_reference": ref.P[: k + 1].copy(),
-        "tau": lp[:, st["tau"]].copy(),
-        "tau_disturbance": lp[:, st["tau_disturbance"]].copy(),
-        "cable_tensions": lp[:, st["cable_tensions"]].copy(),
-        "lateral_forces": lp[:, st["lateral_forces"]].copy(),
-        "actuator_powers": lp[:, st["actuator_powers"]].copy(),
-        "slack": sc[:, lay.S_SLACK] > 0.0,
-        "reward": sc[:, lay.S_REWARD].copy(),
+        "t": setup.times_ro[: k + 1],
+        "q": ls[:, sl["q"]],
+        "qdot": ls[:, sl["qdot"]],
+        "q_desired": ref[: k + 1, rl["q"]],
+        "qdot_desired": ref[: k + 1, rl["qdot"]],
+        "load_position": ls[:, sl["load_position"]],
+        "load_reference": ref[: k + 1, rl["P"]],
+        "tau": lp[:, st["tau"]],
+        "tau_disturbance": lp[:, st["tau_disturbance"]],
+        "cable_tensions": lp[:, st["cable_tensions"]],
+        "lateral_forces": l32[:, s32["lateral_forces"]],
+        "actuator_powers": lp[:, st["actuator_powers"]],
+        "slack": l32[:, s32["slack"].start] > 0.0,
+        "reward": lp[:, st["reward"].start],
         "termination_reason": termination_reason,
         "trial": int(trial),
         "payload_mass": float(payload_mass),

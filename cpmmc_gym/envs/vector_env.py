@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Callable
 
-import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -12,6 +11,7 @@ from gymnasium.vector.utils import batch_space
 
 from ..metrics import trial_metrics
 from ..params import CPMMCParams
+from ..status import termination_reason
 from ..trajectory import CartesianPath, JointReference
 from . import layouts as lay
 from . import transition as tr
@@ -22,7 +22,7 @@ from .trial import (
 
 
 class CPMMCVectorEnv(VectorEnv):
-    """N copies of ``CPMMC-v0`` stepped by one batched kernel (:func:`transition_batch`).
+    """N copies of ``CPMMC-v0`` stepped by one batched kernel (:func:`~cpmmc_gym.envs.transition.vector_step_kernel`).
 
     Same numbers as N single :class:`CPMMCEnv` side by side (tested), with
     Gymnasium's ``NEXT_STEP`` autoreset: the step after an env ends resets it
@@ -57,6 +57,7 @@ class CPMMCVectorEnv(VectorEnv):
     | `payload_mass_range` | tuple | None | `(low, high)` [kg]: each env draws its load uniformly from `self.np_random` at every reset (domain randomisation); None: every env uses `payload_mass` |
     | `payload_masses` | array | None | fixed per-env masses, shape (N,) [kg] (exclusive with the range) |
     | `record_log` | bool | True | keep each env's trial log, preallocated (N (K + 1) (5 dof + 19) floats: about 160 MB for N = 1024, K = 400) and deliver `trial_log` / `trial_metrics` at its trial's end |
+    | `copy` | bool | True | as Gymnasium's vector envs: return copies (obs, rewards, flags and every `infos` array are fresh and never change); False: return the env's own preallocated buffers, valid until the next `step`, `reset` or `reset_envs` overwrites them (no per-step allocation; for adapters that read or copy what they need at once) |
     | `max_episode_steps` | int | None | truncate after this many steps (at most `duration / dt`; `gym.make_vec(..., max_episode_steps=n)` passes it) |
     | `render_mode` | str | None | must be None (no rendering) |
 
@@ -115,6 +116,7 @@ class CPMMCVectorEnv(VectorEnv):
         payload_mass_range: tuple[float, float] | None = None,
         payload_masses: np.ndarray | None = None,
         record_log: bool = True,
+        copy: bool = True,
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
     ):
@@ -171,28 +173,40 @@ class CPMMCVectorEnv(VectorEnv):
         self._p = self.model.params.vector()
         self._actuated = self.model.params.luffing == "actuated"
         N, d = self.num_envs, self.dof
+        self.copy = check_flag("copy", copy)
         self._n_obs = s.n_obs
-        self._w_state = lay.width(s.state_layout)
-        self._w_step = lay.width(s.step_layout)
-        self._sc0 = s.step_layout["scalars"].start
-        self._state = np.repeat(s.initial_state[None], N, axis=0)  # (N, 2, dof)
+        self._action_shape = (N, d)
+        # --- the kernel's buffers, preallocated once (layouts in cpmmc_gym/envs/layouts.py)
+        self._state = np.empty((2, d, N))  # q, q_dot as structure of arrays: (2, dof, N)
+        self._state[:] = s.initial_state[:, :, None]
         self._obs = np.repeat(s.initial_observation[None], N, axis=0)
-        self._rec_state = np.repeat(s.initial_state_record[None], N, axis=0)
-        self._rec_step = np.zeros((N, self._w_step))
+        self._info = np.repeat(s.initial_info_record[None], N, axis=0)  # (N, info record)
+        self._rewards = np.zeros(N)
+        self._terminated = np.zeros(N, dtype=bool)
+        self._truncated = np.zeros(N, dtype=bool)
+        self._slack = np.zeros(N, dtype=bool)
+        self._clipped = np.zeros(N, dtype=bool)
         self._codes = np.zeros(N, dtype=np.int64)
         self._k = np.zeros(N, dtype=np.int64)
         self._trial = np.full(N, -1, dtype=np.int64)
-        self._max_err = np.zeros(N)
-        self._prev_done = np.zeros(N, dtype=bool)
+        self._pending = np.zeros(N, dtype=bool)  # ended on the last step: NEXT_STEP autoreset on this one
+        self._n_pending = 0
+        self._episode_steps = np.full(N, self.episode_steps, dtype=np.int64)
         self._obs_noise = bool(np.any(s.observation_noise_std > 0))
-        # disturbance tables: one shared table, or one per env when noise is on
+        # reference tables (R, K + 1, .) and disturbance tables (T, ., dof), env i reads table index[i]:
+        # one shared table each today; one per env when noise is on (disturbance)
+        self._ref = s.ref_table[None]
+        self._ref_index = np.zeros(N, dtype=np.int64)
         self._dist = s.disturbance_table[None]
         self._dist_index = np.zeros(N, dtype=np.int64)
         self._reasons = np.full(N, None, dtype=object)
-        # per-env trial logs, preallocated once (the kernel writes its records into them)
+        # per-env trial logs, preallocated once (the kernel writes its rows into them)
         K = self.n_steps if self.record_log else 0
-        self._log_state = np.zeros((N, K + 1, self._w_state))
-        self._log_step = np.zeros((N, max(K, 1), self._w_step))
+        self._log_state = np.zeros((N, K + 1, lay.width(s.state_layout)))
+        self._log64 = np.zeros((N, max(K, 1), lay.width(s.log_step64_layout)))
+        self._log32 = np.zeros((N, max(K, 1), lay.width(s.log_step32_layout)), dtype=np.float32)
+        self._threads_args = None
+        self._build_views()
 
     # ------------------------------------------------------------------ API
     reference = deprecated_reference_property
@@ -206,14 +220,10 @@ class CPMMCVectorEnv(VectorEnv):
         super().reset(seed=seed)
         j = requested_trial(options, seed)
         if j is not None:
-            self._trial[:] = j - 1  # _reset_envs moves every env on to trial j
-        N = self.num_envs
-        self._obs = np.empty((N, self._n_obs), dtype=np.float32)  # fresh: never alias a returned array
-        self._rec_state = np.empty((N, self._w_state))
-        self._rec_step = np.empty((N, self._w_step))
-        self._reset_envs(np.ones(N, dtype=bool), fresh=True)
-        self._prev_done[:] = False
-        return self._observations(), self._infos()
+            self._trial[:] = j - 1  # the reset moves every env on to trial j
+        self._reset_envs(np.ones(self.num_envs, dtype=bool))
+        obs, infos = self._outputs()
+        return obs, infos
 
     @property
     def step_index(self) -> np.ndarray:
@@ -230,43 +240,21 @@ class CPMMCVectorEnv(VectorEnv):
 
         For adapters with same-step autoreset semantics (stable-baselines3's
         VecEnv): the masked envs restart at once and will not be reset again
-        by the next ``step``.  Returns a copy of every env's observation and
-        the ``infos`` of every env (the masked ones describe their new
-        trial's initial state, as a reset's ``info`` does).
+        by the next ``step``.  Returns every env's observation and the
+        ``infos`` of every env (the masked ones describe their new trial's
+        initial state, as a reset's ``info`` does), under the env's ``copy``
+        policy.
         """
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (self.num_envs,):
             raise ValueError(f"mask must be a boolean array of shape ({self.num_envs},), got {mask.shape}")
         self._reset_envs(mask)
-        self._prev_done[mask] = False
-        return self._observations().astype(np.float32), self._infos()
+        return self._outputs()
 
-    def _reset_envs(self, mask: np.ndarray, fresh: bool = False) -> None:
-        """Start the next trial in the envs of ``mask``: initial state, k = 0, new noise and masses.
-
-        ``self._obs`` and the records then hold the new trials' initial values.
-        Unless ``fresh`` (buffers not yet handed out), they are copied first,
-        so that arrays already returned to the user never change.
-        """
+    def _draw_for_new_trials(self, idx: np.ndarray) -> None:
+        """What Python draws for the envs ``idx`` that start a trial: masses, disturbance noise; reason None."""
         s = self.setup
-        idx = np.flatnonzero(mask)
-        if idx.size == 0:
-            return
-        if not fresh:
-            self._obs = self._obs.copy()
-            self._rec_state = self._rec_state.copy()
-            self._rec_step = self._rec_step.copy()
-        self._trial[idx] += 1
-        self._k[idx] = 0
-        self._max_err[idx] = 0.0
         self._reasons[idx] = None
-        self._state[idx] = s.initial_state
-        self._obs[idx] = s.initial_observation
-        self._rec_state[idx] = s.initial_state_record
-        self._rec_step[idx] = 0.0
-        self._rec_step[idx, self._sc0 + lay.S_LOAD_ERROR] = s.initial_load_error
-        if self.record_log:
-            self._log_state[idx, 0] = s.initial_state_record
         if self._mass_range is not None:
             self._mass[idx] = self.np_random.uniform(*self._mass_range, size=idx.size)
         if s.has_noise:
@@ -276,46 +264,51 @@ class CPMMCVectorEnv(VectorEnv):
             for i in idx:
                 self._dist[i] = s.disturbance_for_trial(self.np_random)
 
-    def step(self, actions):
-        s = self.setup
-        tau = actions
-        N, d = self.num_envs, self.dof
-        if not (
-            type(tau) is np.ndarray and tau.shape == (N, d) and tau.dtype.char in "fd" and tau.flags.c_contiguous
-            and np.isfinite(tau).all()
-        ):
-            tau = as_action_array(actions, (N, d), "actions")
-        # NEXT_STEP autoreset: envs that ended on the previous step restart now, their action ignored.
-        reset_mask = self._prev_done
-        active = ~reset_mask
-        self._rec_state = np.empty((N, self._w_state))
-        self._rec_step = np.empty((N, self._w_step))
-        self._obs = np.empty((N, self._n_obs), dtype=np.float32)
-        tr.transition_batch(
-            self._state, tau, self._k, active, self._dist, self._dist_index, s.ref_table, self._mass,
-            self._p, self._actuated, s.settings, s.action_limit, s.obs_low, s.obs_high,
-            self._obs, self._rec_state, self._rec_step, self._codes, self.record_log, self._log_state,
-            self._log_step, 4 * numba.get_num_threads(),
+    def _reset_envs(self, mask: np.ndarray) -> None:
+        """Start the next trial in the envs of ``mask`` now: initial state, k = 0, new noise and masses."""
+        idx = np.flatnonzero(mask)
+        if idx.size == 0:
+            return
+        self._draw_for_new_trials(idx)
+        tr.vector_reset_kernel(
+            mask, self._state, self._k, self._trial, self._ref, self._ref_index, self._mass, self._p, self._actuated,
+            self.setup.settings, self._obs, self._info, self.record_log, self._log_state,
         )
-        codes = self._codes
-        self._k += active
-        rewards = self._rec_step[:, self._sc0 + lay.S_REWARD].copy()
-        terminated = codes != 0
-        truncated = active & ~terminated & (self._k >= self.episode_steps)
-        err = self._rec_step[:, self._sc0 + lay.S_LOAD_ERROR]
-        np.maximum(self._max_err, err, out=self._max_err, where=active & np.isfinite(err))
-        for i in np.flatnonzero(terminated):
-            self._reasons[i] = s.termination_reason(codes[i])
-        ended = terminated | truncated
-        logs = self._trial_logs(ended) if self.record_log and ended.any() else None
-        if reset_mask.any():
-            self._reset_envs(reset_mask, fresh=True)
-            rewards[reset_mask] = 0.0
-        self._prev_done = ended
-        infos = self._infos()
+        self._rewards[idx] = 0.0
+        self._terminated[idx] = False
+        self._truncated[idx] = False
+        self._slack[idx] = False
+        self._clipped[idx] = False
+        self._codes[idx] = 0
+        self._pending[idx] = False
+        self._n_pending = int(np.count_nonzero(self._pending))
+
+    def step(self, actions):
+        a = actions
+        if not (type(a) is np.ndarray and a.shape == self._action_shape and a.dtype.char in "fd"
+                and a.flags.c_contiguous):
+            a = as_action_array(actions, self._action_shape, "actions")
+        # NEXT_STEP autoreset: envs that ended on the previous step restart in the kernel, their action ignored
+        if self._n_pending:
+            self._draw_for_new_trials(np.flatnonzero(self._pending))
+        n_ended = tr.vector_step_kernel(a, *self._step_args)
+        if n_ended < 0:
+            as_action_array(actions, self._action_shape, "actions")  # raises, naming the envs
+            raise ValueError("actions must be finite [N m, N]")
+        self._n_pending = n_ended
+        logs = None
+        if n_ended:
+            ended = self._pending
+            for i in np.flatnonzero(self._terminated):
+                self._reasons[i] = termination_reason(int(self._codes[i]))
+            if self.record_log:
+                logs = self._trial_logs(ended)
+        obs, infos = self._outputs()
         if logs is not None:
             infos.update(logs)
-        return self._observations(), rewards, terminated, truncated, infos
+        if self.copy:
+            return obs, self._rewards.copy(), self._terminated.copy(), self._truncated.copy(), infos
+        return obs, self._rewards, self._terminated, self._truncated, infos
 
     def _trial_logs(self, ended: np.ndarray) -> dict:
         """``trial_log`` and ``trial_metrics`` object arrays (with masks) for the envs that just ended."""
@@ -324,8 +317,8 @@ class CPMMCVectorEnv(VectorEnv):
         met_arr = np.full(N, None, dtype=object)
         for i in np.flatnonzero(ended):
             log = build_trial_log(
-                self.setup, self._log_state[i], self._log_step[i], int(self._k[i]), self._reasons[i],
-                int(self._trial[i]), float(self._mass[i]),
+                self.setup, self._log_state[i], self._log64[i], self._log32[i], int(self._k[i]), self._reasons[i],
+                int(self._trial[i]), float(self._mass[i]), ref_table=self._ref[self._ref_index[i]],
             )
             log_arr[i] = log
             met_arr[i] = trial_metrics(log, self.dt)
@@ -335,52 +328,59 @@ class CPMMCVectorEnv(VectorEnv):
     @property
     def states(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of the current (q, q_dot), each (N, dof)."""
-        return self._state[:, 0].copy(), self._state[:, 1].copy()
+        return self._state[0].T.copy(), self._state[1].T.copy()
 
-    def _observations(self) -> np.ndarray:
-        if not self._obs_noise:
-            return self._obs
-        std = self.setup.observation_noise_std
-        obs = self._obs + (self.np_random.standard_normal(self._obs.shape) * std).astype(np.float32)
-        np.clip(obs, self.single_observation_space.low, self.single_observation_space.high, out=obs)
-        return obs
-
-    def _infos(self) -> dict:
+    # ------------------------------------------------------------ internals
+    def _build_views(self) -> None:
+        """The kernel's argument tuple and the info entries over the env's own buffers (bound once)."""
         s = self.setup
-        sc = self._rec_step[:, self._sc0 : self._sc0 + lay.N_SCALARS]
-        stl, sl, de = s.step_layout, s.state_layout, s.desired_layout
-        desired = s.desired_table[self._k]  # (N, desired columns) at each env's current step
-        rs, rp = self._rec_state, self._rec_step
-        ones = np.ones(self.num_envs, dtype=bool)
-        info = {
-            "trial": self._trial.copy(),
-            "t": self._k * s.dt,
-            "k": self._k.copy(),
-            "payload_mass": self._mass.copy(),
-            "q": rs[:, sl["q"]],
-            "qdot": rs[:, sl["qdot"]],
-            "load_position": rs[:, sl["load_position"]],
-            "q_desired": desired[:, de["q_desired"]],
-            "qdot_desired": desired[:, de["qdot_desired"]],
-            "qddot_desired": desired[:, de["qddot_desired"]],
-            "load_reference": desired[:, de["load_reference"]],
-            "load_error": sc[:, lay.S_LOAD_ERROR],
-            "tau_applied": rp[:, stl["tau"]],
-            "tau_disturbance": rp[:, stl["tau_disturbance"]],
-            "cable_tensions": rp[:, stl["cable_tensions"]],
-            "lateral_forces": rp[:, stl["lateral_forces"]],
-            "actuator_powers": rp[:, stl["actuator_powers"]],
-            "reward_tracking": sc[:, lay.S_R_TRACK],
-            "reward_effort": sc[:, lay.S_R_EFFORT],
-            "reward_lateral": sc[:, lay.S_R_LATERAL],
-            "slack": sc[:, lay.S_SLACK] > 0.0,
-            "cost": sc[:, lay.S_SLACK],
-            "constraint_tension_margin": sc[:, lay.S_MIN_TENSION] - s.min_tension,
-            "constraint_lateral_force": sc[:, lay.S_MAX_LATERAL],
-            "action_clipped": sc[:, lay.S_CLIPPED] > 0.0,
-            "episode_max_load_error": self._max_err.copy(),
-            "termination_reason": self._reasons.copy(),
-        }
-        for key in list(info):
-            info["_" + key] = ones
-        return info
+        self._step_args = (
+            self._state, self._k, self._trial, self._pending, self._dist, self._dist_index, self._ref,
+            self._ref_index, self._mass, self._episode_steps, self._p, self._actuated, s.settings, s.action_limit,
+            s.obs_low, s.obs_high, self._obs, self._info, self._rewards, self._terminated, self._truncated,
+            self._slack, self._clipped, self._codes, self.record_log, self._log_state, self._log64, self._log32,
+        )
+        self._all_true = np.ones(self.num_envs, dtype=bool)
+        self._all_true.flags.writeable = False
+        self._own_views = self._info_views(self._info, self._k, self._trial, self._slack, self._clipped,
+                                           self._reasons)
+
+    def _info_views(self, info, k, trial, slack, clipped, reasons) -> dict:
+        """The ``infos`` dict (with its ``_key`` masks) over the given buffers."""
+        il = self.setup.info_layout
+        sc = il["scalars"].start
+        views = {"trial": trial, "k": k, "slack": slack, "action_clipped": clipped, "termination_reason": reasons}
+        for key in ("t", "payload_mass", "episode_max_load_error"):
+            views[key] = info[:, il[key].start]
+        views["constraint_tension_margin"] = info[:, il["constraint_tension_margin"].start]
+        for key in VECTOR_INFO_ARRAY_KEYS:
+            views[key] = info[:, il[key]]
+        for key, slot in (("load_error", lay.S_LOAD_ERROR), ("reward_tracking", lay.S_R_TRACK),
+                          ("reward_effort", lay.S_R_EFFORT), ("reward_lateral", lay.S_R_LATERAL),
+                          ("cost", lay.S_SLACK), ("constraint_lateral_force", lay.S_MAX_LATERAL)):
+            views[key] = info[:, sc + slot]
+        for key in list(views):
+            views["_" + key] = self._all_true
+        return views
+
+    def _outputs(self) -> tuple[np.ndarray, dict]:
+        """The observations and the ``infos`` now, under the ``copy`` policy."""
+        if self.copy:
+            obs = self._obs.copy()
+            infos = self._info_views(self._info.copy(), self._k.copy(), self._trial.copy(), self._slack.copy(),
+                                     self._clipped.copy(), self._reasons.copy())
+        else:
+            obs = self._obs
+            infos = dict(self._own_views)
+        if self._obs_noise:
+            std = self.setup.observation_noise_std
+            obs = obs + (self.np_random.standard_normal(obs.shape) * std).astype(np.float32)
+            np.clip(obs, self.single_observation_space.low, self.single_observation_space.high, out=obs)
+        return obs, infos
+
+
+#: (N, width) ``infos`` entries of the vector env: column blocks of its info record
+VECTOR_INFO_ARRAY_KEYS = (
+    "q", "qdot", "load_position", "q_desired", "qdot_desired", "qddot_desired", "load_reference", "tau_applied",
+    "tau_disturbance", "cable_tensions", "lateral_forces", "actuator_powers",
+)
