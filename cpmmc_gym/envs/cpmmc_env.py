@@ -256,15 +256,15 @@ class CPMMCEnv(gym.Env):
         self._action_shape = (d,)
         # the trial log, preallocated once (a trial's log is copied out of it at the trial's end)
         K = self.n_steps if self.record_log else 0
-        self._log_state = np.empty((K + 1, lay.width(s.state_layout)))
-        self._log64 = np.empty((max(K, 1), lay.width(s.log_step64_layout)))
-        self._log32 = np.empty((max(K, 1), lay.width(s.log_step32_layout)), dtype=np.float32)
+        self._log_state = np.empty((1, K + 1, lay.width(s.state_layout)))  # a batch of one env
+        self._log64 = np.empty((1, max(K, 1), lay.width(s.log_step64_layout)))
+        self._log32 = np.empty((1, max(K, 1), lay.width(s.log_step32_layout)), dtype=np.float32)
         # the kernel's arguments but the state, action, step, disturbance and outputs, bound once
         self._kernel_constants = (
             s.ref_table, self._mass, self._p, self._actuated, s.settings, s.action_limit, s.obs_low, s.obs_high,
             self._scratch,
         )
-        self._log_args = (self._log_state, self._log64, self._log32, self.record_log)
+        self._log_args = (self._log_state, self._log64, self._log32, 0, self.record_log)
         # info entries: slices of the info record (layouts.info_record_layout), bound once
         il = s.info_layout
         self._w_info = lay.width(il)
@@ -304,7 +304,7 @@ class CPMMCEnv(gym.Env):
         limit = _time_limit_of(self)
         self._log_limit = self.n_steps if limit is None else min(limit, self.n_steps)
         if self.record_log:
-            self._log_state[0] = s.initial_state_record
+            self._log_state[0, 0] = s.initial_state_record
         self._row = row = s.initial_info_record.copy()
         row.flags.writeable = False
         info = {"trial": self._trial, "t": 0.0, "k": 0, "payload_mass": self._mass}
@@ -337,7 +337,7 @@ class CPMMCEnv(gym.Env):
         k = self._k
         row = np.empty(self._w_info)
         obs = np.empty(self._n_obs, dtype=np.float32)
-        code = tr.env_step_kernel(self._state, a, k, self._dist, *self._kernel_constants, obs, row, 0.0,
+        code = tr.env_step_kernel(self._state, a, k, k, self._dist, *self._kernel_constants, obs, row, 0.0,
                                   *self._log_args)
         if code < 0:
             raise ValueError(f"action must be finite [N m, N]; got {np.asarray(action).tolist()}")
@@ -395,7 +395,7 @@ class CPMMCEnv(gym.Env):
         if not self._was_reset:
             raise RuntimeError("trial_log() needs a reset() first")
         return build_trial_log(
-            self.setup, self._log_state, self._log64, self._log32, self._k, self._termination_reason, self._trial,
+            self.setup, self._log_state[0], self._log64[0], self._log32[0], self._k, self._termination_reason, self._trial,
             self._mass,
         )
 

@@ -45,7 +45,7 @@ from numba import njit, prange
 
 from ..status import INVALID_ACTION, OK
 from .layouts import (
-    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS,
+    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, N_INFO_EXTRAS,
     I_TENSION_MARGIN, I_T, S_CLIPPED, S_LOAD_ERROR, S_MIN_TENSION, S_REWARD, S_SLACK, info_record_views, observation_size,
     reference_views, state_record_views, step_record_views,
 )
@@ -125,12 +125,13 @@ def _desired_at(ref_row, desired, dof):
 
 
 @njit(**ENV_JIT_OPTIONS)
-def env_reset_kernel(state, ref, mass, p, actuated, settings, scratch, obs, info_row, log_state, record):
+def env_reset_kernel(state, ref, mass, p, actuated, settings, scratch, obs, info_row, log_state, log_index, record):
     """Start a trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0) from row 0 of ``ref``.  Returns the plant's status.
 
     Fills the float32 observation ``obs``, the info record (no forces: the
     step record is 0 but for the load error |P_d(0) - P(0)|; t = 0, the
-    episode's max load error 0) and, with ``record``, row 0 of ``log_state``.
+    episode's max load error 0) and, with ``record``, row 0 of the trial
+    log ``log_state[log_index]`` ((n, K + 1, .); the single env's n is 1).
     """
     dof = state.shape[1]
     rs, rp, desired, extras = info_record_views(info_row, dof)
@@ -161,53 +162,63 @@ def env_reset_kernel(state, ref, mass, p, actuated, settings, scratch, obs, info
     extras[I_TENSION_MARGIN] = -settings[C_MIN_TENSION]
     if record:
         for j in range(rs.shape[0]):
-            log_state[0, j] = rs[j]
+            log_state[log_index, 0, j] = rs[j]
     return code
 
 
 @njit(**ENV_JIT_OPTIONS)
 def env_step_kernel(
-    state, action, k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch, obs,
-    info_row, max_load_error_before, log_state, log64, log32, record,
+    state, action, k, table_k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch,
+    obs, info_row, max_load_error_before, log_state, log64, log32, log_index, record,
 ):
-    """:func:`transition_kernel` plus what the env reports of the step.  Returns the code.
+    """:func:`transition_kernel` of step k plus what the env reports of it.  Returns the code.
 
-    Fills ``info_row`` (state record, step record, the desired state at
-    k + 1, t_{k+1}, the payload mass, the episode's running max load error
-    from ``max_load_error_before``, the tension margin) and, with ``record``,
-    the trial log's rows: state k + 1, step k.  A non-finite action returns
-    :data:`~cpmmc_gym.status.INVALID_ACTION` and changes nothing but the
-    applied-tau field of the info record.
+    ``table_k`` is the row of step k in ``dist`` and ``ref``: k for whole
+    trial tables (the single env), 0 for tables cut to the step (the vector
+    env copies the step's rows next to each thread).  Fills ``info_row``
+    (state record, step record, the desired state at k + 1, t_{k+1}, the
+    payload mass, the episode's running max load error from
+    ``max_load_error_before``, the tension margin) and, with ``record``, the
+    trial log's rows of env ``log_index``: state k + 1, step k.  A
+    non-finite action returns :data:`~cpmmc_gym.status.INVALID_ACTION` and
+    changes nothing but the applied-tau field of the info record.
     """
     dof = state.shape[1]
     rs, rp, desired, extras = info_record_views(info_row, dof)
     code = transition_kernel(
-        state, action, k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch, obs, rs, rp
+        state, action, table_k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch,
+        obs, rs, rp,
     )
     if code == INVALID_ACTION:
         return code
     kk = k + 1
     tau, d0, tension, lateral, power, sc = step_record_views(rp, dof)
-    _desired_at(ref[kk], desired, dof)
+    _desired_at(ref[table_k + 1], desired, dof)
     err = sc[S_LOAD_ERROR]
     extras[I_T] = kk * settings[C_DT]
     extras[I_PAYLOAD_MASS] = mass
     extras[I_EPISODE_MAX_LOAD_ERROR] = max(max_load_error_before, err) if math.isfinite(err) else max_load_error_before
     extras[I_TENSION_MARGIN] = sc[S_MIN_TENSION] - settings[C_MIN_TENSION]
     if record:
+        i = log_index
         for j in range(rs.shape[0]):
-            log_state[kk, j] = rs[j]
-        row = log64[k]
+            log_state[i, kk, j] = rs[j]
         for j in range(dof):
-            row[j] = tau[j]
-            row[dof + j] = d0[j]
-            row[2 * dof + 3 + j] = power[j]
+            log64[i, k, j] = tau[j]
+            log64[i, k, dof + j] = d0[j]
+            log64[i, k, 2 * dof + 3 + j] = power[j]
         for c in range(3):
-            row[2 * dof + c] = tension[c]
-            log32[k, c] = lateral[c]
-        row[3 * dof + 3] = sc[S_REWARD]
-        log32[k, 3] = sc[S_SLACK]
+            log64[i, k, 2 * dof + c] = tension[c]
+            log32[i, k, c] = lateral[c]
+        log64[i, k, 3 * dof + 3] = sc[S_REWARD]
+        log32[i, k, 3] = sc[S_SLACK]
     return code
+
+
+@njit(**ENV_JIT_OPTIONS)
+def _thread_copy(a):
+    """A copy of a small shared read-only array for one thread (its views then touch no shared refcount)."""
+    return a.copy()
 
 
 @njit(parallel=True, **ENV_JIT_OPTIONS)
@@ -222,19 +233,33 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated
     """
     dof = state.shape[1]
     n = state.shape[2]
+    n_obs = obs.shape[1]
+    w_info = info.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
     bad = 0
     for c in prange(n_chunks):
-        scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, obs.shape[1])))
+        scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, n_obs)))
         x = np.empty((2, dof))
+        ref_rows = np.empty((1, ref.shape[2]))
+        obs_i = np.empty(n_obs, dtype=np.float32)
+        row = np.empty(w_info)
+        p_c = _thread_copy(p)
+        settings_c = _thread_copy(settings)
         for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
             if mask[i]:
-                code = env_reset_kernel(x, ref[ref_index[i]], mass[i], p, actuated, settings, scratch, obs[i],
-                                        info[i], log_state[i], record)
+                r = ref_index[i]
+                for j in range(ref.shape[2]):
+                    ref_rows[0, j] = ref[r, 0, j]
+                code = env_reset_kernel(x, ref_rows, mass[i], p_c, actuated, settings_c, scratch, obs_i, row,
+                                        log_state, i, record)
                 bad += code != OK
                 for j in range(dof):
                     state[0, j, i] = x[0, j]
                     state[1, j, i] = x[1, j]
+                for j in range(n_obs):
+                    obs[i, j] = obs_i[j]
+                for j in range(w_info):
+                    info[i, j] = row[j]
                 trial[i] += 1
                 k[i] = 0
     return bad
@@ -262,27 +287,47 @@ def vector_step_kernel(
 
     Returns the number of envs that ended, or -1 (and nothing is changed)
     if an action is not finite.  Threads run over chunks of :data:`CHUNK`
-    envs; each chunk allocates its scratch once.
+    envs.  Each chunk allocates its working arrays once and copies into them
+    what a step reads of the shared tables (the step's disturbance and
+    reference rows, the parameters and settings), then writes its results
+    back element by element: no view of a shared array is taken per env, so
+    the threads never contend for one array's reference count.
     """
     dof = state.shape[1]
     n = state.shape[2]
+    n_obs = obs.shape[1]
+    w_info = info.shape[1]
+    w_ref = ref.shape[2]
     n_bad = 0
     for i in prange(n):
         for j in range(dof):
             n_bad += not math.isfinite(actions[i, j])
     if n_bad > 0:
         return -1
+    rows = 2 * int(settings[C_N_SUBSTEPS])
     n_chunks = (n + CHUNK - 1) // CHUNK
     n_ended = 0
     for c in prange(n_chunks):
-        scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, obs.shape[1])))
+        scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, n_obs)))
         x = np.empty((2, dof))
+        a = np.empty(dof)
+        d_k = np.empty((rows + 1, dof))
+        ref_rows = np.empty((2, w_ref))
+        obs_i = np.empty(n_obs, dtype=np.float32)
+        row = np.empty(w_info)
+        p_c = _thread_copy(p)
+        settings_c = _thread_copy(settings)
+        limit_c = _thread_copy(action_limit)
+        low_c = _thread_copy(obs_low)
+        high_c = _thread_copy(obs_high)
         ended_here = 0
         for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-            row = info[i]
+            r = ref_index[i]
             if pending[i]:
-                env_reset_kernel(x, ref[ref_index[i]], mass[i], p, actuated, settings, scratch, obs[i], row,
-                                 log_state[i], record)
+                for j in range(w_ref):
+                    ref_rows[0, j] = ref[r, 0, j]
+                env_reset_kernel(x, ref_rows, mass[i], p_c, actuated, settings_c, scratch, obs_i, row, log_state, i,
+                                 record)
                 trial[i] += 1
                 k[i] = 0
                 rewards[i] = 0.0
@@ -293,18 +338,25 @@ def vector_step_kernel(
                 clipped[i] = False
                 pending[i] = False
             else:
+                ki = k[i]
+                t = dist_index[i]
                 for j in range(dof):
                     x[0, j] = state[0, j, i]
                     x[1, j] = state[1, j, i]
-                ki = k[i]
+                    a[j] = actions[i, j]
+                for s_ in range(rows + 1):
+                    for j in range(dof):
+                        d_k[s_, j] = dist[t, rows * ki + s_, j]
+                for j in range(w_ref):
+                    ref_rows[0, j] = ref[r, ki, j]
+                    ref_rows[1, j] = ref[r, ki + 1, j]
                 code = env_step_kernel(
-                    x, actions[i], ki, dist[dist_index[i]], ref[ref_index[i]], mass[i], p, actuated, settings,
-                    action_limit, obs_low, obs_high, scratch, obs[i], row,
-                    info_record_views(row, dof)[3][I_EPISODE_MAX_LOAD_ERROR], log_state[i], log64[i], log32[i],
-                    record,
+                    x, a, ki, 0, d_k, ref_rows, mass[i], p_c, actuated, settings_c, limit_c, low_c, high_c,
+                    scratch, obs_i, row, info[i, w_info - N_INFO_EXTRAS + I_EPISODE_MAX_LOAD_ERROR], log_state,
+                    log64, log32, i, record,
                 )
                 k[i] = ki + 1
-                sc = step_record_views(info_record_views(row, dof)[1], dof)[5]
+                sc = step_record_views(info_record_views(row, dof)[1], dof)[5]  # views of the chunk's own row
                 rewards[i] = sc[S_REWARD]
                 codes[i] = code
                 term = code != OK
@@ -318,5 +370,9 @@ def vector_step_kernel(
             for j in range(dof):
                 state[0, j, i] = x[0, j]
                 state[1, j, i] = x[1, j]
+            for j in range(n_obs):
+                obs[i, j] = obs_i[j]
+            for j in range(w_info):
+                info[i, j] = row[j]
         n_ended += ended_here
     return n_ended
