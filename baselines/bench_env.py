@@ -1,24 +1,28 @@
 """Step-rate benchmark of CPMMC-v0 against Gymnasium's reference envs.
 
-    .venv/bin/python -m baselines.bench_env [--repeats 7] [--block 0.25] [--json [PATH]]
+    .venv/bin/python -m baselines.bench_env [--repeats 7] [--block 0.25] [--threads 1 2] [--json [PATH]]
 
-Measured side by side in one process, in interleaved repeats (every repeat
-times one block of each env in turn, so that a busy machine slows all of them
-alike), and summarised by the median over repeats:
+Measured side by side, in interleaved repeats (every repeat times one block
+of each env in turn, so that a busy machine slows all of them alike), and
+summarised by the median over repeats:
 
-* ``gym.make("CPMMC-v0")`` (the wrapped single env, as users make it) with a
-  constant action, the gravity vector at q_d(0);
-* ``gym.make("InvertedDoublePendulum-v5")`` (MuJoCo) and
-  ``gym.make("Pendulum-v1")`` with a constant zero action;
-* the native vector env ``gym.make_vec("CPMMC-v0", num_envs=N,
-  vectorization_mode="vector_entry_point")`` at N = 1024 (env-steps per second).
+* in this process: ``gym.make("CPMMC-v0")`` (the wrapped single env, as
+  users make it) with a constant action, the gravity vector at q_d(0);
+  ``gym.make("InvertedDoublePendulum-v5")`` (MuJoCo) and
+  ``gym.make("Pendulum-v1")`` with a constant zero action; and the single
+  env's kernel alone (one :func:`~cpmmc_gym.envs.transition.transition_kernel`
+  call from Python);
+* in a fresh subprocess per numba thread count (numba fixes its thread
+  count at its first parallel call): the native vector env
+  ``gym.make_vec("CPMMC-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+  at N = 1024 and 16384, ``record_log`` on, with the default ``copy=True``
+  and with ``copy=False``, interleaved with the single env again, so that
+  the ratio vector / single is measured in the same conditions.
 
 Every env resets when its episode ends; resets (and CPMMC's end-of-trial log
-and metrics) are inside the timing.  Targets: CPMMC >= 1.0x IDP (stretch:
->= 0.5x Pendulum); vector at N = 1024 >= 20x the single env.  The vector
-ratio is bounded by the machine: it cannot exceed about
-``threads x (single step time) / (physics kernel time per env-step)``; the
-script prints that bound from its own measurements.
+and metrics) are inside the timing.  The issue's targets are printed beside
+the measurements: single env >= 1.0x Pendulum-v1; rigid vector env at
+N = 1024, record_log on, >= 5 M env-steps/s and >= 20x the single env.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import time
 
@@ -38,9 +43,15 @@ import numpy as np
 from cpmmc_gym.envs.trial import TrialSetup
 
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
+from cpmmc_gym.envs import layouts as lay
 from cpmmc_gym.envs import transition as tr
 
-VECTOR_N = 1024
+VECTOR_N = (1024, 16384)
+
+#: the issue's targets (issue 11)
+TARGET_SINGLE_OVER_PENDULUM = 1.0
+TARGET_VECTOR_RATE = 5.0e6
+TARGET_VECTOR_OVER_SINGLE = 20.0
 
 
 class SingleBench:
@@ -68,9 +79,10 @@ class SingleBench:
 class VectorBench:
     """Steps the native vector env (NEXT_STEP autoreset) with a constant action."""
 
-    def __init__(self, name: str, num_envs: int):
+    def __init__(self, name: str, num_envs: int, copy: bool = True):
         self.name = name
-        self.env = gym.make_vec("CPMMC-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+        self.env = gym.make_vec("CPMMC-v0", num_envs=num_envs, vectorization_mode="vector_entry_point",
+                                record_log=True, copy=copy)
         self.env.reset(seed=0)
         u = self.env.unwrapped if hasattr(self.env, "unwrapped") else self.env
         G = u.model.gravity_vector(u.joint_reference.q[0]).astype(np.float32)
@@ -104,7 +116,7 @@ class KernelBench:
         self.env = env
         self.x0 = env._state.copy()
         obs = np.empty(env._n_obs, np.float32)
-        rs, rp = np.empty(env._w_state), np.empty(env._w_step)
+        rs, rp = np.empty(lay.width(s.state_layout)), np.empty(lay.width(s.step_layout))
         self.args = (env._state, gravity_action(env).astype(np.float64), 0, s.disturbance_table, s.ref_table,
                      env._mass, env._p, env._actuated, s.settings, s.action_limit, s.obs_low, s.obs_high,
                      env._scratch, obs, rs, rp)
@@ -130,63 +142,108 @@ def calibrate(bench, target_s: float) -> int:
         n *= 4
 
 
+def measure(benches, repeats: int, block: float) -> dict[str, list[float]]:
+    """Env-steps/s of every bench in each of ``repeats`` interleaved repeats."""
+    sizes = [calibrate(b, block) for b in benches]
+    rates: dict[str, list[float]] = {b.name: [] for b in benches}
+    for _ in range(repeats):
+        for b, n in zip(benches, sizes):
+            rates[b.name].append(n * b.envs_per_step / b.block(n))
+    return rates
+
+
+def vector_child(repeats: int, block: float) -> dict:
+    """The vector measurements of one thread count (run in a subprocess): single env, N = 1024 and 16384."""
+    benches = [SingleBench("CPMMC-v0", "CPMMC-v0", action=gravity_action)]
+    for n in VECTOR_N:
+        benches.append(VectorBench(f"vector N={n}", n))
+        benches.append(VectorBench(f"vector N={n} copy=False", n, copy=False))
+    rates = measure(benches, repeats, block)
+    for b in benches:
+        b.env.close()
+    return {"threads": numba.get_num_threads(), "rates_all_repeats": rates,
+            "rates_env_steps_per_s": {k: statistics.median(v) for k, v in rates.items()}}
+
+
+def run_vector_children(threads: list[int], repeats: int, block: float) -> dict[int, dict]:
+    out = {}
+    for t in threads:
+        env = dict(os.environ, NUMBA_NUM_THREADS=str(t))
+        cmd = [sys.executable, "-m", "baselines.bench_env", "--vector-child", "--repeats", str(repeats),
+               "--block", str(block)]
+        res = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        if res.returncode != 0:
+            raise RuntimeError(f"vector benchmark with {t} thread(s) failed:\n{res.stderr}")
+        out[t] = json.loads(res.stdout.strip().splitlines()[-1])
+    return out
+
+
+def _row(name: str, r: list[float]) -> str:
+    med = statistics.median(r)
+    return f"{name:<34} {med:>12.0f} {1e6 / med:>12.3f}   {min(r):>11.0f} - {max(r):<11.0f}"
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats (median over them)")
     ap.add_argument("--block", type=float, default=0.25, help="seconds per timed block")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="numba thread counts of the vector env")
     ap.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
                     help="also write the results as JSON (to PATH, or stdout without one)")
+    ap.add_argument("--vector-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.vector_child:
+        print(json.dumps(vector_child(args.repeats, args.block)))
+        return {}
     start = time.perf_counter()
 
     benches = [
         SingleBench("CPMMC-v0", "CPMMC-v0", action=gravity_action),
         SingleBench("InvertedDoublePendulum-v5", "InvertedDoublePendulum-v5"),
         SingleBench("Pendulum-v1", "Pendulum-v1"),
-        VectorBench(f"CPMMC-v0 vector N={VECTOR_N}", VECTOR_N),
         KernelBench("transition kernel only"),
     ]
-    sizes = [calibrate(b, args.block) for b in benches]
-    rates: dict[str, list[float]] = {b.name: [] for b in benches}
-    for _ in range(args.repeats):
-        for b, n in zip(benches, sizes):
-            rates[b.name].append(n * b.envs_per_step / b.block(n))
+    rates = measure(benches, args.repeats, args.block)
     med = {name: statistics.median(r) for name, r in rates.items()}
-    cp, idp, pend, vec, kernel_rate = (med[b.name] for b in benches)
-    kernel = 1.0 / kernel_rate
-    threads = numba.get_num_threads()
-    ratios = {
-        "CPMMC / InvertedDoublePendulum (target >= 1.0)": cp / idp,
-        "CPMMC / (0.5 x Pendulum) (stretch >= 1.0)": cp / (0.5 * pend),
-        f"vector N={VECTOR_N} / single CPMMC (target >= 20)": vec / cp,
-    }
-    bound = threads * (1.0 / cp) / kernel
+    cp, idp, pend, kernel_rate = (med[b.name] for b in benches)
+    vec = run_vector_children(args.threads, args.repeats, args.block)
     elapsed = time.perf_counter() - start
 
     print(f"cpmmc_gym benchmark  python {platform.python_version()}, numpy {np.__version__}, "
-          f"numba {numba.__version__} ({threads} threads), gymnasium {gym.__version__}, {os.cpu_count()} CPUs")
+          f"numba {numba.__version__}, gymnasium {gym.__version__}, {os.cpu_count()} CPUs")
     print(f"{args.repeats} interleaved repeats, median (min - max)\n")
-    print(f"{'env':<30} {'env-steps/s':>12} {'us/env-step':>12}   {'range (env-steps/s)':>24}")
+    print(f"{'env':<34} {'env-steps/s':>12} {'us/env-step':>12}   {'range (env-steps/s)':>24}")
     for b in benches:
-        r = rates[b.name]
-        print(f"{b.name:<30} {med[b.name]:>12.0f} {1e6 / med[b.name]:>12.2f}   {min(r):>11.0f} - {max(r):<11.0f}")
+        print(_row(b.name, rates[b.name]))
+    ratios = {
+        f"CPMMC / Pendulum-v1 (target >= {TARGET_SINGLE_OVER_PENDULUM})": cp / pend,
+        "CPMMC / InvertedDoublePendulum-v5": cp / idp,
+    }
+    for t, res in vec.items():
+        print(f"\nvector env, record_log on, {t} numba thread(s) (a fresh process; single env measured beside it):")
+        for name, r in res["rates_all_repeats"].items():
+            print(_row(name, r))
+        rv = res["rates_env_steps_per_s"]
+        single = rv["CPMMC-v0"]
+        for n in VECTOR_N:
+            ratios[f"vector N={n} / single, {t} thread(s) (target >= {TARGET_VECTOR_OVER_SINGLE:g} at N=1024)"] = (
+                rv[f"vector N={n}"] / single)
+        ratios[f"vector N=1024 [M env-steps/s], {t} thread(s) (target >= {TARGET_VECTOR_RATE / 1e6:g})"] = (
+            rv["vector N=1024"] / 1e6)
     print()
     for name, value in ratios.items():
-        print(f"{name:<52} {value:6.2f}x")
+        print(f"{name:<78} {value:8.2f}")
     n_sub = TrialSetup.n_substeps
-    print(f"\nphysics alone (transition kernel, RK4 with {n_sub} sub-step(s) = {4 * n_sub} dynamics evaluations): "
-          f"{kernel * 1e6:.2f} us per env-step")
-    print(f"machine bound on the vector ratio: {threads} threads x {1e6 / cp:.1f} us / {kernel * 1e6:.1f} us "
-          f"= {bound:.1f}x")
+    print(f"\nsingle env's kernel alone (RK4 with {n_sub} sub-step(s), one call from Python): "
+          f"{1e6 / kernel_rate:.2f} us per env-step")
     print(f"elapsed {elapsed:.1f} s")
 
     result = {
         "rates_env_steps_per_s": med,
         "rates_all_repeats": rates,
+        "vector": {str(t): v for t, v in vec.items()},
         "ratios": ratios,
-        "kernel_us_per_env_step": kernel * 1e6,
-        "vector_ratio_machine_bound": bound,
-        "numba_threads": threads,
+        "kernel_us_per_env_step": 1e6 / kernel_rate,
         "cpu_count": os.cpu_count(),
         "repeats": args.repeats,
         "elapsed_s": elapsed,

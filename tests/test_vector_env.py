@@ -314,3 +314,89 @@ def test_record_log_off_delivers_no_trial_log_and_the_same_numbers():
     for a, b in zip(runs[True], runs[False]):
         np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[1], b[1])
+
+
+def _vector_and_single_runs(threads: int, n_envs: int = 70, steps: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """Observations of a vector env run on ``threads`` numba threads and of N single envs, side by side.
+
+    70 envs span three kernel chunks (a partial one included); each env has
+    its own payload mass and a PD action from its own observation.
+    """
+    import numba
+
+    numba.set_num_threads(threads)
+    masses = np.linspace(2000.0, 9000.0, n_envs)
+    kw = dict(duration=0.08)
+    venv = CPMMCVectorEnv(num_envs=n_envs, payload_masses=masses, **kw)
+    single = CPMMCEnv(**kw)
+    lay = venv.observation_structure
+    kp, kd = pd_gains(venv.model, venv.joint_reference)
+    G = venv.model.gravity_vector(venv.joint_reference.q)
+    v_obs, v_info = venv.reset(seed=0)
+    out_v, out_s = [v_obs], []
+    for _ in range(steps):
+        acts = np.array([pd_action(v_obs[i], v_info["k"][i], G, kp, kd, lay) for i in range(n_envs)])
+        v_obs, *_, v_info = venv.step(acts)
+        out_v.append(v_obs)
+    for i in (0, 37, n_envs - 1):  # single envs in the first, a middle and the last (partial) chunk
+        env = CPMMCEnv(payload_mass=masses[i], **kw)
+        obs, info = env.reset(seed=0)
+        rows = [obs]
+        for _ in range(steps):
+            obs, _, term, trunc, info = env.step(pd_action(obs, info["k"], G, kp, kd, lay))
+            if term or trunc:
+                obs, info = env.reset()
+            rows.append(obs)
+        out_s.append(rows)
+    del single
+    return np.array(out_v), np.array(out_s)
+
+
+def test_vector_env_equals_single_envs_with_1_and_2_threads():
+    """The batched kernel gives every env the same numbers whatever the thread count (bitwise), and those of
+    a single env.  numba fixes its thread pool at start-up, so with fewer than 2 threads available the
+    2-thread run goes to a subprocess started with NUMBA_NUM_THREADS=2."""
+    import numba
+    import subprocess
+    import sys
+
+    runs = {1: _vector_and_single_runs(1)}
+    if numba.config.NUMBA_NUM_THREADS >= 2:
+        runs[2] = _vector_and_single_runs(2)
+        numba.set_num_threads(1)
+    else:
+        import os
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "runs.npz")
+            code = ("import numpy as np, tests.test_vector_env as t; v, s = t._vector_and_single_runs(2); "
+                    f"np.savez({path!r}, v=v, s=s)")
+            env = dict(os.environ, NUMBA_NUM_THREADS="2")
+            subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=os.path.dirname(os.path.dirname(__file__)))
+            data = np.load(path)
+            runs[2] = (data["v"], data["s"])
+    (v1, s1), (v2, s2) = runs[1], runs[2]
+    np.testing.assert_array_equal(v1, v2)
+    for j, i in enumerate((0, 37, v1.shape[1] - 1)):
+        np.testing.assert_allclose(v1[:, i], s1[j], rtol=1e-6, atol=1e-9)
+        np.testing.assert_array_equal(s1[j], s2[j])
+    assert np.ptp(v1[-1], axis=0).max() > 0  # the envs really differ (masses), so a mixed-up env would show
+
+
+def test_copy_false_returns_the_envs_own_buffers_and_the_same_numbers():
+    kw = dict(duration=0.03)
+    a, b = make_vec(3, **kw), make_vec(3, copy=False, **kw)
+    oa, ia = a.reset(seed=0)
+    ob, ib = b.reset(seed=0)
+    G = np.tile(a.model.gravity_vector(a.joint_reference.q[0]), (3, 1))
+    for _ in range(5):  # across the truncation at k = 3 and the autoreset after it
+        ra, rb = a.step(G), b.step(G)
+        for x, y in zip(ra[:4], rb[:4]):
+            np.testing.assert_array_equal(x, y)
+        for key in ("q", "cable_tensions", "load_error", "k", "termination_reason", "episode_max_load_error"):
+            np.testing.assert_array_equal(ra[4][key], rb[4][key], err_msg=key)
+    kept = rb[0]
+    b.step(G)
+    assert np.shares_memory(kept, b.step(G)[0])  # copy=False: the same buffer, overwritten by every step
+    assert not np.shares_memory(ra[0], a.step(G)[0])
