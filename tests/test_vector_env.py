@@ -326,9 +326,8 @@ def _vector_and_single_runs(threads: int, n_envs: int = 70, steps: int = 12) -> 
 
     numba.set_num_threads(threads)
     masses = np.linspace(2000.0, 9000.0, n_envs)
-    kw = dict(duration=0.08)
+    kw = dict(duration=steps * 0.01)  # the whole trial, no reset inside the window
     venv = CPMMCVectorEnv(num_envs=n_envs, payload_masses=masses, **kw)
-    single = CPMMCEnv(**kw)
     lay = venv.observation_structure
     kp, kd = pd_gains(venv.model, venv.joint_reference)
     G = venv.model.gravity_vector(venv.joint_reference.q)
@@ -344,11 +343,8 @@ def _vector_and_single_runs(threads: int, n_envs: int = 70, steps: int = 12) -> 
         rows = [obs]
         for _ in range(steps):
             obs, _, term, trunc, info = env.step(pd_action(obs, info["k"], G, kp, kd, lay))
-            if term or trunc:
-                obs, info = env.reset()
             rows.append(obs)
         out_s.append(rows)
-    del single
     return np.array(out_v), np.array(out_s)
 
 
