@@ -21,7 +21,7 @@ from . import batch as _batch
 from .errors import InfeasibleConfigurationError, WorkspaceError
 from .closed_form import forward_dynamics_kernel, forward_dynamics_soa
 from .integrator import rk4_step_kernel, rk4_step_soa
-from .status import OK, OUTSIDE_WORKSPACE, SINGULAR_MASS_MATRIX, status_message
+from .status import OK, OUTSIDE_WORKSPACE, status_message
 from .params import CPMMCParams
 
 __all__ = ["CPMMCModel", "status_message"]
