@@ -191,6 +191,7 @@ class CPMMCEnv(gym.Env):
     | `observation_noise_std` | float or array | 0.0 | seeded Gaussian noise on the observation (scalar or per entry) |
     | `action_limits` | dict or array | None (see above) | keys `slewing`, `winch`, `cylinder` |
     | `params` | CPMMCParams | None (Table 1) | full parameter set; `payload_mass` and `luffing`, when given, override its two fields |
+    | `nominal_params` | CPMMCParams | None | the nominal model controllers get as `env.unwrapped.model` (model error); the plant integrates `params`; may differ only in `payload_mass`, `boom_mass`, `turret_inertia`; None: the plant's own |
     | `record_log` | bool | True | keep the trial log (off: faster, no `trial_log`) |
     | `render_mode` | str | None | `"human"` or `"rgb_array"` |
 
@@ -223,6 +224,7 @@ class CPMMCEnv(gym.Env):
         observation_noise_std: float | np.ndarray = 0.0,
         action_limits: dict | np.ndarray | None = None,
         params: CPMMCParams | None = None,
+        nominal_params: CPMMCParams | None = None,
         record_log: bool = True,
         render_mode: str | None = None,
     ):
@@ -244,9 +246,10 @@ class CPMMCEnv(gym.Env):
         self.action_space = spaces.Box(-s.action_limit.astype(np.float32), s.action_limit.astype(np.float32), dtype=np.float32)
         self.observation_space = spaces.Box(s.obs_low_f32, s.obs_high_f32, dtype=np.float32)
         self.observation_structure = dict(s.layout)
-        self._p = self.model.params.vector()
+        self._p = s.params.vector()  # the plant's true parameters; self.model is the nominal model
         self._actuated = self.model.params.luffing == "actuated"
-        self._mass = float(s.params.payload_mass)
+        self._mass = float(s.params.payload_mass)  # the plant's load
+        self._nominal_mass = float(self.model.payload_mass)  # the load controllers are told (info, log)
         self._n_obs = s.n_obs
         self._state = np.array(s.initial_state)  # rows q, q_dot; updated in place by the kernel
         self._scratch = tr.make_scratch(d)
@@ -307,7 +310,7 @@ class CPMMCEnv(gym.Env):
             self._log_state[0, 0] = s.initial_state_record
         self._row = row = s.initial_info_record.copy()
         row.flags.writeable = False
-        info = {"trial": self._trial, "t": 0.0, "k": 0, "payload_mass": self._mass}
+        info = {"trial": self._trial, "t": 0.0, "k": 0, "payload_mass": self._nominal_mass}
         for key, sl in self._state_arrays:
             info[key] = row[sl]
         info["load_error"] = s.initial_load_error
@@ -351,7 +354,7 @@ class CPMMCEnv(gym.Env):
         sc = row[self._sc].tolist()
         terminated = code != 0
         truncated = (not terminated) and kk >= self.n_steps
-        info = {"trial": self._trial, "t": row[self._t_slot].item(), "k": kk, "payload_mass": self._mass}
+        info = {"trial": self._trial, "t": row[self._t_slot].item(), "k": kk, "payload_mass": self._nominal_mass}
         for key, sl in self._info_arrays:
             info[key] = row[sl]
         info["load_error"] = sc[S_LOAD_ERROR]
@@ -396,8 +399,13 @@ class CPMMCEnv(gym.Env):
             raise RuntimeError("trial_log() needs a reset() first")
         return build_trial_log(
             self.setup, self._log_state[0], self._log64[0], self._log32[0], self._k, self._termination_reason, self._trial,
-            self._mass,
+            self._nominal_mass,
         )
+
+    @property
+    def true_params(self) -> CPMMCParams:
+        """The plant's true parameters, for analysis only (controllers get :attr:`model`, the nominal model)."""
+        return self.setup.params
 
     # ------------------------------------------------------------ internals
     def _observation(self, obs: np.ndarray) -> np.ndarray:

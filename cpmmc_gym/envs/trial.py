@@ -130,6 +130,32 @@ class TrialLog(Mapping):
         return (TrialLog, (self._data,))
 
 
+#: Parameters in which the nominal model may differ from the plant (model error, issue 9): the
+#: dynamic ones.  The geometry must agree, so that the reference q_d = IK(P_d) is the plant's.
+MODEL_ERROR_FIELDS = ("payload_mass", "boom_mass", "turret_inertia")
+
+
+def nominal_model_params(nominal: CPMMCParams | None, true: CPMMCParams) -> CPMMCParams:
+    """The nominal parameters controllers get: ``nominal`` (checked against the plant's ``true``), or ``true``.
+
+    Only :data:`MODEL_ERROR_FIELDS` may differ; any other differing field raises
+    ``ValueError`` naming it.
+    """
+    if nominal is None:
+        return true
+    if not isinstance(nominal, CPMMCParams):
+        raise ValueError(f"nominal_params must be a CPMMCParams or None, got {type(nominal).__name__}")
+    for f in fields(CPMMCParams):
+        if not f.init or f.name in MODEL_ERROR_FIELDS:
+            continue
+        a, b = getattr(nominal, f.name), getattr(true, f.name)
+        if a != b:
+            raise ValueError(
+                f"nominal_params.{f.name} = {a!r} differs from the plant's {b!r}: the nominal model may differ only in "
+                f"{list(MODEL_ERROR_FIELDS)} (the geometry must match the plant's)")
+    return nominal
+
+
 def _positive(name, value, upper=math.inf):
     if not (is_real(value) and math.isfinite(value) and 0 < value < upper):
         raise ValueError(f"{name} must be a finite number in (0, {upper}), got {value!r}")
@@ -184,6 +210,7 @@ class TrialSetup:
     observation_noise_std: float = 0.0
     action_limits: dict | np.ndarray | None = None
     params: CPMMCParams | None = None
+    nominal_params: CPMMCParams | None = None
     model: CPMMCModel = field(init=False)
 
     def __post_init__(self):
@@ -203,7 +230,9 @@ class TrialSetup:
             self.params = self.params.replace(**changes)
         self.payload_mass = self.params.payload_mass
         self.luffing = self.params.luffing
-        self.model = CPMMCModel(self.params)
+        self.nominal_params = nominal_model_params(self.nominal_params, self.params)
+        # Controllers see the nominal model only; the plant integrates the true ``params``.
+        self.model = CPMMCModel(self.nominal_params)
         dof = self.model.dof
         self.duration = _positive("duration", self.duration, 3600.0)
         self.dt = _positive("dt", self.dt, 1.0)

@@ -54,6 +54,7 @@ class CPMMCVectorEnv(VectorEnv):
     | `observation_noise_std` | float or array | 0.0 | as in :class:`CPMMCEnv` |
     | `action_limits` | dict or array | None | as in :class:`CPMMCEnv` |
     | `params` | CPMMCParams | None (Table 1) | as in :class:`CPMMCEnv` |
+    | `nominal_params` | CPMMCParams | None | as in :class:`CPMMCEnv`; each env's nominal load is its plant load times `nominal_params.payload_mass / params.payload_mass` |
     | `payload_mass_range` | tuple | None | `(low, high)` [kg]: each env draws its load uniformly from `self.np_random` at every reset (domain randomisation); None: every env uses `payload_mass` |
     | `payload_masses` | array | None | fixed per-env masses, shape (N,) [kg] (exclusive with the range) |
     | `record_log` | bool | True | keep each env's trial log, preallocated (N (K + 1) (5 dof + 19) floats: about 160 MB for N = 1024, K = 400) and deliver `trial_log` / `trial_metrics` at its trial's end |
@@ -113,6 +114,7 @@ class CPMMCVectorEnv(VectorEnv):
         observation_noise_std: float | np.ndarray = 0.0,
         action_limits: dict | np.ndarray | None = None,
         params: CPMMCParams | None = None,
+        nominal_params: CPMMCParams | None = None,
         payload_mass_range: tuple[float, float] | None = None,
         payload_masses: np.ndarray | None = None,
         record_log: bool = True,
@@ -170,7 +172,9 @@ class CPMMCVectorEnv(VectorEnv):
             self._mass = m.copy()
         else:
             self._mass = np.full(self.num_envs, s.params.payload_mass)
-        self._p = self.model.params.vector()
+        self._p = s.params.vector()  # the plant's true parameters; self.model is the nominal model
+        #: the nominal load over the true load: controllers are told the nominal mass (issue 9 model error)
+        self._nominal_mass_ratio = float(self.model.payload_mass / s.params.payload_mass)
         self._actuated = self.model.params.luffing == "actuated"
         N, d = self.num_envs, self.dof
         self.copy = check_flag("copy", copy)
@@ -213,8 +217,14 @@ class CPMMCVectorEnv(VectorEnv):
 
     @property
     def payload_masses(self) -> np.ndarray:
-        """Current per-env load masses [kg]."""
+        """Current per-env load masses of the plant [kg] (the nominal ones, which ``info`` reports, are these
+        times ``nominal_params.payload_mass / params.payload_mass``)."""
         return self._mass.copy()
+
+    @property
+    def true_params(self) -> CPMMCParams:
+        """The plant's true parameters, for analysis only (controllers get :attr:`model`, the nominal model)."""
+        return self.setup.params
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -318,7 +328,8 @@ class CPMMCVectorEnv(VectorEnv):
         for i in np.flatnonzero(ended):
             log = build_trial_log(
                 self.setup, self._log_state[i], self._log64[i], self._log32[i], int(self._k[i]), self._reasons[i],
-                int(self._trial[i]), float(self._mass[i]), ref_table=self._ref[self._ref_index[i]],
+                int(self._trial[i]), float(self._mass[i]) * self._nominal_mass_ratio,
+                ref_table=self._ref[self._ref_index[i]],
             )
             log_arr[i] = log
             met_arr[i] = trial_metrics(log, self.dt)
@@ -376,6 +387,8 @@ class CPMMCVectorEnv(VectorEnv):
             std = self.setup.observation_noise_std
             obs = obs + (self.np_random.standard_normal(obs.shape) * std).astype(np.float32)
             np.clip(obs, self.single_observation_space.low, self.single_observation_space.high, out=obs)
+        if self._nominal_mass_ratio != 1.0:
+            infos["payload_mass"] = infos["payload_mass"] * self._nominal_mass_ratio
         return obs, infos
 
 
