@@ -16,7 +16,22 @@ from typing import Literal
 
 import numpy as np
 
-__all__ = ["CPMMCParams"]
+__all__ = ["CPMMCParams", "CABLE_MODELS", "ELASTIC_DEFAULTS"]
+
+#: the known cable models (``CPMMCParams.cable``)
+CABLE_MODELS = ("rigid", "elastic")
+
+#: defaults of the elastic-only fields (docs/model.md s. 10.6, handbook estimates):
+#: a 20 mm 6x36 IWRC hoist rope (metallic area 0.58 pi d^2 / 4 = 182 mm^2,
+#: rope modulus 100 GPa on that area -> EA = 1.8e7 N), 2 % of critical
+#: axial damping, 1000 kg of drum and motor inertia reflected to the rope
+ELASTIC_DEFAULTS = {"rope_stiffness": 1.8e7, "rope_damping": 0.02, "winch_mass": 1000.0}
+
+# Slots of the rope vector (:meth:`CPMMCParams.rope_vector`) read by the elastic kernels.
+IDX_ROPE_EA = 0
+IDX_ROPE_ZETA = 1
+IDX_WINCH_MASS = 2
+N_ROPE_PARAMS = 3
 
 # Slots of the parameter vector read by the kernels.
 IDX_G = 0
@@ -111,6 +126,34 @@ class CPMMCParams:
         fraction of the cable length to the plane of the boom tips
         (the trilateration root becomes a double root and the cable
         direction matrix loses rank).  Default 0.02.
+    cable : {"rigid", "elastic"}
+        ``"rigid"`` (default): the paper's massless inextensible cables and
+        massless winches (docs/model.md s. 5-9).  ``"elastic"``: ropes that
+        stretch, go slack and snap taut, winches with a reflected inertia,
+        the load's position and velocity part of the state (s. 10,
+        :mod:`cpmmc_gym.elastic`).  The rigid fields keep their meaning in
+        both; the rigid M, C, G of :class:`CPMMCModel` are the elastic
+        plant's nominal model.
+    rope_stiffness : float, optional
+        Axial rigidity EA of each rope [N] (elastic only; a rope of
+        unstretched length l has the stiffness EA / l).  Default 1.8e7 N: a
+        20 mm 6x36 IWRC hoist rope, metallic area about 182 mm^2 (fill
+        factor 0.58) times a rope modulus of about 100 GPa (handbook
+        estimates, docs/model.md s. 10.6).
+    rope_damping : float, optional
+        Damping ratio zeta of each rope's axial mode (elastic only, >= 0;
+        Kelvin-Voigt, c_i = 2 zeta sqrt(k_i m*), docs/model.md s. 10.2).
+        Default 0.02 (estimate: a few per cent of critical is measured on
+        steel wire ropes).
+    winch_mass : float, optional
+        Reflected inertia of each winch (drum, gearbox, motor) at the rope
+        [kg] (elastic only, > 0).  Default 1000 kg (estimate for a
+        hydraulic hoist with a 0.4 m drum, docs/model.md s. 10.6).
+
+    Elastic-only fields left at None take :data:`ELASTIC_DEFAULTS` when
+    ``cable="elastic"``; given explicitly with ``cable="rigid"`` they raise
+    (they would be silently ignored).  :meth:`replace` drops them when it
+    switches a parameter set to ``cable="rigid"`` without naming them.
     """
 
     payload_mass: float = 3000.0
@@ -128,6 +171,10 @@ class CPMMCParams:
     luffing_angle: float = math.radians(75.0)
     tip_to_load_distance: float = 7.0
     singular_tolerance: float = 0.02
+    cable: Literal["rigid", "elastic"] = "rigid"
+    rope_stiffness: float | None = None
+    rope_damping: float | None = None
+    winch_mass: float | None = None
     _vector: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -177,7 +224,30 @@ class CPMMCParams:
                 "CPMMCParams.luffing_angle puts the boom tip behind the slewing axis "
                 "(L cos(theta) <= s); choose a smaller angle"
             )
+        self._validate_cable()
         object.__setattr__(self, "_vector", self._build_vector())
+
+    def _validate_cable(self) -> None:
+        """The cable model and its fields (docs/model.md s. 10): fill elastic defaults, reject stray fields."""
+        if self.cable not in CABLE_MODELS:
+            raise ValueError(
+                f"CPMMCParams.cable must be one of {', '.join(repr(c) for c in CABLE_MODELS)}, got {self.cable!r}"
+            )
+        if self.cable == "rigid":
+            given = [name for name in ELASTIC_DEFAULTS if getattr(self, name) is not None]
+            if given:
+                raise ValueError(
+                    f"CPMMCParams.{given[0]} is a field of the elastic plant; it has no effect with "
+                    f"cable='rigid' (set cable='elastic', or leave {', '.join(given)} at None)"
+                )
+            return
+        for name, default in ELASTIC_DEFAULTS.items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, default)
+        _positive("rope_stiffness", self.rope_stiffness)
+        _positive("winch_mass", self.winch_mass)
+        _non_negative("rope_damping", self.rope_damping)
+        object.__setattr__(self, "_rope_vector", self._build_rope_vector())
 
     # ------------------------------------------------------------------ derived
     @property
@@ -215,11 +285,43 @@ class CPMMCParams:
         """The flat float64 parameter vector read by the numba kernels (read-only)."""
         return self._vector
 
+    @property
+    def elastic(self) -> bool:
+        """Whether the plant has elastic cables (``cable == "elastic"``)."""
+        return self.cable == "elastic"
+
+    def rope_vector(self) -> np.ndarray:
+        """(EA, zeta, m_w), the read-only vector the elastic kernels read (slots ``IDX_ROPE_*``).
+
+        Raises
+        ------
+        ValueError
+            With ``cable="rigid"``: the rigid plant has no ropes.
+        """
+        if not self.elastic:
+            raise ValueError("CPMMCParams.cable is 'rigid': rope_vector() needs cable='elastic'")
+        return self._rope_vector
+
     def replace(self, **changes) -> "CPMMCParams":
-        """A copy with some fields changed (validated again)."""
-        values = {k: v for k, v in asdict(self).items() if k != "_vector"}
+        """A copy with some fields changed (validated again).
+
+        Switching to ``cable="rigid"`` drops the elastic-only fields that
+        ``changes`` does not name (naming one still raises).
+        """
+        values = {k: v for k, v in asdict(self).items() if k not in ("_vector", "_rope_vector")}
+        if changes.get("cable") == "rigid":
+            for name in ELASTIC_DEFAULTS:
+                values[name] = None
         values.update(changes)
         return CPMMCParams(**values)
+
+    def _build_rope_vector(self) -> np.ndarray:
+        v = np.zeros(N_ROPE_PARAMS)
+        v[IDX_ROPE_EA] = self.rope_stiffness
+        v[IDX_ROPE_ZETA] = self.rope_damping
+        v[IDX_WINCH_MASS] = self.winch_mass
+        v.setflags(write=False)
+        return v
 
     def _build_vector(self) -> np.ndarray:
         v = np.zeros(N_PARAMS)
