@@ -236,17 +236,23 @@ def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
 
 
 @njit(**_INLINE)
-def _crane_dynamics(px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, geo, phid, l, ld, lcd, w, f_phi, f_lc, k, actuated):
-    """Slewing, luffing and cable accelerations of one crane, given the load's motion.
+def boom_accelerations(rx, ry, rz, geo, phid, lcd, w, f_phi, f_lc, k, actuated):
+    """Slewing and luffing accelerations of one crane under a cable force at its tip (s. 9.1, 10.3).
 
-    ``geo`` is the tuple of :func:`_crane_kinematics`; w = tau_l / l.  Returns
-    (phi_ddot, l_ddot, lc_ddot, inertias_positive).
+    The cable pulls the tip A_i with the force -w r, r = (rx, ry, rz) = P - A_i,
+    i.e. a tension T along r with w = -T / |r| (rigid plant: w = tau_l / l;
+    elastic plant: w = -T_i / d_i).  The one implementation of the boom and
+    turret equations, shared by both plants:
+
+    * slewing: a phi_ddot = tau_phi - w r . dA/dphi - a' l_c_dot phi_dot;
+    * luffing (9-input): c l_c_ddot = tau_lc - w r . dA/dl_c - c'/2 l_c_dot^2
+      + a'/2 phi_dot^2 - m_L g l_g cos(theta) theta'.
+
+    ``geo`` is the tuple of :func:`_crane_kinematics`.  Returns (phi_ddot,
+    lc_ddot, theta_dot, theta_ddot, rho_dot, rho_ddot, inertias_positive).
     """
     cu, su, cth, sth, d1, d2, rho, ax, ay, az, adx, ady, adz, _ = geo
     L = k.boom_length
-    rx = px - ax
-    ry = py - ay
-    rz = pz - az
     r_n = -rx * su + ry * cu  # r . n
     k_phi = rho * r_n  # r . dA/dphi, dA/dphi = rho n
     if actuated:
@@ -274,6 +280,24 @@ def _crane_dynamics(px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, geo, phid, l, l
         rhod = 0.0
         rhodd = 0.0
         inertias_ok = a > 0.0
+    return phidd, lcdd, thd, thdd, rhod, rhodd, inertias_ok
+
+
+@njit(**_INLINE)
+def _crane_dynamics(px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, geo, phid, l, ld, lcd, w, f_phi, f_lc, k, actuated):
+    """Slewing, luffing and cable accelerations of one crane, given the load's motion.
+
+    ``geo`` is the tuple of :func:`_crane_kinematics`; w = tau_l / l.  Returns
+    (phi_ddot, l_ddot, lc_ddot, inertias_positive).
+    """
+    cu, su, cth, sth, d1, d2, rho, ax, ay, az, adx, ady, adz, _ = geo
+    L = k.boom_length
+    rx = px - ax
+    ry = py - ay
+    rz = pz - az
+    phidd, lcdd, thd, thdd, rhod, rhodd, inertias_ok = boom_accelerations(
+        rx, ry, rz, geo, phid, lcd, w, f_phi, f_lc, k, actuated
+    )
     # A_ddot = (rho_ddot - rho phi_dot^2) u + (2 rho_dot phi_dot + rho phi_ddot) n + L (cth thdd - sth thd^2) e_z
     au = rhodd - rho * phid * phid
     an = 2.0 * rhod * phid + rho * phidd

@@ -80,7 +80,11 @@ class CPMMCModel:
     ----------
     params : CPMMCParams, optional
         Physical parameters and modelling choices; default Table 1, 3 t,
-        fixed luffing (the paper's 6-input case study).
+        fixed luffing (the paper's 6-input case study).  With
+        ``cable="elastic"`` the constructor returns an
+        :class:`cpmmc_gym.elastic_model.ElasticCPMMCModel`: this class's
+        methods are then the rigid nominal model, and the elastic plant's
+        own methods are added (docs/model.md s. 10).
 
     Notes
     -----
@@ -96,6 +100,14 @@ class CPMMCModel:
     >>> q = model.inverse_kinematics([10.0, 5.77, 6.0])
     >>> tau = model.gravity_vector(q)          # holds the load still
     """
+
+    def __new__(cls, params: CPMMCParams | None = None):
+        # the elastic plant (docs/model.md s. 10) is a CPMMCModel with the plant methods added
+        if cls is CPMMCModel and isinstance(params, CPMMCParams) and params.elastic:
+            from .elastic_model import ElasticCPMMCModel
+
+            cls = ElasticCPMMCModel
+        return super().__new__(cls)
 
     def __init__(self, params: CPMMCParams | None = None):
         self.params = params if params is not None else CPMMCParams()
