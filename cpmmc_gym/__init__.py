@@ -6,11 +6,14 @@ gymnasium; no torch, no matplotlib).
 
 from .errors import InfeasibleConfigurationError, WorkspaceError
 from .model import CPMMCModel, status_message
+from .elastic_model import ElasticCPMMCModel, ElasticState
 from .params import CPMMCParams
 
 __all__ = [
     "CPMMCParams",
     "CPMMCModel",
+    "ElasticCPMMCModel",
+    "ElasticState",
     "InfeasibleConfigurationError",
     "WorkspaceError",
     "status_message",
