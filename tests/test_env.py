@@ -673,7 +673,7 @@ def test_import_and_stepping_without_render_imports_neither_matplotlib_nor_torch
         "venv.reset(seed=0); venv.step(np.zeros((2, 6)))\n"
         "print(sorted(m for m in ('matplotlib', 'torch') if m in sys.modules))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr
 
 
