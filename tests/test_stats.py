@@ -8,9 +8,7 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip("rliable")
-
-from training import stats  # noqa: E402
+from training import stats
 
 FIELDS = ["timesteps", "wall_time", "payload_mass", "max_load_error", "slack_steps", "total_reward", "score"]
 

@@ -361,7 +361,8 @@ def run_sweep(sweep: SweepConfig, sweep_dir: str | Path, resume: bool = False, a
     resume : bool
         Restore the Tune experiment in ``sweep_dir/tune`` (``Tuner.restore``):
         finished trials are kept, unfinished and errored ones run again.  The
-        configuration must be the one the sweep started with.
+        configurations and seeds must be those the sweep started with (the
+        ``stats`` block may change: the table is recomputed).
     address : str or None
         A running Ray cluster to join (``ray.init(address=...)``); None
         starts a local instance with ``num_cpus`` CPUs.  If Ray is already
@@ -393,7 +394,9 @@ def run_sweep(sweep: SweepConfig, sweep_dir: str | Path, resume: bool = False, a
         if not tune.Tuner.can_restore(str(tune_dir)):
             raise SweepError(f"--resume: no Ray Tune experiment to restore in {str(tune_dir)!r}")
         stored = json.loads(record.read_text())["sweep"]
-        if stored != json.loads(json.dumps(sweep.to_dict())):
+        trials_of = ("name", "configurations", "seeds")  # the stats block may change between runs
+        if {k: stored.get(k) for k in trials_of} != {k: v for k, v in json.loads(json.dumps(sweep.to_dict())).items()
+                                                     if k in trials_of}:
             raise SweepError(f"--resume: the configuration differs from the one {str(record)!r} started with; "
                              "start a new sweep (another --out) to change it")
     elif tune_dir.exists():
@@ -407,6 +410,7 @@ def run_sweep(sweep: SweepConfig, sweep_dir: str | Path, resume: bool = False, a
                                      indent=2, default=str))
     started = not ray.is_initialized()
     if started:
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage report from a sweep (and no network here)
         ray.init(**ray_init_kwargs(address, num_cpus, cpus_per_trial, numba_cache_dir, verbose))
     try:
         trainable = tune.with_resources(
