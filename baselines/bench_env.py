@@ -17,7 +17,9 @@ summarised by the median over repeats:
   ``gym.make_vec("CPMMC-v0", num_envs=N, vectorization_mode="vector_entry_point")``
   at N = 1024 and 16384, ``record_log`` on, with the default ``copy=True``
   and with ``copy=False``, interleaved with the single env again, so that
-  the ratio vector / single is measured in the same conditions.
+  the ratio vector / single is measured in the same conditions;
+* the elastic plant (``cable="elastic"``, issue 10): the single env in this
+  process and the vector env at N = 1024 in each child, beside the rigid ones.
 
 Every env resets when its episode ends; resets (and CPMMC's end-of-trial log
 and metrics) are inside the timing.  The issue's targets are printed beside
@@ -40,7 +42,6 @@ import gymnasium as gym
 import numba
 import numpy as np
 
-from cpmmc_gym.envs.trial import TrialSetup
 
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
 from cpmmc_gym.envs import layouts as lay
@@ -52,6 +53,11 @@ VECTOR_N = (1024, 16384)
 TARGET_SINGLE_OVER_PENDULUM = 1.0
 TARGET_VECTOR_RATE = 5.0e6
 TARGET_VECTOR_OVER_SINGLE = 20.0
+#: issue 10, item 8: the elastic single env >= InvertedDoublePendulum-v5, the elastic vector env at N = 1024
+#: >= half the rigid vector env's rate
+TARGET_ELASTIC_OVER_IDP = 1.0
+TARGET_ELASTIC_VECTOR_OVER_RIGID = 0.5
+ELASTIC_VECTOR_N = 1024
 
 
 class SingleBench:
@@ -79,10 +85,10 @@ class SingleBench:
 class VectorBench:
     """Steps the native vector env (NEXT_STEP autoreset) with a constant action."""
 
-    def __init__(self, name: str, num_envs: int, copy: bool = True):
+    def __init__(self, name: str, num_envs: int, copy: bool = True, **kwargs):
         self.name = name
         self.env = gym.make_vec("CPMMC-v0", num_envs=num_envs, vectorization_mode="vector_entry_point",
-                                record_log=True, copy=copy)
+                                record_log=True, copy=copy, **kwargs)
         self.env.reset(seed=0)
         u = self.env.unwrapped if hasattr(self.env, "unwrapped") else self.env
         G = u.model.gravity_vector(u.joint_reference.q[0]).astype(np.float32)
@@ -158,6 +164,7 @@ def vector_child(repeats: int, block: float) -> dict:
     for n in VECTOR_N:
         benches.append(VectorBench(f"vector N={n}", n))
         benches.append(VectorBench(f"vector N={n} copy=False", n, copy=False))
+    benches.append(VectorBench(f"elastic vector N={ELASTIC_VECTOR_N}", ELASTIC_VECTOR_N, cable="elastic"))
     rates = measure(benches, repeats, block)
     for b in benches:
         b.env.close()
@@ -202,10 +209,11 @@ def main(argv=None) -> dict:
         SingleBench("InvertedDoublePendulum-v5", "InvertedDoublePendulum-v5"),
         SingleBench("Pendulum-v1", "Pendulum-v1"),
         KernelBench("transition kernel only"),
+        SingleBench("CPMMC-v0 elastic", "CPMMC-v0", action=gravity_action, cable="elastic"),
     ]
     rates = measure(benches, args.repeats, args.block)
     med = {name: statistics.median(r) for name, r in rates.items()}
-    cp, idp, pend, kernel_rate = (med[b.name] for b in benches)
+    cp, idp, pend, kernel_rate, cp_elastic = (med[b.name] for b in benches)
     vec = run_vector_children(args.threads, args.repeats, args.block)
     elapsed = time.perf_counter() - start
 
@@ -218,6 +226,7 @@ def main(argv=None) -> dict:
     ratios = {
         f"CPMMC / Pendulum-v1 (target >= {TARGET_SINGLE_OVER_PENDULUM})": cp / pend,
         "CPMMC / InvertedDoublePendulum-v5": cp / idp,
+        f"CPMMC elastic / InvertedDoublePendulum-v5 (target >= {TARGET_ELASTIC_OVER_IDP})": cp_elastic / idp,
     }
     for t, res in vec.items():
         print(f"\nvector env, record_log on, {t} numba thread(s) (a fresh process; single env measured beside it):")
@@ -230,10 +239,13 @@ def main(argv=None) -> dict:
                 rv[f"vector N={n}"] / single)
         ratios[f"vector N=1024 [M env-steps/s], {t} thread(s) (target >= {TARGET_VECTOR_RATE / 1e6:g})"] = (
             rv["vector N=1024"] / 1e6)
+        ratios[f"elastic vector N={ELASTIC_VECTOR_N} / rigid vector, {t} thread(s) "
+               f"(target >= {TARGET_ELASTIC_VECTOR_OVER_RIGID})"] = (
+            rv[f"elastic vector N={ELASTIC_VECTOR_N}"] / rv[f"vector N={ELASTIC_VECTOR_N}"])
     print()
     for name, value in ratios.items():
         print(f"{name:<78} {value:8.2f}")
-    n_sub = TrialSetup.n_substeps
+    n_sub = benches[0].env.unwrapped.setup.n_substeps
     print(f"\nsingle env's kernel alone (RK4 with {n_sub} sub-step(s), one call from Python): "
           f"{1e6 / kernel_rate:.2f} us per env-step")
     print(f"elapsed {elapsed:.1f} s")

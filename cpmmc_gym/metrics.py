@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["trial_metrics", "headline"]
+__all__ = ["trial_metrics", "rope_metrics", "headline"]
 
 
 def trial_metrics(log: dict, dt: float) -> dict:
@@ -30,6 +30,19 @@ def trial_metrics(log: dict, dt: float) -> dict:
         ``energy_used`` [J], the integral of sum_j |tau_j qdot_j|;
         ``slack_steps``, the number of control steps with a slack cable (a count of steps, not of events);
         ``steps``.  Lists, so the dict is JSON-ready.
+
+        With the elastic plant's log keys (``rope_stretch``, ``rope_snaps``,
+        ``rope_peak_tension``, ``quasi_static_tensions``, :func:`cpmmc_gym.envs.trial.build_trial_log`)
+        also, per rope (3,): ``slack_duration`` [s], the time its rope is slack
+        (stretch <= 0 at the end of a control step, times dt);
+        ``snap_events`` (int), slack -> taut transitions on the sub-step grid;
+        ``peak_dynamic_tension`` [N], the largest tension over every sub-step;
+        ``quasi_static_tension`` [N], the largest tension the rigid plant needs
+        to carry the load along the reference; ``dynamic_amplification``, the
+        ratio of the two (the dynamic amplification factor, DAF: 1 for a rope
+        that never exceeds what the planned motion needs on rigid cables); and
+        the scalars ``total_snap_events``, ``max_peak_dynamic_tension`` [N] and
+        ``max_dynamic_amplification``.
     """
     e = np.abs(log["q_desired"] - log["q"])
     ed = np.abs(log["qdot_desired"] - log["qdot"])
@@ -37,7 +50,7 @@ def trial_metrics(log: dict, dt: float) -> dict:
     power = np.abs(log["actuator_powers"])
     steps = int(log["tau"].shape[0])
     has_steps = steps > 0
-    return {
+    out = {
         "steps": steps,
         "max_joint_error": e.max(axis=0).tolist(),
         "max_joint_velocity_error": ed.max(axis=0).tolist(),
@@ -50,6 +63,33 @@ def trial_metrics(log: dict, dt: float) -> dict:
         "energy_used": float(power.sum() * dt),
         "slack_steps": int(np.count_nonzero(log["slack"])),
     }
+    if "rope_snaps" in log:
+        out.update(rope_metrics(log, dt))
+    return out
+
+
+def rope_metrics(log: dict, dt: float) -> dict:
+    """The elastic plant's per-trial rope metrics (see :func:`trial_metrics`)."""
+    stretch = np.asarray(log["rope_stretch"], dtype=float)
+    snaps = np.asarray(log["rope_snaps"]).astype(np.int64)
+    peak = np.asarray(log["rope_peak_tension"], dtype=float)
+    qs = np.asarray(log["quasi_static_tensions"], dtype=float)
+    has_steps = stretch.shape[0] > 0
+    peak_max = peak.max(axis=0) if has_steps else np.zeros(3)
+    qs_max = qs.max(axis=0) if has_steps else np.zeros(3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        daf = np.where(qs_max > 0.0, peak_max / np.where(qs_max > 0.0, qs_max, 1.0), np.nan)
+    snap_events = snaps.sum(axis=0)
+    return {
+        "slack_duration": (np.count_nonzero(stretch <= 0.0, axis=0) * dt).tolist(),
+        "snap_events": snap_events.tolist(),
+        "total_snap_events": int(snap_events.sum()),
+        "peak_dynamic_tension": peak_max.tolist(),
+        "max_peak_dynamic_tension": float(peak_max.max()),
+        "quasi_static_tension": qs_max.tolist(),
+        "dynamic_amplification": daf.tolist(),
+        "max_dynamic_amplification": float(np.nanmax(daf)) if np.isfinite(daf).any() else float("nan"),
+    }
 
 
 def headline(metrics: dict) -> dict:
@@ -59,7 +99,10 @@ def headline(metrics: dict) -> dict:
     ``max_cable_error`` [m] (and ``max_cylinder_error`` [m] with luffing
     cylinders): the max joint errors by group; ``max_lateral_force`` [N] and
     ``max_cable_tension`` [N] over the three cranes; ``peak_power`` [W] over
-    the actuators; ``energy`` [J]; ``slack_steps``.
+    the actuators; ``energy`` [J]; ``slack_steps``; on the elastic plant
+    also ``slack_duration`` [s] (the longest of the three ropes'),
+    ``snap_events`` (total), ``peak_dynamic_tension`` [N] and
+    ``dynamic_amplification`` (the largest of the three).
     """
     e = np.asarray(metrics["max_joint_error"], dtype=float)
     out = {
@@ -77,4 +120,11 @@ def headline(metrics: dict) -> dict:
         "energy": metrics["energy_used"],
         "slack_steps": metrics["slack_steps"],
     })
+    if "snap_events" in metrics:  # the elastic plant
+        out.update({
+            "slack_duration": float(np.max(metrics["slack_duration"])),
+            "snap_events": metrics["total_snap_events"],
+            "peak_dynamic_tension": metrics["max_peak_dynamic_tension"],
+            "dynamic_amplification": metrics["max_dynamic_amplification"],
+        })
     return out

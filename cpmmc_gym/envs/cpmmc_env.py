@@ -26,6 +26,9 @@ STATE_INFO_ARRAY_KEYS = ("q", "qdot", "q_desired", "qdot_desired", "qddot_desire
 INFO_ARRAY_KEYS = STATE_INFO_ARRAY_KEYS + (
     "tau_applied", "tau_disturbance", "cable_tensions", "lateral_forces", "actuator_powers",
 )
+#: the elastic plant's extra ``info`` entries of a step, per rope (3,): views of its rope record
+#: (``rope_slack``, stretch <= 0, is computed from ``rope_stretch``)
+ROPE_INFO_KEYS = ("rope_stretch", "rope_peak_tension", "rope_snaps")
 from .trial import (
     TrialLog, TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, requested_trial,
     trial_setup_arguments,
@@ -51,6 +54,24 @@ class CPMMCEnv(gym.Env):
     q_dot(0) = q_d_dot(0), and (unless noise is asked for) the same
     disturbance.  ``info["trial"]`` counts the trials, ``info["k"]`` indexes
     the control step so a learning controller can index its memory.
+
+    ## Plants
+
+    ``cable="rigid"`` (default) is the paper's plant above.  ``cable="elastic"``
+    (``docs/model.md`` s. 10) replaces each cable by a steel wire rope of
+    axial rigidity ``rope_stiffness`` that stretches, goes slack and snaps
+    taut again, and gives each winch a drum inertia ``winch_mass``; the load
+    is a point mass whose position and velocity are state.  The action is the
+    same generalized force (on the elastic plant the winch force acts on the
+    drum, and l_i in q is the *unstretched* length paid out; the rope tension
+    is no longer -tau_l).  ``env.unwrapped.model`` is then an
+    ``ElasticCPMMCModel``: its mass matrix, Coriolis and gravity terms,
+    kinematics and inverse dynamics are the rigid model's (what controllers
+    use, unchanged), and it also knows the ropes (``equilibrium_state``,
+    ``rope_tensions``, ``plant_step``).  The elastic plant starts at rest on
+    its ropes (``equilibrium_state`` of the reference's start), integrates
+    ``n_substeps`` from its fastest rope mode, and by default *costs* slack
+    (``info["cost"]``) instead of ending the episode.
 
     ## Action Space
 
@@ -105,6 +126,23 @@ class CPMMCEnv(gym.Env):
     between two calls (they are views of the trial's own log).  ``reset``
     returns the state, the desired state, ``trial``, ``k`` and ``t``.
 
+    On the elastic plant a step's ``info`` also holds, per rope (3,):
+    ``cable_tensions`` (the rope tensions at the step's *end*, >= 0),
+    ``rope_stretch`` [m] and ``rope_slack`` (stretch <= 0) at the end,
+    ``rope_peak_tension`` [N] (the largest over the step's sub-step grid) and
+    ``rope_snaps`` (slack -> taut events in the step); ``slack`` and ``cost``
+    are 1 when a rope is slack at the end or snapped during the step (or a
+    tension is below ``min_tension``), and ``lateral_forces`` are at the end.
+    Its trial log adds these per step and ``quasi_static_tensions``, and
+    ``trial_metrics`` adds ``slack_duration`` [s], ``snap_events``,
+    ``peak_dynamic_tension`` [N], ``quasi_static_tension`` [N] and
+    ``dynamic_amplification`` (per rope), with ``total_snap_events``,
+    ``max_peak_dynamic_tension`` and ``max_dynamic_amplification``.  The
+    quasi-static tension is the rigid plant's tension that carries the load
+    along the *reference* (Newton on the load, the rigid inverse dynamics'
+    -tau_l); the dynamic amplification factor is the peak tension over its
+    largest value (:func:`cpmmc_gym.metrics.rope_metrics`).
+
     ## Rewards
 
     r = w_track exp(-|P - P_d| / 0.25 m) - w_effort mean((tau / limit)^2)
@@ -140,7 +178,8 @@ class CPMMCEnv(gym.Env):
     ``"infeasible_geometry"`` / ``"singular_geometry"`` (no hanging
     configuration, collinear tips, load in the tips' plane),
     ``"non_finite_state"``, ``"load_error_limit"`` (|P - P_d| above
-    ``max_load_error``), ``"load_below_ground"`` (Z < 0),
+    ``max_load_error``), ``"load_below_ground"`` (Z < 0; on the elastic plant
+    from the state's P),
     ``"state_out_of_bounds"`` (the observation left its bounds).  When the
     step left the model's validity (the three geometry/finiteness reasons),
     the env rejects it and reports the last valid state, the one at the
@@ -178,7 +217,7 @@ class CPMMCEnv(gym.Env):
     | `luffing` | str | None (`"fixed"`) | `"fixed"` (6 inputs, the paper's case) or `"actuated"` (9 inputs); None: `params.luffing` |
     | `duration` | float | 4.0 | trial length T [s] (one helix revolution); the paper gives none |
     | `dt` | float | 0.01 | control step [s] |
-    | `n_substeps` | int | 1 | RK4 steps per control step (1 is within nanometres of 16; `tests/test_env_accuracy.py`) |
+    | `n_substeps` | int | None (1 rigid; elastic: from the rope's fastest mode) | RK4 steps per control step; None: 1 on the rigid plant (within nanometres of 16; `tests/test_env_accuracy.py`), on the elastic plant ceil(dt omega_max / 0.15) with omega_max the fastest rope mode along the reference (`docs/model.md` s. 10.7; 4 at the defaults) |
     | `disturbance` | str or callable | `"paper"` | `"paper"` (eq. 98), `"none"`, or `f(t: (K,)) -> (K, dof)` |
     | `disturbance_noise_std` | float or array | 0.0 | seeded non-repetitive noise on top [N m, N] |
     | `reference` | CartesianPath | None (helix, eq. 97) | desired load path (`cpmmc_gym.trajectory`); kept as `env.reference_path`, its image on the control grid is `env.joint_reference` |
@@ -186,7 +225,7 @@ class CPMMCEnv(gym.Env):
     | `tracking_scale` | float | 0.25 | length scale of the tracking term [m] |
     | `lateral_scale` | float | 1000.0 | force scale of the lateral term [N] |
     | `min_tension` | float | 0.0 | slack threshold [N] |
-    | `terminate_on_slack` | bool | True | end the episode on slack (else count it in the log) |
+    | `terminate_on_slack` | bool | None (True rigid, False elastic) | end the episode on slack (else count it in the log and in `info["cost"]`); None: True on the rigid plant, whose cables are valid only while taut, False on the elastic plant, where slack is physics |
     | `max_load_error` | float | 2.0 | termination bound on |P - P_d| [m] |
     | `observation_noise_std` | float or array | 0.0 | seeded Gaussian noise on the observation (scalar or per entry) |
     | `action_limits` | dict or array | None (see above) | keys `slewing`, `winch`, `cylinder` |
@@ -194,10 +233,17 @@ class CPMMCEnv(gym.Env):
     | `nominal_params` | CPMMCParams | None | the nominal model controllers get as `env.unwrapped.model` (model error); the plant integrates `params`; may differ only in `payload_mass`, `boom_mass`, `turret_inertia`; None: the plant's own |
     | `record_log` | bool | True | keep the trial log (off: faster, no `trial_log`) |
     | `render_mode` | str | None | `"human"` or `"rgb_array"` |
+    | `cable` | str | None (`"rigid"`) | the plant: `"rigid"` (the paper's inextensible cables) or `"elastic"` (ropes that stretch, go slack and snap taut, `docs/model.md` s. 10); None: `params.cable` |
+    | `rope_stiffness` | float | None (1.8e7) | elastic only: axial rigidity EA of each rope [N]; None: `params.rope_stiffness` (a 20 mm 6x36 IWRC rope); with the rigid plant it raises |
+    | `rope_damping` | float | None (0.02) | elastic only: damping ratio of each rope's axial mode (>= 0); None: `params.rope_damping`; with the rigid plant it raises |
+    | `winch_mass` | float | None (1000.0) | elastic only: reflected inertia of each winch at the rope [kg]; None: `params.winch_mass`; with the rigid plant it raises |
 
     ## Version History
 
-    * v0: initial release.  (Attribute renames without a change of numbers:
+    * v0: initial release.  (Added without a change of the default: the
+      opt-in elastic plant, ``cable="elastic"``; ``n_substeps`` and
+      ``terminate_on_slack`` default to None, meaning 1 and True on the
+      rigid plant as before.)  (Attribute renames without a change of numbers:
       the observation slice ``load_error`` is now ``load_position_error``;
       ``env.reference``, a JointReference, is now ``env.joint_reference``,
       the old name a deprecated alias.)
@@ -211,7 +257,7 @@ class CPMMCEnv(gym.Env):
         luffing: str | None = None,
         duration: float = 4.0,
         dt: float = 0.01,
-        n_substeps: int = 1,
+        n_substeps: int | None = None,
         disturbance: str | Callable = "paper",
         disturbance_noise_std: float | np.ndarray = 0.0,
         reference: CartesianPath | None = None,
@@ -219,7 +265,7 @@ class CPMMCEnv(gym.Env):
         tracking_scale: float = 0.25,
         lateral_scale: float = 1000.0,
         min_tension: float = 0.0,
-        terminate_on_slack: bool = True,
+        terminate_on_slack: bool | None = None,
         max_load_error: float = 2.0,
         observation_noise_std: float | np.ndarray = 0.0,
         action_limits: dict | np.ndarray | None = None,
@@ -227,6 +273,10 @@ class CPMMCEnv(gym.Env):
         nominal_params: CPMMCParams | None = None,
         record_log: bool = True,
         render_mode: str | None = None,
+        cable: str | None = None,
+        rope_stiffness: float | None = None,
+        rope_damping: float | None = None,
+        winch_mass: float | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
@@ -251,7 +301,7 @@ class CPMMCEnv(gym.Env):
         self._mass = float(s.params.payload_mass)  # the plant's load
         self._nominal_mass = float(self.model.payload_mass)  # the load controllers are told (info, log)
         self._n_obs = s.n_obs
-        self._state = np.array(s.initial_state)  # rows q, q_dot; updated in place by the kernel
+        self._state = np.array(s.initial_state)  # rows q, q_dot (elastic: then P, P_dot); updated in place by the kernel
         self._scratch = tr.make_scratch(d)
         self._min_tension = s.min_tension
         self._dist = s.disturbance_table
@@ -267,11 +317,12 @@ class CPMMCEnv(gym.Env):
             s.ref_table, self._mass, self._p, self._actuated, s.settings, s.action_limit, s.obs_low, s.obs_high,
             self._scratch,
         )
-        self._log_args = (self._log_state, self._log64, self._log32, 0, self.record_log)
+        self._log_args = (self._log_state, self._log64, self._log32, 0, self.record_log, s.rope)
         # info entries: slices of the info record (layouts.info_record_layout), bound once
         il = s.info_layout
         self._w_info = lay.width(il)
-        self._info_arrays = tuple((key, il[key]) for key in INFO_ARRAY_KEYS)
+        self._info_arrays = tuple((key, il[key]) for key in INFO_ARRAY_KEYS + (ROPE_INFO_KEYS if s.elastic else ()))
+        self._stretch = il["rope_stretch"] if s.elastic else None
         self._state_arrays = tuple((key, il[key]) for key in STATE_INFO_ARRAY_KEYS)
         self._sc = il["scalars"]
         self._t_slot = il["t"].start
@@ -366,6 +417,8 @@ class CPMMCEnv(gym.Env):
         info["cost"] = sc[S_SLACK]
         info["constraint_tension_margin"] = sc[S_MIN_TENSION] - self._min_tension
         info["constraint_lateral_force"] = sc[S_MAX_LATERAL]
+        if self._stretch is not None:
+            info["rope_slack"] = row[self._stretch] <= 0.0
         info["termination_reason"] = None
         if terminated or truncated:
             self._done = True
@@ -399,7 +452,7 @@ class CPMMCEnv(gym.Env):
             raise RuntimeError("trial_log() needs a reset() first")
         return build_trial_log(
             self.setup, self._log_state[0], self._log64[0], self._log32[0], self._k, self._termination_reason, self._trial,
-            self._nominal_mass,
+            self._nominal_mass, plant_mass=self._mass,
         )
 
     @property
@@ -429,7 +482,7 @@ class CPMMCEnv(gym.Env):
 
             self._renderer = CPMMCRenderer(self.model, self.joint_reference, self.render_mode)
         P = np.asarray(self._row[self.setup.info_layout["load_position"]])
-        return self._renderer.draw(self._state[0].copy(), P, self._k * self.dt)
+        return self._renderer.draw(self._state[0, : self.dof].copy(), P, self._k * self.dt)
 
     def close(self):
         if self._renderer is not None:

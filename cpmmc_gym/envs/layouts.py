@@ -107,13 +107,13 @@ def observation_size(dof: int) -> int:
     return width(observation_layout(dof))
 
 
-REFERENCE_FIELDS = ("q", "qdot", "qddot", "P", "P_dot", "phase")
+REFERENCE_FIELDS = ("q", "qdot", "qddot", "P", "P_dot", "phase", "tension_per_kg")
 
 
 @njit(**JIT_OPTIONS)
 def reference_widths(dof):
     """Widths of the :data:`REFERENCE_FIELDS`, in order."""
-    return (dof, dof, dof, 3, 3, 1)
+    return (dof, dof, dof, 3, 3, 1, 3)
 
 
 @njit(**JIT_OPTIONS)
@@ -125,14 +125,20 @@ def reference_views(row, dof):
     a2 = a1 + w[2]
     a3 = a2 + w[3]
     a4 = a3 + w[4]
-    return row[0:a0], row[a0:a1], row[a1:a2], row[a2:a3], row[a3:a4], row[a4 : a4 + w[5]]
+    a5 = a4 + w[5]
+    return row[0:a0], row[a0:a1], row[a1:a2], row[a2:a3], row[a3:a4], row[a4:a5], row[a5 : a5 + w[6]]
 
 
 def reference_layout(dof: int) -> dict[str, slice]:
     """Columns of a reference table, one row per control instant t_k, k = 0..K.
 
     q_d, q_d_dot, q_d_ddot (the joint image of the path, ``JointReference``),
-    P_d, P_d_dot and the phase t_k / T.  The task kernel reads it for the
+    P_d, P_d_dot, the phase t_k / T and ``tension_per_kg``: the cable
+    tensions per kilogram of payload that carry the load along the path on
+    the rigid plant, T_i / m from Newton on the load (the rigid model's
+    inverse dynamics, -tau_l / m; exact because the cable rows see the load
+    alone, docs/model.md s. 9.1).  The elastic plant's reset stretches its
+    ropes by them and its trial metrics divide by them (quasi-static tension).  The task kernel reads it for the
     observation and the envs report its row k in ``info`` (``q_desired``,
     ``qdot_desired``, ``qddot_desired``, ``load_reference``).  A vector env
     holds R such tables, (R, K + 1, width), and env i reads table
@@ -143,7 +149,7 @@ def reference_layout(dof: int) -> dict[str, slice]:
 
 #: Per-step scalars at the tail of a step record (slot ``S_<NAME>``).  The
 #: plant fills ``min_tension`` (smallest cable tension over the step's RK4
-#: stage times [N]) and ``max_lateral_force`` [N]; the task the others.
+#: stage times [N]), ``max_lateral_force`` [N] and ``rope_slack``; the task the others.
 STEP_SCALARS = (
     "reward",
     "reward_tracking",
@@ -155,6 +161,7 @@ STEP_SCALARS = (
     "slack",
     "action_clipped",
     "max_lateral_force",
+    "rope_slack",
 )
 S_REWARD = STEP_SCALARS.index("reward")
 S_R_TRACK = STEP_SCALARS.index("reward_tracking")
@@ -166,6 +173,9 @@ S_CODE = STEP_SCALARS.index("code")
 S_SLACK = STEP_SCALARS.index("slack")
 S_CLIPPED = STEP_SCALARS.index("action_clipped")
 S_MAX_LATERAL = STEP_SCALARS.index("max_lateral_force")
+#: filled by the plant: 1 if a rope was slack during the step (elastic plant: slack at the step's end or
+#: a snap within it), else 0 (always 0 on the rigid plant, whose slack is a tension below ``min_tension``)
+S_ROPE_SLACK = STEP_SCALARS.index("rope_slack")
 N_SCALARS = len(STEP_SCALARS)
 
 #: The task's settings vector (slot ``C_<NAME>``): reward weights and scales,
@@ -248,8 +258,51 @@ def state_record_views(rec, dof):
 
 
 def state_record_layout(dof: int) -> dict[str, slice]:
-    """Columns of the rigid-cable plant's state record: q, q_dot and the load position P."""
+    """Columns of a plant's state record: q, q_dot and the load position P (both plants)."""
     return packed(tuple(zip(STATE_RECORD_FIELDS, state_record_widths(dof))))
+
+
+#: The names of the plants (``CPMMCParams.cable``) and the width of each one's state array: the kernel state
+#: is (2, W) per env (the vector env: (2, W, N)), row 0 the positions and row 1 their rates.  Rigid: W = dof,
+#: rows q and q_dot (the load follows from q by forward kinematics).  Elastic (docs/model.md s. 10.1):
+#: W = dof + 3, rows (q, P) and (q_dot, P_dot), the load's position and velocity being state.
+PLANT_STATE_FIELDS = {"rigid": ("q",), "elastic": ("q", "P")}
+
+
+def plant_state_width(dof: int, cable: str) -> int:
+    """W of the (2, W) kernel state of plant ``cable`` (:data:`PLANT_STATE_FIELDS`)."""
+    if cable not in PLANT_STATE_FIELDS:
+        raise ValueError(f"cable must be one of {sorted(PLANT_STATE_FIELDS)}, got {cable!r}")
+    return dof + (3 if cable == "elastic" else 0)
+
+
+def plant_state_layout(dof: int, cable: str) -> dict[str, slice]:
+    """Columns of each row of the kernel state: ``q`` (and ``P`` on the elastic plant)."""
+    return packed(tuple(zip(PLANT_STATE_FIELDS[cable], (dof, 3))))
+
+
+#: The rope record of a step, filled by the elastic plant (zeros on the rigid one): per rope the stretch
+#: delta_i = d_i - l_i at the step's end [m] (<= 0: slack), the peak tension over the step's sub-step grid [N]
+#: and the number of snap events (slack -> taut between two grid points) in the step.  The tension at the
+#: step's end is the step record's ``cable_tensions``.
+ROPE_RECORD_FIELDS = ("rope_stretch", "rope_peak_tension", "rope_snaps")
+
+
+@njit(**JIT_OPTIONS)
+def rope_record_widths(dof):
+    """Widths of the :data:`ROPE_RECORD_FIELDS`, in order."""
+    return (3, 3, 3)
+
+
+@njit(**JIT_OPTIONS)
+def rope_record_views(rec, dof):
+    """Views of a rope record, in the order of :data:`ROPE_RECORD_FIELDS`."""
+    return rec[0:3], rec[3:6], rec[6:9]
+
+
+def rope_record_layout(dof: int) -> dict[str, slice]:
+    """Columns of the rope record (:data:`ROPE_RECORD_FIELDS`)."""
+    return packed(tuple(zip(ROPE_RECORD_FIELDS, rope_record_widths(dof))))
 
 
 # ------------------------------------------------------------------ env side
@@ -263,25 +316,26 @@ N_INFO_EXTRAS = len(INFO_EXTRA_FIELDS)
 
 #: The float64 info record of one env after a step: the state record, the
 #: step record, the desired state at the new k (q_d, q_d_dot, q_d_ddot, P_d)
-#: and the :data:`INFO_EXTRA_FIELDS` (slot ``I_<NAME>``).  Every float entry of
+#: the :data:`INFO_EXTRA_FIELDS` (slot ``I_<NAME>``) and the rope record.  Every float entry of
 #: ``info`` is a view of it (``CPMMCEnv``: a (W,) row; ``CPMMCVectorEnv``: (N, W)).
-INFO_RECORD_FIELDS = ("state", "step", "desired", "extras")
+INFO_RECORD_FIELDS = ("state", "step", "desired", "extras", "ropes")
 
 
 @njit(**JIT_OPTIONS)
 def info_record_widths(dof):
     """Widths of the :data:`INFO_RECORD_FIELDS`, in order."""
-    return (2 * dof + 3, 3 * dof + 6 + N_SCALARS, 3 * dof + 3, N_INFO_EXTRAS)
+    return (2 * dof + 3, 3 * dof + 6 + N_SCALARS, 3 * dof + 3, N_INFO_EXTRAS, 9)
 
 
 @njit(**JIT_OPTIONS)
 def info_record_views(rec, dof):
-    """Views of an info record: state record, step record, desired (q_d, q_d_dot, q_d_ddot, P_d), extras."""
+    """Views of an info record: state record, step record, desired (q_d, q_d_dot, q_d_ddot, P_d), extras, ropes."""
     w = info_record_widths(dof)
     a0 = w[0]
     a1 = a0 + w[1]
     a2 = a1 + w[2]
-    return rec[0:a0], rec[a0:a1], rec[a1:a2], rec[a2 : a2 + w[3]]
+    a3 = a2 + w[3]
+    return rec[0:a0], rec[a0:a1], rec[a1:a2], rec[a2:a3], rec[a3 : a3 + w[4]]
 
 
 def info_record_layout(dof: int) -> dict[str, slice]:
@@ -292,7 +346,8 @@ def info_record_layout(dof: int) -> dict[str, slice]:
     ``actuator_powers`` and its scalars (``scalars``, the :data:`STEP_SCALARS`
     slots); ``q_desired``, ``qdot_desired``, ``qddot_desired``,
     ``load_reference``; then ``t``, ``payload_mass``,
-    ``episode_max_load_error``, ``constraint_tension_margin``.
+    ``episode_max_load_error``, ``constraint_tension_margin``; then the rope
+    record's ``rope_stretch``, ``rope_peak_tension``, ``rope_snaps``.
     """
     sw = state_record_widths(dof)
     pw = step_record_widths(dof)
@@ -301,7 +356,7 @@ def info_record_layout(dof: int) -> dict[str, slice]:
         ("tau_applied", pw[0]), ("tau_disturbance", pw[1]), ("cable_tensions", pw[2]), ("lateral_forces", pw[3]),
         ("actuator_powers", pw[4]), ("scalars", pw[5]),
         ("q_desired", dof), ("qdot_desired", dof), ("qddot_desired", dof), ("load_reference", 3),
-    ) + tuple((name, 1) for name in INFO_EXTRA_FIELDS)
+    ) + tuple((name, 1) for name in INFO_EXTRA_FIELDS) + tuple(zip(ROPE_RECORD_FIELDS, rope_record_widths(dof)))
     out = packed(fields)
     assert width(out) == sum(info_record_widths(dof))
     return out
@@ -314,8 +369,12 @@ def info_record_layout(dof: int) -> dict[str, slice]:
 #: states T = -(tau_l + d_l) and p = tau q_dot to 1e-12, tests/test_env.py) and
 #: the reward (equal to the returned one).  Float32: the lateral forces (a
 #: diagnostic; metrics to 7 digits) and the slack flag (0 or 1, exact).
+#: The elastic plant's log has the rope record too (float64 stretch and peak tension, float32 snap counts,
+#: exact): :data:`ELASTIC_LOG_STEP64_FIELDS`, :data:`ELASTIC_LOG_STEP32_FIELDS`, after the common columns.
 LOG_STEP64_FIELDS = ("tau", "tau_disturbance", "cable_tensions", "actuator_powers", "reward")
 LOG_STEP32_FIELDS = ("lateral_forces", "slack")
+ELASTIC_LOG_STEP64_FIELDS = LOG_STEP64_FIELDS + ("rope_stretch", "rope_peak_tension")
+ELASTIC_LOG_STEP32_FIELDS = LOG_STEP32_FIELDS + ("rope_snaps",)
 
 
 @njit(**JIT_OPTIONS)
@@ -330,11 +389,15 @@ def log_step32_widths(dof):
     return (3, 1)
 
 
-def log_step64_layout(dof: int) -> dict[str, slice]:
-    """Columns of the trial log's float64 step record (:data:`LOG_STEP64_FIELDS`)."""
+def log_step64_layout(dof: int, cable: str = "rigid") -> dict[str, slice]:
+    """Columns of the trial log's float64 step record (:data:`LOG_STEP64_FIELDS`; elastic: :data:`ELASTIC_LOG_STEP64_FIELDS`)."""
+    if cable == "elastic":
+        return packed(tuple(zip(ELASTIC_LOG_STEP64_FIELDS, log_step64_widths(dof) + (3, 3))))
     return packed(tuple(zip(LOG_STEP64_FIELDS, log_step64_widths(dof))))
 
 
-def log_step32_layout(dof: int) -> dict[str, slice]:
-    """Columns of the trial log's float32 step record (:data:`LOG_STEP32_FIELDS`)."""
+def log_step32_layout(dof: int, cable: str = "rigid") -> dict[str, slice]:
+    """Columns of the trial log's float32 step record (:data:`LOG_STEP32_FIELDS`; elastic: :data:`ELASTIC_LOG_STEP32_FIELDS`)."""
+    if cable == "elastic":
+        return packed(tuple(zip(ELASTIC_LOG_STEP32_FIELDS, log_step32_widths(dof) + (3,))))
     return packed(tuple(zip(LOG_STEP32_FIELDS, log_step32_widths(dof))))

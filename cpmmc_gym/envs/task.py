@@ -32,6 +32,7 @@ from .layouts import (
     S_R_LATERAL,
     S_R_TRACK,
     S_REWARD,
+    S_ROPE_SLACK,
     S_SLACK,
     observation_views,
     reference_views,
@@ -66,7 +67,7 @@ def observation_kernel(q, qdot, ref_row, P, Pdot, obs):
     """Fill the float64 observation (:func:`layouts.observation_layout`); return the load error |P_d - P| [m]."""
     dof = q.shape[0]
     e, ed, o_q, o_qdot, e_P, e_Pdot, phase = observation_views(obs, dof)
-    r_q, r_qdot, _, r_P, r_Pdot, r_phase = reference_views(ref_row, dof)
+    r_q, r_qdot, _, r_P, r_Pdot, r_phase, _ = reference_views(ref_row, dof)
     e2 = 0.0
     for c in range(3):
         ec = r_P[c] - P[c]
@@ -88,6 +89,10 @@ def task_step_kernel(code, clipped, state, load, ref_row, settings, action_limit
 
     ``code`` is the plant's validity code, ``clipped`` whether the action was
     clipped; ``ref_row`` the reference at the step's end (row k + 1).
+    ``state`` is the plant's (2, W) state: q and q_dot are its rows' first
+    dof entries (W = dof on the rigid plant, dof + 3 on the elastic one).
+    A step is slack when its smallest tension is below ``min_tension`` or the
+    plant reports a slack rope (``rope_slack``, the elastic plant).
     ``obs64`` is float64 scratch of the observation's length, ``obs``
     (float32) receives the observation clipped to [obs_low, obs_high]; the
     task's columns of ``rec_step`` (scalars) are filled.  A state left in
@@ -95,11 +100,11 @@ def task_step_kernel(code, clipped, state, load, ref_row, settings, action_limit
     slack (if ``terminate_on_slack``), load error limit, load below ground,
     in that order of precedence.
     """
-    dof = state.shape[1]
+    dof = action_limit.shape[0]
     nobs = obs.shape[0]
     tau, _, _, r_lateral, _, sc = step_record_views(rec_step, dof)
     P = load[0]
-    err = observation_kernel(state[0], state[1], ref_row, P, load[1], obs64)
+    err = observation_kernel(state[0, 0:dof], state[1, 0:dof], ref_row, P, load[1], obs64)
     out_of_bounds = False
     for j in range(nobs):  # branch-free: clip into the bounds, a non-finite entry becomes 0
         v = obs64[j]
@@ -107,7 +112,7 @@ def task_step_kernel(code, clipped, state, load, ref_row, settings, action_limit
         hi = obs_high[j]
         out_of_bounds |= not ((lo <= v) & (v <= hi))
         obs[j] = min(max(v, lo), hi) if math.isfinite(v) else 0.0
-    slack = sc[S_MIN_TENSION] < settings[C_MIN_TENSION]
+    slack = (sc[S_MIN_TENSION] < settings[C_MIN_TENSION]) | (sc[S_ROPE_SLACK] > 0.0)
     # termination by precedence (out of bounds, slack, load error, below ground), as selects:
     # assigned from the lowest precedence up, so that the highest that holds wins
     task_code = LOAD_BELOW_GROUND if P[2] < 0.0 else OK

@@ -2,7 +2,7 @@
 
 :func:`transition_kernel` composes the two halves of a step: the action
 (:func:`task.apply_action_kernel`: clipping, zero-order hold), the **plant**
-(:func:`plant.rigid_plant_step_kernel`: state, generalized force,
+(:func:`plant.plant_step_kernel`: state, generalized force,
 disturbance -> next state, validity, tensions, lateral forces, powers) and
 the **task** (:func:`task.task_step_kernel`: observation against the
 reference, termination, reward).  :func:`env_step_kernel` adds what an env
@@ -15,9 +15,15 @@ envs in threaded chunks: one implementation.
 Data layout (float64 unless said otherwise; ``d`` = dof; the columns are
 named in :mod:`cpmmc_gym.envs.layouts`):
 
-* ``state`` (2, d): row 0 is q, row 1 is q_dot; updated in place.  The
-  vector env holds its states as structure of arrays, (2, d, N), states
-  along the contiguous axis, the layout of the batched RK4 kernels.
+* ``state`` (2, W): row 0 is q, row 1 is q_dot; updated in place; W = d on
+  the rigid plant, d + 3 on the elastic plant, whose rows continue with P
+  and P_dot (:func:`~layouts.plant_state_width`).  The vector env holds its
+  states as structure of arrays, (2, W, N), states along the contiguous axis,
+  the layout of the batched RK4 kernels.
+* ``rope``: which plant (the last, optional argument of every kernel): None
+  for the rigid plant (the default), the rope vector
+  (:meth:`~cpmmc_gym.CPMMCParams.rope_vector`) for the elastic one; numba
+  compiles each plant's kernels separately (:mod:`cpmmc_gym.envs.plant`).
 * ``ref`` (K + 1, :func:`~layouts.reference_layout`): one row per control
   instant t_k (q_d, q_d_dot, q_d_ddot, P_d, P_d_dot, phase t/T).  The vector
   env holds R tables (R, K + 1, .), env i reads ``ref[ref_index[i]]``.
@@ -46,10 +52,11 @@ from numba import njit, prange
 from ..status import INVALID_ACTION, OK
 from .layouts import (
     C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, N_INFO_EXTRAS,
-    I_TENSION_MARGIN, I_T, S_CLIPPED, S_LOAD_ERROR, S_MIN_TENSION, S_REWARD, S_SLACK, info_record_views, observation_size,
-    reference_views, state_record_views, step_record_views,
+    I_TENSION_MARGIN, I_T, S_CLIPPED, S_LOAD_ERROR, S_MIN_TENSION, S_REWARD, S_SLACK, info_record_views, info_record_widths,
+    observation_size,
+    reference_views, rope_record_views, state_record_views, step_record_views,
 )
-from .plant import PLANT_SCRATCH_ROWS, rigid_load_state_kernel, rigid_plant_step_kernel
+from .plant import PLANT_SCRATCH_ROWS, initial_state_kernel, load_state_kernel, plant_step_kernel
 from .task import apply_action_kernel, observation_kernel, task_step_kernel
 
 #: scratch rows of one transition: the plant's, then the load (P, P_dot), the float64 observation and a state
@@ -65,24 +72,28 @@ def make_scratch(dof: int) -> np.ndarray:
 
 
 @njit(**ENV_JIT_OPTIONS)
-def observe_kernel(state, p, actuated, ref_row, obs, load, scratch):
+def observe_kernel(state, p, actuated, ref_row, obs, load, scratch, rope=None):
     """Float64 observation of a plant state without stepping (the reset state).
 
     ``load`` (2, 3) receives the load's position and velocity.  Returns the
     plant's status code (the observation is filled only if it is 0).
     """
-    st = rigid_load_state_kernel(state, p, actuated, scratch, load)
+    dof = 9 if actuated else 6
+    st = load_state_kernel(state, p, actuated, scratch, load, rope)
     if st == 0:
-        observation_kernel(state[0], state[1], ref_row, load[0], load[1], obs)
+        observation_kernel(state[0, 0:dof], state[1, 0:dof], ref_row, load[0], load[1], obs)
     return st
 
 
 @njit(**ENV_JIT_OPTIONS)
 def transition_kernel(
     state, tau_in, k, dist, ref, mass, p, actuated, settings,
-    action_limit, obs_low, obs_high, scratch, obs, rec_state, rec_step,
+    action_limit, obs_low, obs_high, scratch, obs, rec_state, rec_step, rope=None, rec_rope=None,
 ):
     """Advance one state by control step k -> k + 1 and report on it.  Returns the code.
+
+    ``rope`` None is the rigid plant, a rope vector the elastic one, which
+    also fills the rope record ``rec_rope`` (:data:`~layouts.ROPE_RECORD_FIELDS`).
 
     ``tau_in`` (dof,) is the raw action (float32 or float64): it is clipped
     to ``action_limit`` and held over the step (zero-order hold).  A
@@ -93,7 +104,7 @@ def transition_kernel(
     the step, the last valid one, and everything returned describes that
     state, so that nothing returned is NaN.
     """
-    dof = state.shape[1]
+    dof = action_limit.shape[0]
     tau = step_record_views(rec_step, dof)[0]
     valid, clipped = apply_action_kernel(tau_in, action_limit, tau)
     if not valid:
@@ -104,8 +115,9 @@ def transition_kernel(
     plant_scratch = scratch[0:PLANT_SCRATCH_ROWS]
     load = scratch[PLANT_SCRATCH_ROWS : PLANT_SCRATCH_ROWS + 2, 0:3]
     obs64 = scratch[PLANT_SCRATCH_ROWS + 2, 0 : obs.shape[0]]
-    code = rigid_plant_step_kernel(
-        state, tau, d_k, mass, p, actuated, settings[C_DT], n_sub, plant_scratch, load, rec_state, rec_step
+    code = plant_step_kernel(
+        state, tau, d_k, mass, p, actuated, settings[C_DT], n_sub, plant_scratch, load, rec_state, rec_step, rope,
+        rec_rope,
     )
     return task_step_kernel(
         code, clipped, state, load, ref[k + 1], settings, action_limit, obs_low, obs_high, obs64, obs, rec_step
@@ -115,7 +127,7 @@ def transition_kernel(
 @njit(**ENV_JIT_OPTIONS)
 def _desired_at(ref_row, desired, dof):
     """Copy q_d, q_d_dot, q_d_ddot and P_d of a reference row into the info record's desired fields."""
-    r_q, r_qdot, r_qddot, r_P, _, _ = reference_views(ref_row, dof)
+    r_q, r_qdot, r_qddot, r_P, _, _, _ = reference_views(ref_row, dof)
     for j in range(dof):
         desired[j] = r_q[j]
         desired[dof + j] = r_qdot[j]
@@ -125,24 +137,25 @@ def _desired_at(ref_row, desired, dof):
 
 
 @njit(**ENV_JIT_OPTIONS)
-def env_reset_kernel(state, ref, mass, p, actuated, settings, scratch, obs, info_row, log_state, log_index, record):
+def env_reset_kernel(state, ref, mass, p, actuated, settings, scratch, obs, info_row, log_state, log_index, record,
+                     rope=None):
     """Start a trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0) from row 0 of ``ref``.  Returns the plant's status.
+
+    (The elastic plant, ``rope`` not None, starts at rest on its ropes:
+    :func:`plant.elastic_initial_state_kernel`.)
 
     Fills the float32 observation ``obs``, the info record (no forces: the
     step record is 0 but for the load error |P_d(0) - P(0)|; t = 0, the
     episode's max load error 0) and, with ``record``, row 0 of the trial
     log ``log_state[log_index]`` ((n, K + 1, .); the single env's n is 1).
     """
-    dof = state.shape[1]
-    rs, rp, desired, extras = info_record_views(info_row, dof)
-    r_q, r_qdot, _, _, _, _ = reference_views(ref[0], dof)
-    for j in range(dof):
-        state[0, j] = r_q[j]
-        state[1, j] = r_qdot[j]
+    dof = 9 if actuated else 6
+    rs, rp, desired, extras, ropes = info_record_views(info_row, dof)
+    initial_state_kernel(ref[0], mass, actuated, state, rope)
     load = scratch[PLANT_SCRATCH_ROWS : PLANT_SCRATCH_ROWS + 2, 0:3]
     obs64 = scratch[PLANT_SCRATCH_ROWS + 2, 0 : obs.shape[0]]
-    code = rigid_load_state_kernel(state, p, actuated, scratch[0:PLANT_SCRATCH_ROWS], load)
-    err = observation_kernel(state[0], state[1], ref[0], load[0], load[1], obs64)
+    code = load_state_kernel(state, p, actuated, scratch[0:PLANT_SCRATCH_ROWS], load, rope)
+    err = observation_kernel(state[0, 0:dof], state[1, 0:dof], ref[0], load[0], load[1], obs64)
     for j in range(obs.shape[0]):
         obs[j] = obs64[j]
     rs_q, rs_qdot, rs_P = state_record_views(rs, dof)
@@ -153,6 +166,8 @@ def env_reset_kernel(state, ref, mass, p, actuated, settings, scratch, obs, info
         rs_P[c] = load[0, c]
     for j in range(rp.shape[0]):
         rp[j] = 0.0
+    for j in range(ropes.shape[0]):
+        ropes[j] = 0.0
     sc = step_record_views(rp, dof)[5]
     sc[S_LOAD_ERROR] = err
     _desired_at(ref[0], desired, dof)
@@ -169,9 +184,12 @@ def env_reset_kernel(state, ref, mass, p, actuated, settings, scratch, obs, info
 @njit(**ENV_JIT_OPTIONS)
 def env_step_kernel(
     state, action, k, table_k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch,
-    obs, info_row, max_load_error_before, log_state, log64, log32, log_index, record,
+    obs, info_row, max_load_error_before, log_state, log64, log32, log_index, record, rope=None,
 ):
     """:func:`transition_kernel` of step k plus what the env reports of it.  Returns the code.
+
+    On the elastic plant (``rope`` not None) the log's step rows also take
+    the rope record (:func:`~layouts.log_step64_layout` ``(dof, "elastic")``).
 
     ``table_k`` is the row of step k in ``dist`` and ``ref``: k for whole
     trial tables (the single env), 0 for tables cut to the step (the vector
@@ -183,11 +201,11 @@ def env_step_kernel(
     non-finite action returns :data:`~cpmmc_gym.status.INVALID_ACTION` and
     changes nothing but the applied-tau field of the info record.
     """
-    dof = state.shape[1]
-    rs, rp, desired, extras = info_record_views(info_row, dof)
+    dof = action_limit.shape[0]
+    rs, rp, desired, extras, ropes = info_record_views(info_row, dof)
     code = transition_kernel(
         state, action, table_k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch,
-        obs, rs, rp,
+        obs, rs, rp, rope, ropes,
     )
     if code == INVALID_ACTION:
         return code
@@ -212,6 +230,12 @@ def env_step_kernel(
             log32[i, k, c] = lateral[c]
         log64[i, k, 3 * dof + 3] = sc[S_REWARD]
         log32[i, k, 3] = sc[S_SLACK]
+        if rope is not None:
+            r_stretch, r_peak, r_snaps = rope_record_views(ropes, dof)
+            for c in range(3):
+                log64[i, k, 3 * dof + 4 + c] = r_stretch[c]
+                log64[i, k, 3 * dof + 7 + c] = r_peak[c]
+                log32[i, k, 4 + c] = r_snaps[c]
     return code
 
 
@@ -223,15 +247,16 @@ def _thread_copy(a):
 
 @njit(parallel=True, **ENV_JIT_OPTIONS)
 def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated, settings, obs, info, record,
-                        log_state):
+                        log_state, rope=None):
     """Start the next trial of the envs with ``mask[i]``: :func:`env_reset_kernel` per env, trial + 1, k = 0.
 
-    ``state`` (2, dof, N) structure of arrays; ``obs`` (N, n_obs) float32,
+    ``state`` (2, W, N) structure of arrays; ``obs`` (N, n_obs) float32,
     ``info`` (N, info record), ``log_state`` (N, K + 1, .).  Returns the
     number of envs whose initial state is not valid (0 for every reference
     :class:`~cpmmc_gym.envs.trial.TrialSetup` accepts).
     """
-    dof = state.shape[1]
+    dof = 9 if actuated else 6
+    w_state = state.shape[1]
     n = state.shape[2]
     n_obs = obs.shape[1]
     w_info = info.shape[1]
@@ -239,7 +264,7 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated
     bad = 0
     for c in prange(n_chunks):
         scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, n_obs)))
-        x = np.empty((2, dof))
+        x = np.empty((2, w_state))
         ref_rows = np.empty((1, ref.shape[2]))
         obs_i = np.empty(n_obs, dtype=np.float32)
         row = np.empty(w_info)
@@ -251,9 +276,9 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated
                 for j in range(ref.shape[2]):
                     ref_rows[0, j] = ref[r, 0, j]
                 code = env_reset_kernel(x, ref_rows, mass[i], p_c, actuated, settings_c, scratch, obs_i, row,
-                                        log_state, i, record)
+                                        log_state, i, record, rope)
                 bad += code != OK
-                for j in range(dof):
+                for j in range(w_state):
                     state[0, j, i] = x[0, j]
                     state[1, j, i] = x[1, j]
                 for j in range(n_obs):
@@ -269,7 +294,7 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated
 def vector_step_kernel(
     actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p, actuated,
     settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated, truncated, slack, clipped, codes,
-    record, log_state, log64, log32,
+    record, log_state, log64, log32, rope=None,
 ):
     """One step of N envs with Gymnasium's NEXT_STEP autoreset: the whole vector env's step in one call.
 
@@ -280,7 +305,7 @@ def vector_step_kernel(
     code and ``truncated`` at ``episode_steps[i]``; ``pending`` then marks the
     envs that ended.  Per env ``i``: the disturbance table
     ``dist[dist_index[i]]``, the reference table ``ref[ref_index[i]]``, the
-    payload mass ``mass[i]``.  ``state`` is (2, dof, N), structure of arrays;
+    payload mass ``mass[i]``.  ``state`` is (2, W, N), structure of arrays;
     ``obs`` (N, n_obs) float32, ``info`` (N, info record) (its running max
     load error is read and updated), ``rewards`` (N,), the flags (N,) bool,
     ``codes`` (N,) int64; the logs (N, K + 1, .), (N, K, .).
@@ -293,7 +318,8 @@ def vector_step_kernel(
     back element by element: no view of a shared array is taken per env, so
     the threads never contend for one array's reference count.
     """
-    dof = state.shape[1]
+    dof = action_limit.shape[0]
+    w_state = state.shape[1]
     n = state.shape[2]
     n_obs = obs.shape[1]
     w_info = info.shape[1]
@@ -305,11 +331,13 @@ def vector_step_kernel(
     if n_bad > 0:
         return -1
     rows = 2 * int(settings[C_N_SUBSTEPS])
+    iw = info_record_widths(dof)
+    i_max_err = iw[0] + iw[1] + iw[2] + I_EPISODE_MAX_LOAD_ERROR  # the running max load error of the info record
     n_chunks = (n + CHUNK - 1) // CHUNK
     n_ended = 0
     for c in prange(n_chunks):
         scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, n_obs)))
-        x = np.empty((2, dof))
+        x = np.empty((2, w_state))
         a = np.empty(dof)
         d_k = np.empty((rows + 1, dof))
         ref_rows = np.empty((2, w_ref))
@@ -327,7 +355,7 @@ def vector_step_kernel(
                 for j in range(w_ref):
                     ref_rows[0, j] = ref[r, 0, j]
                 env_reset_kernel(x, ref_rows, mass[i], p_c, actuated, settings_c, scratch, obs_i, row, log_state, i,
-                                 record)
+                                 record, rope)
                 trial[i] += 1
                 k[i] = 0
                 rewards[i] = 0.0
@@ -340,9 +368,10 @@ def vector_step_kernel(
             else:
                 ki = k[i]
                 t = dist_index[i]
-                for j in range(dof):
+                for j in range(w_state):
                     x[0, j] = state[0, j, i]
                     x[1, j] = state[1, j, i]
+                for j in range(dof):
                     a[j] = actions[i, j]
                 for s_ in range(rows + 1):
                     for j in range(dof):
@@ -352,8 +381,8 @@ def vector_step_kernel(
                     ref_rows[1, j] = ref[r, ki + 1, j]
                 code = env_step_kernel(
                     x, a, ki, 0, d_k, ref_rows, mass[i], p_c, actuated, settings_c, limit_c, low_c, high_c,
-                    scratch, obs_i, row, info[i, w_info - N_INFO_EXTRAS + I_EPISODE_MAX_LOAD_ERROR], log_state,
-                    log64, log32, i, record,
+                    scratch, obs_i, row, info[i, i_max_err], log_state,
+                    log64, log32, i, record, rope,
                 )
                 k[i] = ki + 1
                 sc = step_record_views(info_record_views(row, dof)[1], dof)[5]  # views of the chunk's own row
@@ -367,7 +396,7 @@ def vector_step_kernel(
                 clipped[i] = sc[S_CLIPPED] > 0.0
                 pending[i] = term | trunc
                 ended_here += term | trunc
-            for j in range(dof):
+            for j in range(w_state):
                 state[0, j, i] = x[0, j]
                 state[1, j, i] = x[1, j]
             for j in range(n_obs):

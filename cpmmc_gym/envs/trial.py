@@ -21,7 +21,7 @@ import numpy as np
 
 from ..disturbances import NoDisturbance, PaperDisturbance, SmoothNoise, sample_on_grid
 from ..model import CPMMCModel
-from ..params import CPMMCParams
+from ..params import CABLE_MODELS, ELASTIC_DEFAULTS, CPMMCParams
 from ..status import termination_reason
 from ..trajectory import CartesianPath, HelixPath, JointReference
 from . import layouts as lay
@@ -197,7 +197,7 @@ class TrialSetup:
     luffing: str | None = None
     duration: float = 4.0
     dt: float = 0.01
-    n_substeps: int = 1
+    n_substeps: int | None = None
     disturbance: str | Callable = "paper"
     disturbance_noise_std: float | np.ndarray = 0.0
     reference: CartesianPath | None = None
@@ -205,12 +205,16 @@ class TrialSetup:
     tracking_scale: float = 0.25
     lateral_scale: float = 1000.0
     min_tension: float = 0.0
-    terminate_on_slack: bool = True
+    terminate_on_slack: bool | None = None
     max_load_error: float = 2.0
     observation_noise_std: float = 0.0
     action_limits: dict | np.ndarray | None = None
     params: CPMMCParams | None = None
     nominal_params: CPMMCParams | None = None
+    cable: str | None = None
+    rope_stiffness: float | None = None
+    rope_damping: float | None = None
+    winch_mass: float | None = None
     model: CPMMCModel = field(init=False)
 
     def __post_init__(self):
@@ -226,18 +230,42 @@ class TrialSetup:
             changes["payload_mass"] = float(self.payload_mass)
         if self.luffing is not None:
             changes["luffing"] = self.luffing
+        # the plant, chosen by name (docs/model.md s. 10): cable and the elastic-only fields override params';
+        # CPMMCParams validates them (an unknown cable lists the known ones, an elastic field with a rigid
+        # cable raises naming it)
+        if self.cable is not None:
+            if not isinstance(self.cable, str):
+                raise ValueError(f"cable must be one of {list(CABLE_MODELS)} or None, got {self.cable!r}")
+            changes["cable"] = self.cable
+        for name in ELASTIC_DEFAULTS:
+            value = getattr(self, name)
+            if value is not None:
+                if not is_real(value):
+                    raise ValueError(f"{name} must be a finite number or None, got {value!r}")
+                changes[name] = float(value)
         if changes:
             self.params = self.params.replace(**changes)
         self.payload_mass = self.params.payload_mass
         self.luffing = self.params.luffing
+        self.cable = self.params.cable
+        for name in ELASTIC_DEFAULTS:
+            setattr(self, name, getattr(self.params, name))
+        #: whether the plant is the elastic one (docs/model.md s. 10)
+        self.elastic = self.params.elastic
+        #: what the env kernels get as ``rope``: None (rigid plant) or the rope vector (elastic)
+        self.rope = self.params.rope_vector() if self.elastic else None
         self.nominal_params = nominal_model_params(self.nominal_params, self.params)
-        # Controllers see the nominal model only; the plant integrates the true ``params``.
+        # Controllers see the nominal model only; the plant integrates the true ``params``.  On the elastic
+        # plant the nominal model is an ElasticCPMMCModel: its M, C, G, kinematics and inverse dynamics are the
+        # rigid model's (what the controllers use), and it also knows the ropes (equilibrium, rope modes).
         self.model = CPMMCModel(self.nominal_params)
+        #: the plant's own model (true parameters), for analysis: sub-steps, rope modes, equilibrium
+        self.plant_model = self.model if self.nominal_params is self.params else CPMMCModel(self.params)
         dof = self.model.dof
         self.duration = _positive("duration", self.duration, 3600.0)
         self.dt = _positive("dt", self.dt, 1.0)
-        if not (is_integer(self.n_substeps) and 1 <= self.n_substeps <= 1000):
-            raise ValueError(f"n_substeps must be an integer in [1, 1000], got {self.n_substeps!r}")
+        if self.n_substeps is not None and not (is_integer(self.n_substeps) and 1 <= self.n_substeps <= 1000):
+            raise ValueError(f"n_substeps must be an integer in [1, 1000] or None, got {self.n_substeps!r}")
         self.n_steps = int(round(self.duration / self.dt))
         if self.n_steps < 1 or abs(self.n_steps * self.dt - self.duration) > 1e-9 * self.duration:
             raise ValueError(f"duration ({self.duration}) must be a whole multiple of dt ({self.dt})")
@@ -247,6 +275,8 @@ class TrialSetup:
         if not (is_real(self.min_tension) and math.isfinite(self.min_tension)):
             raise ValueError(f"min_tension must be a finite number [N], got {self.min_tension!r}")
         self.min_tension = float(self.min_tension)
+        if self.terminate_on_slack is None:  # slack is costed, not terminated, on the elastic plant (issue 10)
+            self.terminate_on_slack = not self.elastic
         self.terminate_on_slack = check_flag("terminate_on_slack", self.terminate_on_slack)
         n_obs = lay.observation_size(dof)
         try:
@@ -302,11 +332,18 @@ class TrialSetup:
         jr = self.joint_reference
         ref_cols = lay.reference_layout(dof)  # what the task kernel reads and info reports of the path
         self.ref_table = np.empty((self.n_steps + 1, lay.width(ref_cols)))
+        # the rigid plant's cable tensions along the path per kg of load (the winch rows of the inverse dynamics
+        # see the load alone, docs/model.md s. 9.1): the elastic plant's initial stretch and quasi-static tension
+        tension_per_kg = -self.model.inverse_dynamics(jr.q, jr.q_dot, jr.q_ddot, payload_mass=1.0)[:, 3:6]
         for key, values in (("q", jr.q), ("qdot", jr.q_dot), ("qddot", jr.q_ddot), ("P", jr.P), ("P_dot", jr.P_dot),
-                            ("phase", self.phase[:, None])):
+                            ("phase", self.phase[:, None]), ("tension_per_kg", tension_per_kg)):
             self.ref_table[:, ref_cols[key]] = values
         self.ref_table.setflags(write=False)
         self.ref_layout = ref_cols
+        # RK4 sub-steps: 1 on the rigid plant (within nanometres of 16, tests/test_env_accuracy.py); on the
+        # elastic plant the rule of docs/model.md s. 10.7 over the reference's states (its fastest rope mode)
+        if self.n_substeps is None:
+            self.n_substeps = self.plant_substeps(self.params.payload_mass) if self.elastic else 1
         # repetitive disturbance, sampled once on the RK4 stage grid
         if isinstance(self.disturbance, str):
             if self.disturbance == "paper":
@@ -340,19 +377,24 @@ class TrialSetup:
         self.layout = lay.observation_layout(dof)
         self.n_obs = n_obs
         self.state_layout = lay.state_record_layout(dof)
+        #: width W of the plant's (2, W) kernel state (dof rigid, dof + 3 elastic)
+        self.state_width = lay.plant_state_width(dof, self.cable)
         self.step_layout = lay.step_record_layout(dof)
+        self.rope_layout = lay.rope_record_layout(dof)
         self.info_layout = lay.info_record_layout(dof)
-        self.log_step64_layout = lay.log_step64_layout(dof)
-        self.log_step32_layout = lay.log_step32_layout(dof)
+        self.log_step64_layout = lay.log_step64_layout(dof, self.cable)
+        self.log_step32_layout = lay.log_step32_layout(dof, self.cable)
         self.obs_low, self.obs_high = self._observation_bounds(dof)
         self.obs_low_f32 = self.obs_low.astype(np.float32)
         self.obs_high_f32 = self.obs_high.astype(np.float32)
-        # the initial state, the same in every trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0), by the envs' own reset kernel
-        state0 = np.empty((2, dof))
+        # the initial state, the same in every trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0) (elastic: at rest on
+        # its ropes, docs/model.md s. 10.1), by the envs' own reset kernel
+        state0 = np.empty((2, self.state_width))
         obs0 = np.empty(n_obs, dtype=np.float32)
         info0 = np.empty(lay.width(self.info_layout))
         st = tr.env_reset_kernel(state0, self.ref_table, self.params.payload_mass, self.params.vector(), dof == 9,
-                                 self.settings, tr.make_scratch(dof), obs0, info0, np.empty((1, 1, 1)), 0, False)
+                                 self.settings, tr.make_scratch(dof), obs0, info0, np.empty((1, 1, 1)), 0, False,
+                                 self.rope)
         if st != 0 or not (np.all(obs0 >= self.obs_low_f32) and np.all(obs0 <= self.obs_high_f32)):
             raise ValueError(f"the reference's initial state is not a valid configuration (status {st})")
         self.initial_state = state0
@@ -364,6 +406,12 @@ class TrialSetup:
         self.initial_load_error = float(info0[self.info_layout["scalars"]][lay.S_LOAD_ERROR])
         for a in (self.initial_state, self.initial_observation, self.initial_state_record, self.initial_info_record):
             a.setflags(write=False)
+
+    def plant_substeps(self, *payload_masses: float) -> int:
+        """The elastic plant's RK4 sub-steps for these loads: ``ElasticCPMMCModel.plant_substeps`` over the
+        reference's states (docs/model.md s. 10.7), the largest over the masses (a lighter load has faster modes)."""
+        jr = self.joint_reference
+        return max(self.plant_model.plant_substeps(self.dt, jr.q, jr.P, payload_mass=float(m)) for m in payload_masses)
 
     @property
     def has_noise(self) -> bool:
@@ -407,7 +455,7 @@ def trial_setup_arguments(namespace: dict) -> dict:
 
 def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarray, log32: np.ndarray, k: int,
                     termination_reason: str | None, trial: int, payload_mass: float,
-                    ref_table: np.ndarray | None = None) -> TrialLog:
+                    ref_table: np.ndarray | None = None, plant_mass: float | None = None) -> TrialLog:
     """The :class:`TrialLog` of one env's trial from its log buffers, up to step ``k``.
 
     ``log_state`` (K + 1, state record), ``log64`` (K, float64 step record)
@@ -417,6 +465,15 @@ def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarra
     trials never change it).  The desired path comes from ``ref_table``
     (default: the setup's), read-only itself.  One implementation for the
     single and the vector env.
+
+    On the elastic plant the log also holds, per step (K, 3):
+    ``rope_stretch`` [m] and ``rope_slack`` (bool, stretch <= 0) at the
+    step's end, ``rope_peak_tension`` [N] over the step's sub-step grid,
+    ``rope_snaps`` (int, slack -> taut events in the step), and
+    ``quasi_static_tensions`` [N], the rigid plant's tensions that carry the
+    load along the reference at the step's end (the reference table's
+    ``tension_per_kg`` times the plant's load ``plant_mass``, default the
+    setup's).
     """
     ls = log_state[: k + 1].copy()
     lp = log64[:k].copy()
@@ -428,7 +485,7 @@ def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarra
     sl = setup.state_layout
     st = setup.log_step64_layout
     s32 = setup.log_step32_layout
-    return TrialLog({
+    data = {
         "t": setup.times_ro[: k + 1],
         "q": ls[:, sl["q"]],
         "qdot": ls[:, sl["qdot"]],
@@ -446,7 +503,19 @@ def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarra
         "termination_reason": termination_reason,
         "trial": int(trial),
         "payload_mass": float(payload_mass),
-    })
+    }
+    if setup.elastic:
+        m = setup.params.payload_mass if plant_mass is None else plant_mass
+        stretch = lp[:, st["rope_stretch"]]
+        slack = stretch <= 0.0
+        slack.flags.writeable = False
+        qs = ref[1 : k + 1, rl["tension_per_kg"]] * float(m)
+        qs.flags.writeable = False
+        snaps = l32[:, s32["rope_snaps"]].astype(np.int64)
+        snaps.flags.writeable = False
+        data.update({"rope_stretch": stretch, "rope_slack": slack, "rope_peak_tension": lp[:, st["rope_peak_tension"]],
+                     "rope_snaps": snaps, "quasi_static_tensions": qs})
+    return TrialLog(data)
 
 
 def _deprecated_reference(env) -> JointReference:

@@ -14,6 +14,7 @@ from ..params import CPMMCParams
 from ..status import termination_reason
 from ..trajectory import CartesianPath, JointReference
 from . import layouts as lay
+from .cpmmc_env import ROPE_INFO_KEYS
 from . import transition as tr
 from .trial import (
     TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, is_integer,
@@ -41,7 +42,7 @@ class CPMMCVectorEnv(VectorEnv):
     | `luffing` | str | None (`"fixed"`) | as in :class:`CPMMCEnv` |
     | `duration` | float | 4.0 | as in :class:`CPMMCEnv` |
     | `dt` | float | 0.01 | as in :class:`CPMMCEnv` |
-    | `n_substeps` | int | 1 | as in :class:`CPMMCEnv` |
+    | `n_substeps` | int | None | as in :class:`CPMMCEnv` (elastic: the rule at the lightest load the envs can get) |
     | `disturbance` | str or callable | `"paper"` | as in :class:`CPMMCEnv` |
     | `disturbance_noise_std` | float or array | 0.0 | as in :class:`CPMMCEnv` (drawn per env) |
     | `reference` | CartesianPath | None (helix, eq. 97) | as in :class:`CPMMCEnv` |
@@ -49,7 +50,7 @@ class CPMMCVectorEnv(VectorEnv):
     | `tracking_scale` | float | 0.25 | as in :class:`CPMMCEnv` |
     | `lateral_scale` | float | 1000.0 | as in :class:`CPMMCEnv` |
     | `min_tension` | float | 0.0 | as in :class:`CPMMCEnv` |
-    | `terminate_on_slack` | bool | True | as in :class:`CPMMCEnv` |
+    | `terminate_on_slack` | bool | None | as in :class:`CPMMCEnv` (None: True rigid, False elastic) |
     | `max_load_error` | float | 2.0 | as in :class:`CPMMCEnv` |
     | `observation_noise_std` | float or array | 0.0 | as in :class:`CPMMCEnv` |
     | `action_limits` | dict or array | None | as in :class:`CPMMCEnv` |
@@ -61,6 +62,10 @@ class CPMMCVectorEnv(VectorEnv):
     | `copy` | bool | True | as Gymnasium's vector envs: return copies (obs, rewards, flags and every `infos` array are fresh and never change); False: return the env's own preallocated buffers, valid until the next `step`, `reset` or `reset_envs` overwrites them (no per-step allocation; for adapters that read or copy what they need at once) |
     | `max_episode_steps` | int | None | truncate after this many steps (at most `duration / dt`; `gym.make_vec(..., max_episode_steps=n)` passes it) |
     | `render_mode` | str | None | must be None (no rendering) |
+    | `cable` | str | None (`"rigid"`) | as in :class:`CPMMCEnv`: `"rigid"` or `"elastic"` |
+    | `rope_stiffness` | float | None (1.8e7) | as in :class:`CPMMCEnv` (elastic only) |
+    | `rope_damping` | float | None (0.02) | as in :class:`CPMMCEnv` (elastic only) |
+    | `winch_mass` | float | None (1000.0) | as in :class:`CPMMCEnv` (elastic only) |
 
     ## Info
 
@@ -86,6 +91,11 @@ class CPMMCVectorEnv(VectorEnv):
     ``trial_log`` object array, but merges the ``trial_metrics`` dicts key by
     key, as it does for every dict.)
 
+    On the elastic plant (``cable="elastic"``) ``infos`` also holds the per-rope
+    entries of :class:`CPMMCEnv` (``rope_stretch``, ``rope_slack``,
+    ``rope_peak_tension``, ``rope_snaps``, (N, 3)) and its trial logs and
+    metrics the rope keys; each env starts in the equilibrium of its own load.
+
     Randomness (payload masses drawn from ``payload_mass_range``, the
     non-repetitive disturbance noise, the observation noise) comes from the
     vector env's ``np_random``, so a seeded vector env is reproducible, but its
@@ -101,7 +111,7 @@ class CPMMCVectorEnv(VectorEnv):
         luffing: str | None = None,
         duration: float = 4.0,
         dt: float = 0.01,
-        n_substeps: int = 1,
+        n_substeps: int | None = None,
         disturbance: str | Callable = "paper",
         disturbance_noise_std: float | np.ndarray = 0.0,
         reference: CartesianPath | None = None,
@@ -109,7 +119,7 @@ class CPMMCVectorEnv(VectorEnv):
         tracking_scale: float = 0.25,
         lateral_scale: float = 1000.0,
         min_tension: float = 0.0,
-        terminate_on_slack: bool = True,
+        terminate_on_slack: bool | None = None,
         max_load_error: float = 2.0,
         observation_noise_std: float | np.ndarray = 0.0,
         action_limits: dict | np.ndarray | None = None,
@@ -121,6 +131,10 @@ class CPMMCVectorEnv(VectorEnv):
         copy: bool = True,
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
+        cable: str | None = None,
+        rope_stiffness: float | None = None,
+        rope_damping: float | None = None,
+        winch_mass: float | None = None,
     ):
         if not (is_integer(num_envs) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -172,6 +186,14 @@ class CPMMCVectorEnv(VectorEnv):
             self._mass = m.copy()
         else:
             self._mass = np.full(self.num_envs, s.params.payload_mass)
+        if s.elastic and n_substeps is None:
+            # the sub-step rule at the lightest load an env can get (its rope modes are the fastest)
+            lightest = self._mass.min() if self._mass_range is None else self._mass_range[0]
+            n_sub = s.plant_substeps(lightest)
+            if n_sub != s.n_substeps:
+                args = trial_setup_arguments(locals())
+                args["n_substeps"] = n_sub
+                self.setup = s = TrialSetup(**args)
         self._p = s.params.vector()  # the plant's true parameters; self.model is the nominal model
         #: the nominal load over the true load: controllers are told the nominal mass (issue 9 model error)
         self._nominal_mass_ratio = float(self.model.payload_mass / s.params.payload_mass)
@@ -181,7 +203,7 @@ class CPMMCVectorEnv(VectorEnv):
         self._n_obs = s.n_obs
         self._action_shape = (N, d)
         # --- the kernel's buffers, preallocated once (layouts in cpmmc_gym/envs/layouts.py)
-        self._state = np.empty((2, d, N))  # q, q_dot as structure of arrays: (2, dof, N)
+        self._state = np.empty((2, s.state_width, N))  # q, q_dot (elastic: then P, P_dot) as SoA: (2, W, N)
         self._state[:] = s.initial_state[:, :, None]
         self._obs = np.repeat(s.initial_observation[None], N, axis=0)
         self._info = np.repeat(s.initial_info_record[None], N, axis=0)  # (N, info record)
@@ -282,7 +304,7 @@ class CPMMCVectorEnv(VectorEnv):
         self._draw_for_new_trials(idx)
         tr.vector_reset_kernel(
             mask, self._state, self._k, self._trial, self._ref, self._ref_index, self._mass, self._p, self._actuated,
-            self.setup.settings, self._obs, self._info, self.record_log, self._log_state,
+            self.setup.settings, self._obs, self._info, self.record_log, self._log_state, self.setup.rope,
         )
         self._rewards[idx] = 0.0
         self._terminated[idx] = False
@@ -329,7 +351,7 @@ class CPMMCVectorEnv(VectorEnv):
             log = build_trial_log(
                 self.setup, self._log_state[i], self._log64[i], self._log32[i], int(self._k[i]), self._reasons[i],
                 int(self._trial[i]), float(self._mass[i]) * self._nominal_mass_ratio,
-                ref_table=self._ref[self._ref_index[i]],
+                ref_table=self._ref[self._ref_index[i]], plant_mass=float(self._mass[i]),
             )
             log_arr[i] = log
             met_arr[i] = trial_metrics(log, self.dt)
@@ -339,7 +361,8 @@ class CPMMCVectorEnv(VectorEnv):
     @property
     def states(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of the current (q, q_dot), each (N, dof)."""
-        return self._state[0].T.copy(), self._state[1].T.copy()
+        d = self.dof
+        return self._state[0, :d].T.copy(), self._state[1, :d].T.copy()
 
     # ------------------------------------------------------------ internals
     def _build_views(self) -> None:
@@ -350,6 +373,7 @@ class CPMMCVectorEnv(VectorEnv):
             self._ref_index, self._mass, self._episode_steps, self._p, self._actuated, s.settings, s.action_limit,
             s.obs_low, s.obs_high, self._obs, self._info, self._rewards, self._terminated, self._truncated,
             self._slack, self._clipped, self._codes, self.record_log, self._log_state, self._log64, self._log32,
+            s.rope,
         )
         self._all_true = np.ones(self.num_envs, dtype=bool)
         self._all_true.flags.writeable = False
@@ -364,7 +388,7 @@ class CPMMCVectorEnv(VectorEnv):
         for key in ("t", "payload_mass", "episode_max_load_error"):
             views[key] = info[:, il[key].start]
         views["constraint_tension_margin"] = info[:, il["constraint_tension_margin"].start]
-        for key in VECTOR_INFO_ARRAY_KEYS:
+        for key in VECTOR_INFO_ARRAY_KEYS + (ROPE_INFO_KEYS if self.setup.elastic else ()):
             views[key] = info[:, il[key]]
         for key, slot in (("load_error", lay.S_LOAD_ERROR), ("reward_tracking", lay.S_R_TRACK),
                           ("reward_effort", lay.S_R_EFFORT), ("reward_lateral", lay.S_R_LATERAL),
@@ -389,6 +413,9 @@ class CPMMCVectorEnv(VectorEnv):
             np.clip(obs, self.single_observation_space.low, self.single_observation_space.high, out=obs)
         if self._nominal_mass_ratio != 1.0:
             infos["payload_mass"] = infos["payload_mass"] * self._nominal_mass_ratio
+        if self.setup.elastic:
+            infos["rope_slack"] = infos["rope_stretch"] <= 0.0
+            infos["_rope_slack"] = self._all_true
         return obs, infos
 
 
