@@ -317,7 +317,8 @@ class CPMMCVectorEnv(VectorEnv):
 
     def step(self, actions):
         a = actions
-        if not (type(a) is np.ndarray and a.shape == self._action_shape and a.dtype.char in "fd"
+        # float64 only on the fast path: other dtypes are converted once, so the kernel compiles one specialization
+        if not (type(a) is np.ndarray and a.shape == self._action_shape and a.dtype.char == "d"
                 and a.flags.c_contiguous):
             a = as_action_array(actions, self._action_shape, "actions")
         # NEXT_STEP autoreset: envs that ended on the previous step restart in the kernel, their action ignored
