@@ -18,7 +18,7 @@ reproduce: $(STAMP)
 	$(PY) -m baselines.reproduce_paper
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 bench: $(STAMP)
 	$(PY) -m baselines.bench_model
