@@ -130,8 +130,16 @@ class ExactStartFeedforward:
         self._gravity = gravity
         self._exact = Feedforward(model, "inverse_dynamics")
 
-    def __call__(self, info):
-        return self._exact(info) if int(info["k"]) == 0 else self._gravity(info)
+    def __call__(self, info, indices=None):
+        """tau_ff at the step of ``info`` (the ``Feedforward`` protocol: one env's info, or N envs' with ``indices``)."""
+        import numpy as np
+
+        gravity = self._gravity(info, indices)
+        first = np.asarray(info["k"]) == 0
+        if not first.any():
+            return gravity
+        exact = self._exact(info, indices)
+        return exact if first.all() else np.where(first[:, None], exact, gravity)
 
 
 def variant(base: Configuration, key: str, overrides: dict) -> Configuration:
