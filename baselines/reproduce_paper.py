@@ -4,7 +4,7 @@ Usage::
 
     python -m baselines.reproduce_paper [--seed 0] [--trials 8] [--out results/paper] [--quick]
 
-Two configurations (:data:`~baselines.reproduction.configs.CONFIGURATIONS`), each at 3, 7 and 10 t:
+Three configurations (:data:`~baselines.reproduction.configs.CONFIGURATIONS`), each at 3, 7 and 10 t:
 the PD baseline (one trial; the disturbance repeats, so every PD trial is the same) and the robust
 ILC for ``--trials`` trials.
 
@@ -15,6 +15,11 @@ ILC for ``--trials`` trials.
 * ``plant``: a configuration in which the comparison means something for
   this plant -- gains scaled to the light-duty (3 t) plant at omega = 2 rad/s
   and kept for 7 and 10 t, the rest (geometry included) as ``paper``.
+* ``plant_elastic``: ``plant``'s controllers and gains (the rigid model's) on the
+  elastic-cable plant (``cable="elastic"``, default rope and winch), set beside
+  ``plant`` in the report: does the ILC still learn, how much slack, how large
+  the snap loads (slack duration, snap events, peak dynamic tension, dynamic
+  amplification factor).
 
 Then (not in ``--quick``) the studies of :mod:`baselines.reproduction.studies`: a sensitivity table
 of ``plant`` over theta, omega and E; a slack study (can any choice the paper leaves open keep every
@@ -22,7 +27,7 @@ cable taut and still show the paper's claims?); and a long run at 3 t.
 
 Cables may go slack: every run uses ``terminate_on_slack=False`` and a large
 ``max_load_error`` so that trials complete (the rigid-cable model then lets a
-cable push), and the slack steps are counted.
+cable push; the elastic ropes go slack and snap taut), and the slack steps are counted.
 
 Writes to ``--out``: ``metrics.json``, ``report.md`` (every figure the paper
 reports beside ours) and the PNG figures.  ``--quick`` is a tiny smoke run

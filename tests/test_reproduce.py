@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 # baselines/ is a directory of scripts at the repository root, not part of the installed package
@@ -37,7 +38,7 @@ def quick_run(tmp_path_factory):
 def test_quick_run_writes_metrics_with_required_keys(quick_run):
     out, metrics = quick_run
     assert metrics["seed"] == 3 and metrics["quick"] is True
-    assert set(metrics["configurations"]) == {"paper", "plant"}
+    assert set(metrics["configurations"]) == {"paper", "plant", "plant_elastic"}
     for cfg in metrics["configurations"].values():
         assert set(cfg["payloads"]) == {"3000", "7000", "10000"}
         for run in cfg["payloads"].values():
@@ -51,7 +52,9 @@ def test_quick_run_writes_metrics_with_required_keys(quick_run):
         assert set(cfg["checks"]["ilc_error_falls_every_trial"]) == {"3000", "7000", "10000"}
         assert isinstance(cfg["checks"]["ilc_max_load_error_grows_with_payload"], bool)
     assert (out / "report.md").exists()
-    assert len(list(out.glob("*.png"))) == 20
+    # ten figures per configuration, and the elastic plant beside its rigid twin
+    assert len(list(out.glob("*.png"))) == 10 * len(metrics["configurations"]) + 1
+    assert (out / "plant_elastic_vs_plant.png").exists()
 
 
 def test_report_fills_every_row(quick_run):
@@ -67,7 +70,7 @@ def test_report_fills_every_row(quick_run):
     assert len(table) == 51
     for line in table:
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        assert len(cells) == 4 + 2 * len(metrics["configurations"]) == 8 and all(cells), line
+        assert len(cells) == 4 + 2 * len(metrics["configurations"]) and all(cells), line
     assert metrics["command"] in text and "seed 3" in text
 
 
@@ -119,7 +122,8 @@ def test_quick_run_uses_the_env_default_geometry(quick_run):
         for run in cfg["payloads"].values():
             assert run["luffing_angle_deg"] == pytest.approx(default)
     text = (out / "report.md").read_text()
-    assert f"| luffing_angle_deg | {default:g} (env default) | {default:g} (env default) |" in text
+    n = len(metrics["configurations"])
+    assert "| luffing_angle_deg |" + f" {default:g} (env default) |" * n in text
     assert "70 (env default)" not in text and "env's 70" not in text and "env's default theta = 70" not in text
 
 
@@ -257,3 +261,92 @@ def test_report_states_the_numba_cache_state_of_its_run(quick_run):
     text = (out / "report.md").read_text()
     other = {"warm": "cold", "cold": "warm"}[metrics["numba_cache"]]
     assert f", {metrics['numba_cache']} numba cache (" in text and f"{other} numba cache (" not in text.split("\n")[2]
+
+
+ROPE_KEYS = ("slack_duration", "snap_events", "total_snap_events", "peak_dynamic_tension",
+             "max_peak_dynamic_tension", "quasi_static_tension", "dynamic_amplification", "max_dynamic_amplification")
+
+
+def _runs_of(run):
+    """PD's trial and every ILC trial of one run summary, as dicts of one trial's values."""
+    n = len(run["ilc"]["max_load_error"])
+    return [run["pd"]] + [{k: v[j] for k, v in run["ilc"].items()} for j in range(n)]
+
+
+def test_configurations_choose_their_plant_in_env_kwargs():
+    for name, cfg in CONFIGURATIONS.items():
+        kw = cfg.env_kwargs(3000.0, 0.2)
+        if cfg.cable == "rigid":
+            assert "cable" not in kw, name  # the rigid runs are those of before: the env's default plant
+        else:
+            assert kw["cable"] == cfg.cable == "elastic" and cfg.rigid_twin in CONFIGURATIONS, name
+    el, rigid = CONFIGURATIONS["plant_elastic"], CONFIGURATIONS["plant"]
+    same = ("gains", "omega", "zeta", "gain_payload_mass", "luffing_angle_deg", "feedforward", "beta_slope",
+            "robust_gain", "lam")
+    assert all(getattr(el, f) == getattr(rigid, f) for f in same)  # the rigid model's controllers and gains
+
+
+def test_quick_run_writes_the_elastic_plant_keys(quick_run):
+    out, metrics = quick_run
+    cfgs = metrics["configurations"]
+    assert cfgs["plant_elastic"]["settings"]["cable"] == "elastic"
+    assert cfgs["plant_elastic"]["settings"]["rigid_twin"] == "plant"
+    for name, cfg in cfgs.items():
+        for run in cfg["payloads"].values():
+            if cfg["settings"]["cable"] == "rigid":
+                assert not set(ROPE_KEYS) & (set(run["pd"]) | set(run["ilc"])) and "rope" not in run, name
+                continue
+            assert run["rope"]["rope_stiffness"] > 0 and run["rope"]["winch_mass"] > 0
+            assert run["rope"]["rope_damping"] >= 0 and run["rope"]["n_substeps"] >= 1
+            assert run["gains"] == cfgs["plant"]["payloads"][str(int(run["payload_mass"]))]["gains"]
+            for key in ROPE_KEYS:
+                assert key in run["pd"] and len(run["ilc"][key]) == metrics["trials"], key
+            for j, trial in enumerate(_runs_of(run)):
+                peak, qs = np.asarray(trial["peak_dynamic_tension"]), np.asarray(trial["quasi_static_tension"])
+                daf = np.asarray(trial["dynamic_amplification"])
+                assert peak.shape == qs.shape == daf.shape == (3,)
+                # ropes never push: end-of-step and sub-step peak tensions are >= 0, the peak bounds the end values
+                assert min(trial["min_cable_tension"]) >= 0.0 and (peak >= 0.0).all()
+                assert (peak >= np.asarray(trial["max_cable_tension"]) - 1e-9).all()
+                # the quasi-static (rigid, along the reference) tension carries the load: > 0, and DAF = peak / it
+                assert (qs > 0.0).all()
+                np.testing.assert_allclose(daf, peak / qs)
+                assert trial["max_dynamic_amplification"] == pytest.approx(daf.max())
+                assert trial["max_peak_dynamic_tension"] == pytest.approx(peak.max())
+                # slack and snaps: counts >= 0, durations within the trial, each one also a slack step
+                assert all(isinstance(n, int) and n >= 0 for n in trial["snap_events"])
+                assert trial["total_snap_events"] == sum(trial["snap_events"])
+                assert all(0.0 <= d <= metrics["duration_s"] + 1e-9 for d in trial["slack_duration"])
+                if trial["total_snap_events"] or max(trial["slack_duration"]) > 0:
+                    assert trial["slack_events"] > 0
+
+
+def test_report_fills_the_elastic_rows(quick_run):
+    from baselines.reproduction.elastic_findings import COLUMNS, elastic_rows
+
+    out, metrics = quick_run
+    rows = elastic_rows(metrics)
+    assert len(rows) == len(metrics["payloads_kg"]) * (metrics["trials"] + 1)
+    for row in rows:
+        assert len(row) == 3 + len(COLUMNS) and all(c.strip() and c not in ("n/a", "nan") for c in row), row
+    text = (out / "report.md").read_text()
+    section = text.split("## The elastic-cable plant")[1].split("\n## ")[0]
+    table = [line for line in section.splitlines() if line.startswith("| `plant_elastic`")]
+    assert len(table) == len(rows)
+    for label in ("Does the ILC still learn", "How much slack", "How large the snap loads are", "Claims"):
+        assert label in section, label
+    assert "| cable | rigid | rigid | elastic (EA " in text
+    assert 'adds `cable="elastic"`' in text
+
+
+def test_exact_start_configuration_runs_through_the_controller_protocol():
+    """The slack study's exact-start feedforward works where the controllers call it (act, with an index)."""
+    import gymnasium as gym
+
+    from cpmmc_gym.runner import run_trial, run_trials
+
+    cfg = variant(CONFIGURATIONS["plant"], "exact_start", {"feedforward": EXACT_START})
+    env = gym.make("CPMMC-v0", disable_env_checker=True, **cfg.env_kwargs(3000.0, 0.05))
+    assert run_trial(env, cfg.pd(env), seed=0).metrics["steps"] == 5
+    assert [r.metrics["steps"] for r in run_trials(env, cfg.ilc(env), 2, seed=0)] == [5, 5]
+    env.close()

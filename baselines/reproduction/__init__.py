@@ -7,14 +7,15 @@ One job per module, in the order data flows:
 * :mod:`.studies` -- the sensitivity table, the slack study and the long run, built from :mod:`.runs`;
 * :mod:`.claims` -- the claims the paper makes, checked on a configuration's summary;
 * :mod:`.paper_values` and :mod:`.comparison` -- the paper's printed numbers, and each paired with ours;
-* :mod:`.text_format`, :mod:`.report_text`, :mod:`.study_findings` and :mod:`.differences` --
-  ``report.md``: its number formatting, its sections and tables, the studies' findings, and where
-  and why our numbers differ from the paper's;
+* :mod:`.text_format`, :mod:`.report_text`, :mod:`.study_findings`, :mod:`.elastic_findings` and
+  :mod:`.differences` -- ``report.md``: its number formatting, its sections and tables, the studies'
+  findings, the elastic plant beside the rigid one, and where and why our numbers differ from the paper's;
 * :mod:`.figures` -- the PNG figures;
 * :mod:`.pipeline` -- everything above in one run, into the dict written as ``metrics.json``.
 
-``python -m baselines.reproduce_paper`` is the command line.  A second plant (an elastic-cable model)
-is one more :class:`~.configs.Configuration` in :data:`~.configs.CONFIGURATIONS` whose
+``python -m baselines.reproduce_paper`` is the command line.  The elastic-cable plant is one more
+:class:`~.configs.Configuration` (``plant_elastic``, ``cable="elastic"``) whose
 :meth:`~.configs.Configuration.env_kwargs` select it; runs, claims, the tables and the figures iterate
-over the configurations and need no change.
+over the configurations, and a configuration with a ``rigid_twin`` also gets the elastic section
+(:mod:`.elastic_findings`) and its figure beside that twin.
 """

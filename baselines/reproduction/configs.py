@@ -20,6 +20,8 @@ COMPARE_TRIAL = 5
 #: Env settings shared by every run: trials always complete (docs/model.md s. 7).  The rigid cables
 #: may then push; the slack steps are counted, not fatal.
 ENV_KWARGS = {"terminate_on_slack": False, "max_load_error": 1000.0}
+#: The paper's plant (rigid cables) and the elastic-cable plant (docs/model.md s. 10), values of the env keyword ``cable``.
+RIGID, ELASTIC = "rigid", "elastic"
 #: Diagnostic feedforward of the slack study (not a reading of the paper): see :class:`ExactStartFeedforward`.
 EXACT_START = "gravity_exact_start"
 
@@ -56,6 +58,12 @@ class Configuration:
     beta_slope, robust_gain, lam
         The ILC's open choices (eqs. 82-84): beta(j) = 1 + beta_slope j; E (None =
         ``default_robust_gain``); Lambda.
+    cable
+        The plant: :data:`RIGID` (the paper's) or :data:`ELASTIC` (ropes that stretch, go slack and snap
+        taut, with the env's default rope and winch, docs/model.md s. 10.6).
+    rigid_twin
+        For a configuration on the elastic plant: the name of the configuration it repeats on the rigid
+        plant (same controllers and gains), which the report sets beside it.  None otherwise.
     """
 
     name: str
@@ -69,16 +77,19 @@ class Configuration:
     beta_slope: float = 0.2
     robust_gain: tuple | None = None
     lam: float = 1.0
+    cable: str = RIGID
+    rigid_twin: str | None = None
     why: str = ""
 
     def env_kwargs(self, payload_mass: float, duration: float) -> dict:
         """Keyword arguments of ``gym.make("CPMMC-v0", ...)`` for one payload [kg] and trial length [s].
 
-        This is the one place where a configuration chooses its plant: the geometry today, and the
-        keyword of a second plant (e.g. elastic cables) when there is one, so that such a plant is one
-        more entry of :data:`CONFIGURATIONS`.
+        This is the one place where a configuration chooses its plant: the geometry, and the cable
+        model (``cable``; the rigid plant's kwargs carry no ``cable`` keyword, the env's default).
         """
         kw = dict(ENV_KWARGS, payload_mass=float(payload_mass), duration=duration)
+        if self.cable != RIGID:
+            kw["cable"] = self.cable
         if self.luffing_angle_deg is not None:
             from cpmmc_gym import CPMMCParams
 
@@ -185,3 +196,17 @@ CONFIGURATIONS = {
         ),
     ),
 }
+CONFIGURATIONS["plant_elastic"] = replace(
+    CONFIGURATIONS["plant"],
+    name="plant_elastic",
+    title="`plant` on the elastic-cable plant (the rigid model's gains and ILC, default rope and winch)",
+    cable=ELASTIC,
+    rigid_twin="plant",
+    why=(
+        "Exactly `plant`'s controllers and gains (tuned on the rigid model for 3 t), run on ropes that stretch, "
+        "go slack and snap taut (cable='elastic', the env's default 6x36 IWRC rope and winch inertia, "
+        "docs/model.md s. 10.6): does the ILC, designed and tuned for rigid cables, still learn on a plant "
+        "where slack is physics, and how large are the snap loads? On this plant slack is costed, not fatal, "
+        "and a slack step is one that ends with a rope slack or in which a rope snapped taut."
+    ),
+)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .configs import HEAVY_KEY, LIGHT_KEY, tonnes
+from .configs import CONFIGURATIONS, HEAVY_KEY, LIGHT_KEY, tonnes
 from .paper_values import PAPER
 
 JOINTS = ("phi_1", "phi_2", "phi_3", "l_1", "l_2", "l_3")
@@ -218,6 +218,40 @@ def load_error_vs_payload(summary_cfg, compare, paper_values, title, path):
     return _save(fig, path, left=0.13)
 
 
+def elastic_vs_rigid(elastic, rigid, names, path):
+    """The elastic plant beside the rigid one, per trial (trial -1 = PD): max load error, peak tension, slack.
+
+    ``elastic`` and ``rigid`` are two configurations' summaries ({payload key: run summary}) with the same
+    controllers; ``names`` = (elastic name, rigid name).
+    """
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.9))
+    for (key, el), c in zip(elastic.items(), ("C0", "C1", "C3")):
+        rg, label = rigid[key], f"{tonnes(key)} t"
+        trials = np.arange(-1, len(el["ilc"]["max_load_error"]))
+        per = lambda s, name: [s["pd"][name]] + list(s["ilc"][name])  # noqa: E731
+        axes[0].semilogy(trials, per(el, "max_load_error"), "o-", color=c, label=f"elastic {label}")
+        axes[0].semilogy(trials, per(rg, "max_load_error"), "s--", color=c, lw=0.8, ms=3, label=f"rigid {label}")
+        axes[1].plot(trials, np.asarray(per(el, "max_peak_dynamic_tension")) / 1e3, "o-", color=c,
+                     label=f"peak, elastic {label}")
+        axes[1].plot(trials, [max(q) / 1e3 for q in per(el, "quasi_static_tension")], ":", color=c,
+                     label=f"quasi-static {label}")
+        axes[1].plot(trials, [max(t) / 1e3 for t in per(rg, "max_cable_tension")], "s--", color=c, lw=0.8, ms=3,
+                     label=f"max, rigid {label}")
+        axes[2].plot(trials, [max(d) for d in per(el, "slack_duration")], "o-", color=c, label=f"elastic {label}")
+    axes[0].set_ylabel("max |P - P_d| [m]")
+    _no_minor_labels(axes[0])
+    axes[1].set_ylabel("cable tension [kN] (largest rope)")
+    axes[2].set_ylabel("slack duration [s] (longest rope)")
+    for ax, title in zip(axes, ("max load error per trial", "peak tension per trial", "slack per trial")):
+        ax.set_xlabel("trial j (-1 = PD)")
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=6, ncol=1 if ax is axes[2] else 2)
+    fig.suptitle(f"Elastic vs rigid plant, same controllers and gains - {names[0]} vs {names[1]}", fontsize=10)
+    return _save(fig, path, left=0.06, wspace=0.3, top=0.86)
+
+
 def _configuration_figures(logs: dict, summary: dict, compare: int, label: str, path) -> list[str]:
     """Every figure of one configuration; ``path(stem)`` is the file of each."""
     light, heavy = logs[LIGHT_KEY], logs[HEAVY_KEY]
@@ -253,4 +287,9 @@ def make_all(all_logs: dict, summaries: dict, compare: int, out: Path) -> list[s
         label = f"{cfg} (theta = {angle:g} deg)" if angle is not None else cfg
         names += _configuration_figures(logs, summaries[cfg], compare, label,
                                         lambda stem, cfg=cfg: out / f"{cfg}_{stem}.png")
+    for cfg, logs in all_logs.items():
+        twin = CONFIGURATIONS[cfg].rigid_twin if cfg in CONFIGURATIONS else None
+        if twin in summaries:
+            names.append(elastic_vs_rigid(summaries[cfg], summaries[twin], (cfg, twin),
+                                          out / f"{cfg}_vs_{twin}.png"))
     return names

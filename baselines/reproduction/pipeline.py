@@ -22,7 +22,12 @@ SCHEMA = (
     "configurations.<name>.payloads.<kg>.ilc.<metric> is a list over trials (trial 0 first); "
     ".pd.<metric> is the single PD trial's value. Maxima are over the trial of |.|: joint errors "
     "[rad, m], velocity errors [rad/s, m/s], lateral forces and cable tensions [N] (tension = -winch "
-    "force incl. disturbance), powers |tau q_dot| [W] of the applied control, max_abs_torque [N m, N]."
+    "force incl. disturbance), powers |tau q_dot| [W] of the applied control, max_abs_torque [N m, N]. "
+    "On the elastic plant (settings.cable = 'elastic') the tensions are the ropes' at each step's end (>= 0), "
+    "and each run adds .rope (rope_stiffness [N], rope_damping, winch_mass [kg], n_substeps) and per trial, per "
+    "rope: slack_duration [s], snap_events, peak_dynamic_tension [N] (over the sub-steps), quasi_static_tension "
+    "[N] (the rigid plant's along the reference), dynamic_amplification (peak / quasi-static), with "
+    "total_snap_events, max_peak_dynamic_tension and max_dynamic_amplification."
 )
 
 

@@ -8,15 +8,15 @@ from __future__ import annotations
 
 import math
 
-from . import differences, study_findings
+from . import differences, elastic_findings, study_findings
 from .claims import claim_labels, winch_power_below_pd
 from .comparison import comparison_rows
-from .configs import LIGHT, LIGHT_KEY
+from .configs import ELASTIC, LIGHT, LIGHT_KEY
 from .runs import SUMMARY_SLACK
 from .text_format import fmt, kw_list, payload_label, table, yes
 
 #: Settings of a configuration listed in the report's Configurations table (fields of ``Configuration``).
-SETTINGS_ROWS = ("gains", "omega", "zeta", "gain_payload_mass", "luffing_angle_deg", "feedforward", "beta_slope",
+SETTINGS_ROWS = ("cable", "gains", "omega", "zeta", "gain_payload_mass", "luffing_angle_deg", "feedforward", "beta_slope",
                  "robust_gain", "lam")
 #: Settings a configuration with eq. 99 gains does not use.
 UNUSED_WITH_PAPER_GAINS = ("omega", "zeta", "gain_payload_mass")
@@ -50,8 +50,19 @@ def intro(metrics: dict) -> list[str]:
         f"Trial numbering: trial 0 is the ILC's first run (no memory: T_{{-1}} and beta(0) = 1, identical to "
         f"PD); the paper's \"5th iteration\" is our trial {c}, after five learning updates (Fig. 25's caption "
         "calls it the sixth). PD is run once per payload: its trials would all be the same. Every run "
-        f"completes: env kwargs `{metrics['env_kwargs']}`; slack steps are counted, not fatal.\n",
+        f"completes: env kwargs `{metrics['env_kwargs']}`; slack steps are counted, not fatal"
+        + _elastic_intro(metrics) + ".\n",
     ]
+
+
+def _elastic_intro(metrics: dict) -> str:
+    """The intro's note on the configurations that run on the elastic plant ("" if none)."""
+    elastic = [x for x, cfg in metrics["configurations"].items() if cfg["settings"].get("cable") == ELASTIC]
+    if not elastic:
+        return ""
+    verb = "adds" if len(elastic) == 1 else "add"
+    return (". " + ", ".join(f"`{x}`" for x in elastic) + f" {verb} `cable=\"{ELASTIC}\"`: the elastic-cable plant "
+            "(docs/model.md s. 10), whose ropes stretch, go slack and snap taut, and on which slack is physics")
 
 
 def _setting_cell(cfg: dict, key: str) -> str:
@@ -64,6 +75,10 @@ def _setting_cell(cfg: dict, key: str) -> str:
     if key == "robust_gain":
         E = _light(cfg)["gains"]["robust_gain"]
         value = f"{fmt(E[0])} N m slewing, {fmt(E[3])} N winch" + (" (default)" if value is None else "")
+    if key == "cable" and value == ELASTIC:
+        rope = _light(cfg)["rope"]
+        value = (f"{value} (EA {fmt(rope['rope_stiffness'])} N, damping {fmt(rope['rope_damping'])}, "
+                 f"winch {fmt(rope['winch_mass'])} kg)")
     if key in UNUSED_WITH_PAPER_GAINS and settings["gains"] == "paper":
         value = "(unused: eq. 99)"
     return str(value)
@@ -124,7 +139,8 @@ def headline_section(metrics: dict) -> list[str]:
         "## Max load position error per trial [m]\n",
         table(["config", "payload", "PD"] + trials + [f"ILC {c} / PD"],
               _per_run_rows(cfgs, lambda run: _load_error_cells(run, c))) + "\n",
-        "Slack steps (control steps with a cable tension < 0 at some RK4 stage) per trial:\n",
+        "Slack steps (control steps with a cable tension < 0 at some RK4 stage; on the elastic plant, with a rope "
+        "slack at the step's end or snapping taut during it) per trial:\n",
         table(["config", "payload", "PD"] + trials + ["ideal (inverse dynamics along q_d)"],
               _per_run_rows(cfgs, _slack_cells)) + "\n",
         "Trial 0 of the ILC against the PD run (largest |tau difference| over the trial, all payloads): "
@@ -196,7 +212,7 @@ def render(metrics: dict, figures: list[str]) -> str:
     """The whole report.md, from ``metrics.json``'s dict and the figure file names."""
     lines = intro(metrics) + configurations_section(metrics) + headline_section(metrics)
     lines += claims_section(metrics) + comparison_section(metrics) + sensitivity_section(metrics)
-    lines += studies_sections(metrics)
+    lines += elastic_findings.elastic_section(metrics) + studies_sections(metrics)
     lines += ["## Where and why our numbers differ\n"] + differences.discrepancies(metrics)
     lines += ["## Figures\n"] + [f"![{f}]({f})\n" for f in figures]
     return "\n".join(lines)

@@ -28,7 +28,17 @@ SUMMARY_METRICS = {
                       "max_lateral_force", "max_cable_tension", "min_cable_tension", "max_power", "energy_used")},
     SUMMARY_SLACK: TRIAL_METRICS_SLACK,
     "steps": "steps",
+    # the elastic plant's rope metrics (cpmmc_gym.metrics.rope_metrics), per rope (3,) unless total/max
+    **{k: k for k in ("slack_duration", "snap_events", "total_snap_events", "peak_dynamic_tension",
+                      "max_peak_dynamic_tension", "quasi_static_tension", "dynamic_amplification",
+                      "max_dynamic_amplification")},
 }
+#: The summary names of :data:`SUMMARY_METRICS` that only the elastic plant reports (its rope metrics).
+ROPE_SUMMARY_METRICS = ("slack_duration", "snap_events", "total_snap_events", "peak_dynamic_tension",
+                        "max_peak_dynamic_tension", "quasi_static_tension", "dynamic_amplification",
+                        "max_dynamic_amplification")
+#: The fields of ``CPMMCParams`` that set the elastic plant's rope and winch, recorded in its run summaries.
+ROPE_PARAMS = ("rope_stiffness", "rope_damping", "winch_mass")
 
 
 def slack_steps(result: TrialResult) -> int:
@@ -60,9 +70,19 @@ def _slack_interval(result: TrialResult) -> list[float] | None:
     return [float(result.log["t"][k[0]]), float(result.log["t"][k[-1]])] if k.size else None
 
 
+def _has_rope_metrics(results: Sequence[TrialResult]) -> bool:
+    # the elastic plant reports its rope metrics in every trial, the rigid plant in none
+    key = SUMMARY_METRICS[ROPE_SUMMARY_METRICS[0]]
+    present = {key in r.metrics for r in results}
+    if len(present) > 1:
+        raise ValueError(f"rope metrics ({key!r}) in some trials of a run but not in others")
+    return present == {True}
+
+
 def trial_summary(results: Sequence[TrialResult]) -> dict:
-    """Per-trial lists of the metrics the report needs (one entry per trial)."""
-    out = {name: [r.metrics[key] for r in results] for name, key in SUMMARY_METRICS.items()}
+    """Per-trial lists of the metrics the report needs (one entry per trial); the rope metrics on the elastic plant."""
+    names = [n for n in SUMMARY_METRICS if n not in ROPE_SUMMARY_METRICS or _has_rope_metrics(results)]
+    out = {name: [r.metrics[SUMMARY_METRICS[name]] for r in results] for name in names}
     out["max_abs_torque"] = [_max_abs_torque(r) for r in results]
     out["termination_reason"] = [r.termination_reason for r in results]
     out["slack_interval_s"] = [_slack_interval(r) for r in results]
@@ -107,6 +127,15 @@ def ideal_reference(env) -> dict:
     }
 
 
+def rope_settings(env) -> dict | None:
+    """The elastic plant's rope and winch as the env used them, and its RK4 sub-steps; None on the rigid plant."""
+    u = env.unwrapped
+    params = u.model.params
+    if not params.elastic:
+        return None
+    return {**{name: float(getattr(params, name)) for name in ROPE_PARAMS}, "n_substeps": int(u.setup.n_substeps)}
+
+
 def _trial0_minus_pd(ilc_res: Sequence[TrialResult], pd_res: TrialResult) -> float:
     # ILC trial 0 must be PD (same T_{-1}, beta(0) = 1, no sign term): largest |tau difference| on the logs
     if not len(pd_res.log["tau"]):
@@ -136,6 +165,9 @@ def run_payload(cfg: Configuration, payload_mass: float, n_trials: int, seed: in
         "gains": {"kp": ilc.kp0.tolist(), "kd": ilc.kd0.tolist(), "robust_gain": ilc.robust_gain.tolist(),
                   "lam": ilc.lam.tolist()},
     }
+    rope = rope_settings(env)
+    if rope is not None:
+        summary["rope"] = rope
     env.close()
     return summary, {"pd": pd_res.log, "ilc": [r.log for r in ilc_res]}
 
