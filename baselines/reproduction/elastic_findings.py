@@ -11,7 +11,7 @@ from .claims import CLAIM_SHORT, flat_checks
 from .configs import ELASTIC, tonnes
 from .runs import SUMMARY_SLACK
 from .studies import diverges
-from .text_format import fmt, join, kn, payload_label, table, yes
+from .text_format import fmt, join, kn, kw_list, payload_label, table, yes
 
 #: Columns of the section's table after config, payload and run.
 COLUMNS = ("max load error rigid [m]", "max load error elastic [m]", "slack steps rigid / elastic",
@@ -69,7 +69,8 @@ def _learning_text(key: str, elastic: dict, rigid: dict, c: int) -> str:
             f"**not falling in every trial**: smallest at trial {best} ({fmt(e[best])} m), "
             f"{fmt(e[-1])} m at the last trial ({100 * (e[-1] / e[best] - 1):.0f} % above its best)")
     return (f"{payload_label(key)}: PD {fmt(pd)} m (rigid {fmt(pdr)} m); ILC per trial {join(e)} m "
-            f"(rigid {join(er)} m); it {verdict}; {tail}")
+            f"(rigid {join(er)} m); it {verdict}; {tail}; elastic / rigid error {fmt(e[c] / er[c])} at trial {c}, "
+            f"{fmt(e[-1] / er[-1])} at the last trial")
 
 
 def _slack_text(key: str, elastic: dict, rigid: dict) -> str:
@@ -90,6 +91,18 @@ def _snap_text(key: str, elastic: dict, rigid: dict) -> str:
             f"DAF {fmt(dafs[j])} against a quasi-static {kn(max(il['quasi_static_tension'][j]))} kN (the rigid plant's "
             f"largest tension in that trial: {kn(rigid_max)} kN); DAF per trial {join(dafs)}, PD "
             f"{fmt(elastic['pd']['max_dynamic_amplification'])}")
+
+
+def _winch_power_text(elastic_cfg: dict, c: int) -> str:
+    """Peak winch powers, ILC trial ``c`` vs PD, at every payload where the elastic ILC's is not below PD's."""
+    out = []
+    for key, ok in elastic_cfg["checks"]["ilc_peak_winch_power_below_pd"].items():
+        if not ok:
+            run = elastic_cfg["payloads"][key]
+            out.append(f"{payload_label(key)} ILC {kw_list(run['ilc']['max_power'][c][3:6])} kW vs PD "
+                       f"{kw_list(run['pd']['max_power'][3:6])} kW")
+    return ("; peak winch powers (winches 1-3) where the elastic ILC's is not below PD's, trial "
+            f"{c}: " + "; ".join(out)) if out else ""
 
 
 def _claims_text(elastic_cfg: dict, rigid_cfg: dict) -> str:
@@ -120,7 +133,7 @@ def findings(metrics: dict) -> list[str]:
                 "needs in that rope along the reference over the trial (docs/model.md s. 10.10), the largest over "
                 "the ropes; it exceeds 1 from a snap, but also when a rope carries more of the load than the "
                 "reference plans for it (a tracking error shares the load differently), with no snap at all.\n",
-                f"* **Claims.** {_claims_text(el_cfg, rg_cfg)}.\n"]
+                f"* **Claims.** {_claims_text(el_cfg, rg_cfg)}{_winch_power_text(el_cfg, c)}.\n"]
     return out
 
 

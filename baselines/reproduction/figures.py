@@ -244,7 +244,10 @@ def elastic_vs_rigid(elastic, rigid, names, path):
     _no_minor_labels(axes[0])
     axes[1].set_ylabel("cable tension [kN] (largest rope)")
     axes[2].set_ylabel("slack duration [s] (longest rope)")
+    from matplotlib.ticker import MaxNLocator
+
     for ax, title in zip(axes, ("max load error per trial", "peak tension per trial", "slack per trial")):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("trial j (-1 = PD)")
         ax.set_title(title, fontsize=9)
         ax.legend(fontsize=6, ncol=1 if ax is axes[2] else 2)
