@@ -51,7 +51,7 @@ TARGET_KERNEL_US = 0.05  # issue 11, 2 threads, 6-input plant
 BATCH = 1024
 KERNEL_BATCHES = (1024, 16384)
 DT = 0.01
-N_SUBSTEPS = TrialSetup.n_substeps  # the env's default
+N_SUBSTEPS = TrialSetup().n_substeps  # the rigid env's default (resolved from None)
 
 
 # ---------------------------------------------------------------------------

@@ -373,12 +373,14 @@ class CPMMCEnv(gym.Env):
 
     def step(self, action):
         a = action
-        # float64 only on the fast path: a float32 action would compile a second specialization of the whole
-        # step kernel tree (tens of seconds cold); converting 6 numbers costs nothing
+        # the kernel sees float64 only: a float32 action would compile a second specialization of the whole
+        # step kernel tree (tens of seconds cold); converting 6 numbers costs well under a microsecond
         if not (
-            type(a) is np.ndarray and a.shape == self._action_shape and a.dtype.char == "d" and a.flags.c_contiguous
+            type(a) is np.ndarray and a.shape == self._action_shape and a.dtype.char in "fd" and a.flags.c_contiguous
         ):
             a = as_action_array(action, self._action_shape)
+        elif a.dtype.char == "f":
+            a = a.astype(np.float64)
         if self._done:
             if not self._was_reset:
                 raise RuntimeError("CPMMCEnv.step() called before reset(): call reset() first")

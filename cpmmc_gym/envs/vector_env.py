@@ -317,10 +317,12 @@ class CPMMCVectorEnv(VectorEnv):
 
     def step(self, actions):
         a = actions
-        # float64 only on the fast path: other dtypes are converted once, so the kernel compiles one specialization
-        if not (type(a) is np.ndarray and a.shape == self._action_shape and a.dtype.char == "d"
+        # the kernel sees float64 only (one compiled specialization); float32 is converted, anything else validated
+        if not (type(a) is np.ndarray and a.shape == self._action_shape and a.dtype.char in "fd"
                 and a.flags.c_contiguous):
             a = as_action_array(actions, self._action_shape, "actions")
+        elif a.dtype.char == "f":
+            a = a.astype(np.float64)
         # NEXT_STEP autoreset: envs that ended on the previous step restart in the kernel, their action ignored
         if self._n_pending:
             self._draw_for_new_trials(np.flatnonzero(self._pending))
