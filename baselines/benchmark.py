@@ -54,6 +54,8 @@ COLUMNS = [
     "max_lateral_force", "max_cable_tension", "peak_power", "energy", "slack_steps", "termination_reason",
     "wall_time",
 ]
+#: Columns the elastic-cable plant adds (``--env-kwargs '{"cable": "elastic"}'``): rope slack and snap loads.
+ELASTIC_COLUMNS = ["slack_duration", "snap_events", "peak_dynamic_tension", "dynamic_amplification"]
 
 
 # --------------------------------------------------------------- controllers
@@ -155,7 +157,8 @@ def write_results(rows: list[dict], prefix: str | os.PathLike, meta: dict | None
     p.parent.mkdir(parents=True, exist_ok=True)
     csv_path, json_path = p.with_name(p.name + ".csv"), p.with_name(p.name + ".json")
     with open(csv_path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        extra = [c for c in ELASTIC_COLUMNS if any(c in r for r in rows)]
+        w = csv.DictWriter(f, fieldnames=COLUMNS[:-2] + extra + COLUMNS[-2:], extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
     with open(json_path, "w") as f:

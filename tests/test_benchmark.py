@@ -153,3 +153,16 @@ def test_episode_row_uses_the_shared_headline_numbers():
     e = np.asarray(res.metrics["max_joint_error"])
     assert h["max_slewing_error"] == e[:3].max() and h["max_cable_error"] == e[3:6].max()
     assert h["peak_power"] == max(res.metrics["max_power"]) and "max_cylinder_error" not in h
+
+
+def test_elastic_plant_rows_carry_slack_and_snap_loads(tmp_path):
+    """The benchmark on the elastic plant writes its rope metrics (issue 10, item 3)."""
+    from baselines.benchmark import write_results
+
+    rows = run_benchmark(parse_specs(["pd"]), episodes=1, env_kwargs={"cable": "elastic", "duration": 0.5})
+    (row,) = rows
+    assert row["snap_events"] >= 0 and row["slack_duration"] >= 0.0
+    assert row["peak_dynamic_tension"] >= row["max_cable_tension"] > 0.0
+    csv_path, _ = write_results(rows, tmp_path / "elastic")
+    header = csv_path.read_text().splitlines()[0].split(",")
+    assert {"slack_duration", "snap_events", "peak_dynamic_tension", "dynamic_amplification"} <= set(header)

@@ -239,3 +239,14 @@ def test_training_cli_rejects_bad_arguments_naming_the_flag(argv, flag, tmp_path
     assert exc.value.code == 2
     assert flag in capsys.readouterr().err
     assert not out.exists()  # validated before the run directory is made
+
+
+def test_training_on_the_elastic_plant_evaluates_on_it_too(tmp_path):
+    from training.train_residual import main
+
+    result = main(["--algo", "ppo", "--cable", "elastic", "--total-steps", "64", "--n-envs", "2", "--n-steps", "32",
+                   "--batch-size", "32", "--n-epochs", "1", "--net-arch", "8", "--eval-freq", "1000000",
+                   "--out", str(tmp_path / "el"), "--no-progress", "--no-tensorboard", "--verbose", "0"])
+    assert result["env_kwargs"]["cable"] == "elastic" and result["env_kwargs"]["terminate_on_slack"] is None
+    (row,) = result["final_evaluation"]
+    assert "snap_events" in row and "dynamic_amplification" in row  # evaluated on the elastic plant

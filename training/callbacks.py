@@ -137,7 +137,9 @@ class PaperTrialEvalCallback(BaseCallback):
 
     def evaluate(self) -> list[dict]:
         """One deterministic trial per load, all loads side by side in one vector env (the vector runner)."""
-        env = make_eval_vector_env(self.masses)
+        # the evaluation runs on the training plant (rigid or elastic cables)
+        plant = {k: v for k, v in self.config.get("env_kwargs", {}).items() if k == "cable"}
+        env = make_eval_vector_env(self.masses, plant)
         try:
             ctrl = build_residual_controller(self.model, self.config, env)
             results = run_vector_trials(env, ctrl, 1, seed=0)

@@ -123,6 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward-weights", type=_reward_weights, default=None,
                    help='JSON dict for the env\'s reward_weights, e.g. \'{"effort": 0.1, "lateral": 0.1}\'')
     p.add_argument("--no-terminate-on-slack", action="store_true", help="train without ending episodes on slack")
+    p.add_argument("--cable", choices=("rigid", "elastic"), default="rigid",
+                   help="the plant: rigid cables (the paper's) or elastic ropes that go slack and snap taut; "
+                        "training and the periodic evaluation run on the same plant")
     p.add_argument("--eval-freq", type=POSITIVE_INT, default=20_000,
                    help="timesteps between evaluations (at least one vector step, --n-envs)")
     p.add_argument("--eval-masses", type=POSITIVE, nargs="+", default=[3000.0],
@@ -245,6 +248,10 @@ def main(argv=None) -> dict:
     env_kwargs = {}
     if args.no_terminate_on_slack:
         env_kwargs["terminate_on_slack"] = False
+    if args.cable != "rigid":
+        env_kwargs["cable"] = args.cable
+        if not args.no_terminate_on_slack:
+            env_kwargs["terminate_on_slack"] = None  # the elastic plant's default: slack is costed, not terminated
     if args.tracking_scale is not None:
         env_kwargs["tracking_scale"] = args.tracking_scale
     if args.reward_weights is not None:
