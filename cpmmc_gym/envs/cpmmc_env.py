@@ -313,9 +313,11 @@ class CPMMCEnv(gym.Env):
         self._log64 = np.empty((1, max(K, 1), lay.width(s.log_step64_layout)))
         self._log32 = np.empty((1, max(K, 1), lay.width(s.log_step32_layout)), dtype=np.float32)
         # the kernel's arguments but the state, action, step, disturbance and outputs, bound once
+        # writable copies, typed like the vector env's per-thread copies: read-only arrays would make numba
+        # compile a second specialization of the whole step kernel tree (cold compile time)
         self._kernel_constants = (
-            s.ref_table, self._mass, self._p, self._actuated, s.settings, s.action_limit, s.obs_low, s.obs_high,
-            self._scratch,
+            np.array(s.ref_table), self._mass, np.array(self._p), self._actuated, s.settings, s.action_limit,
+            s.obs_low, s.obs_high, self._scratch,
         )
         self._log_args = (self._log_state, self._log64, self._log32, 0, self.record_log, s.rope)
         # info entries: slices of the info record (layouts.info_record_layout), bound once

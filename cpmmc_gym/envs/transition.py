@@ -343,6 +343,9 @@ def vector_step_kernel(
         ref_rows = np.empty((2, w_ref))
         obs_i = np.empty(n_obs, dtype=np.float32)
         row = np.empty(w_info)
+        # a typed int64 zero, not the literal 0: a literal would compile a second specialization of the whole
+        # env step tree (the single env passes a runtime k)
+        first_row = np.int64(0)
         p_c = _thread_copy(p)
         settings_c = _thread_copy(settings)
         limit_c = _thread_copy(action_limit)
@@ -380,7 +383,7 @@ def vector_step_kernel(
                     ref_rows[0, j] = ref[r, ki, j]
                     ref_rows[1, j] = ref[r, ki + 1, j]
                 code = env_step_kernel(
-                    x, a, ki, 0, d_k, ref_rows, mass[i], p_c, actuated, settings_c, limit_c, low_c, high_c,
+                    x, a, ki, first_row, d_k, ref_rows, mass[i], p_c, actuated, settings_c, limit_c, low_c, high_c,
                     scratch, obs_i, row, info[i, i_max_err], log_state,
                     log64, log32, i, record, rope,
                 )

@@ -392,7 +392,7 @@ class TrialSetup:
         state0 = np.empty((2, self.state_width))
         obs0 = np.empty(n_obs, dtype=np.float32)
         info0 = np.empty(lay.width(self.info_layout))
-        st = tr.env_reset_kernel(state0, self.ref_table, self.params.payload_mass, self.params.vector(), dof == 9,
+        st = tr.env_reset_kernel(state0, np.array(self.ref_table), self.params.payload_mass, np.array(self.params.vector()), dof == 9,
                                  self.settings, tr.make_scratch(dof), obs0, info0, np.empty((1, 1, 1)), 0, False,
                                  self.rope)
         if st != 0 or not (np.all(obs0 >= self.obs_low_f32) and np.all(obs0 <= self.obs_high_f32)):
