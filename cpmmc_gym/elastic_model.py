@@ -176,19 +176,10 @@ class ElasticCPMMCModel(CPMMCModel):
         n = q.shape[0]
         m = self._mass(payload_mass, n)
         par = self.params
-        jbar = par.boom_inertia_luffing
+        th, _, a, cc = self._boom_inertias(q)
+        kin_booms = 0.5 * (a * v[:, 0:3] ** 2).sum(1)
         if self._actuated:
-            th = np.empty((n, 3))
-            d1 = np.empty((n, 3))
-            for i in range(n):
-                for c in range(3):
-                    th[i, c], d1[i, c], _ = luffing_angle_from_cylinder(q[i, 6 + c], self._p)
-            a = jbar * np.cos(th) ** 2 + par.turret_inertia
-            cc = jbar * d1**2
-            kin_booms = 0.5 * (a * v[:, 0:3] ** 2).sum(1) + 0.5 * (cc * v[:, 6:9] ** 2).sum(1)
-        else:
-            th = np.full((n, 3), par.luffing_angle)
-            kin_booms = 0.5 * par.slewing_inertia(par.luffing_angle) * (v[:, 0:3] ** 2).sum(1)
+            kin_booms = kin_booms + 0.5 * (cc * v[:, 6:9] ** 2).sum(1)
         kinetic = 0.5 * m * (Pd**2).sum(1) + 0.5 * par.winch_mass * (v[:, 3:6] ** 2).sum(1) + kin_booms
         grav = m * par.gravity * P[:, 2] + (par.boom_mass * par.gravity * par.boom_cog_distance * np.sin(th)).sum(1)
         tips = self.boom_tips(q).reshape(n, 3, 3)
@@ -197,6 +188,24 @@ class ElasticCPMMCModel(CPMMCModel):
         if b:
             return kinetic, grav, elastic
         return float(kinetic[0]), float(grav[0]), float(elastic[0])
+
+    def _boom_inertias(self, q):
+        """Per crane (N, 3): luffing angle theta, d theta / d l_c, slewing inertia a and luffing inertia c.
+
+        Fixed luffing: theta is the constant angle, d theta / d l_c = 0, c = 0.
+        """
+        par = self.params
+        n = q.shape[0]
+        if not self._actuated:
+            th = np.full((n, 3), par.luffing_angle)
+            return th, np.zeros((n, 3)), np.full((n, 3), par.slewing_inertia(par.luffing_angle)), np.zeros((n, 3))
+        th = np.empty((n, 3))
+        d1 = np.empty((n, 3))
+        for i in range(n):
+            for c in range(3):
+                th[i, c], d1[i, c], _ = luffing_angle_from_cylinder(q[i, 6 + c], self._p)
+        jbar = par.boom_inertia_luffing
+        return th, d1, jbar * np.cos(th) ** 2 + par.turret_inertia, jbar * d1**2
 
     # ------------------------------------------------------------ integration
     def plant_step(
@@ -352,22 +361,13 @@ class ElasticCPMMCModel(CPMMCModel):
         e = r / np.linalg.norm(r, axis=2, keepdims=True)
         ang = par.home_headings[None, :] + q2[:, 0:3]
         nrm = np.stack([-np.sin(ang), np.cos(ang), np.zeros_like(ang)], axis=2)
-        jbar = par.boom_inertia_luffing
+        th, d1, a, cc = self._boom_inertias(q2)
         if self._actuated:
-            th = np.empty((n, 3))
-            d1 = np.empty((n, 3))
-            for i in range(n):
-                for c in range(3):
-                    th[i, c], d1[i, c], _ = luffing_angle_from_cylinder(q2[i, 6 + c], self._p)
-            a = jbar * np.cos(th) ** 2 + par.turret_inertia
-            cc = jbar * d1**2
             u = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=2)
             L = par.boom_length
             dA_dlc = d1[..., None] * (-L * np.sin(th)[..., None] * u + L * np.cos(th)[..., None] * np.array([0, 0, 1.0]))
             boom_lc = (e * dA_dlc).sum(2) ** 2 / cc
         else:
-            th = np.full((n, 3), par.luffing_angle)
-            a = np.full((n, 3), par.slewing_inertia(par.luffing_angle))
             boom_lc = np.zeros((n, 3))
         rho = par.boom_length * np.cos(th) - par.boom_foot_offset
         boom_phi = (rho * (e * nrm).sum(2)) ** 2 / a

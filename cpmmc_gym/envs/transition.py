@@ -245,6 +245,18 @@ def _thread_copy(a):
     return a.copy()
 
 
+@njit(**ENV_JIT_OPTIONS)
+def _write_back(i, x, obs_i, row, state, obs, info):
+    """Env i's results, computed in its thread's working copies, written to the shared outputs element by element."""
+    for j in range(x.shape[1]):
+        state[0, j, i] = x[0, j]
+        state[1, j, i] = x[1, j]
+    for j in range(obs_i.shape[0]):
+        obs[i, j] = obs_i[j]
+    for j in range(row.shape[0]):
+        info[i, j] = row[j]
+
+
 @njit(parallel=True, **ENV_JIT_OPTIONS)
 def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated, settings, obs, info, record,
                         log_state, rope=None):
@@ -278,13 +290,7 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated
                 code = env_reset_kernel(x, ref_rows, mass[i], p_c, actuated, settings_c, scratch, obs_i, row,
                                         log_state, i, record, rope)
                 bad += code != OK
-                for j in range(w_state):
-                    state[0, j, i] = x[0, j]
-                    state[1, j, i] = x[1, j]
-                for j in range(n_obs):
-                    obs[i, j] = obs_i[j]
-                for j in range(w_info):
-                    info[i, j] = row[j]
+                _write_back(i, x, obs_i, row, state, obs, info)
                 trial[i] += 1
                 k[i] = 0
     return bad
@@ -399,12 +405,6 @@ def vector_step_kernel(
                 clipped[i] = sc[S_CLIPPED] > 0.0
                 pending[i] = term | trunc
                 ended_here += term | trunc
-            for j in range(w_state):
-                state[0, j, i] = x[0, j]
-                state[1, j, i] = x[1, j]
-            for j in range(n_obs):
-                obs[i, j] = obs_i[j]
-            for j in range(w_info):
-                info[i, j] = row[j]
+            _write_back(i, x, obs_i, row, state, obs, info)
         n_ended += ended_here
     return n_ended
