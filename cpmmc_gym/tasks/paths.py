@@ -93,12 +93,13 @@ class HelixParameters:
     """
 
     family: ClassVar[str] = "helix"
-    radius: float = 1.0
-    angular_rate: float = math.pi / 2
-    centre_x: float = 10.0
-    centre_y: float = 5.0 / math.sin(math.pi / 3)
-    start_height: float = 5.0
-    climb_rate: float = 2.0
+    # defaults: the paper's helix (eq. 97), as trajectory.HelixPath defines it
+    radius: float = HelixPath.radius
+    angular_rate: float = HelixPath.angular_rate
+    centre_x: float = HelixPath.centre_x
+    centre_y: float = HelixPath.centre_y
+    start_height: float = HelixPath.start_height
+    climb_rate: float = HelixPath.climb_rate
 
     def __post_init__(self) -> None:
         o = "HelixParameters"
