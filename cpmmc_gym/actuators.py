@@ -82,7 +82,11 @@ class ActuatorDynamics:
     slewing_lag: float = 0.0  # s, time constant T of T dtau/dt = tau_cmd - tau
     winch_lag: float = 0.0  # s
     cylinder_lag: float = 0.0  # s (9-input model only; cylinders have no friction here)
-    friction_velocity: float = 1e-3  # rad/s or m/s, regularisation of Coulomb friction
+    # rad/s or m/s, regularisation of Coulomb friction.  0.01: the force is held over a 10 ms step and the
+    # friction is evaluated at its start, so the Coulomb slope F_c / v_eps acts as an explicit damper, stable
+    # (no chatter about qdot = 0) while F_c dt / (v_eps m_eff) < 2: at v_eps = 0.01 that holds for the sampled
+    # winch friction up to 1 kN on loads from 2 t (0.5) and for the slewing bearings (J_eff >~ 1e4 kg m^2)
+    friction_velocity: float = 0.01
 
     def __post_init__(self) -> None:
         for name, (hi, unit, open_low) in _BOUNDS.items():

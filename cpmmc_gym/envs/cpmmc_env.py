@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -29,6 +29,12 @@ INFO_ARRAY_KEYS = STATE_INFO_ARRAY_KEYS + (
 #: the elastic plant's extra ``info`` entries of a step, per rope (3,): views of its rope record
 #: (``rope_slack``, stretch <= 0, is computed from ``rope_stretch``)
 ROPE_INFO_KEYS = ("rope_stretch", "rope_peak_tension", "rope_snaps")
+from ..actuators import ActuatorDynamics, ActuatorState
+
+if TYPE_CHECKING:
+    from ..tasks import Task, TaskDistribution, TaskSuite
+from .task_observation import TaskObservation
+from .task_source import TaskSource, check_task_arguments, max_steps_of, task_tables
 from .trial import (
     TrialLog, TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, requested_trial,
     trial_setup_arguments,
@@ -237,6 +243,18 @@ class CPMMCEnv(gym.Env):
     | `rope_stiffness` | float | None (1.8e7) | elastic only: axial rigidity EA of each rope [N]; None: `params.rope_stiffness` (a 20 mm 6x36 IWRC rope); with the rigid plant it raises |
     | `rope_damping` | float | None (0.02) | elastic only: damping ratio of each rope's axial mode (>= 0); None: `params.rope_damping`; with the rigid plant it raises |
     | `winch_mass` | float | None (1000.0) | elastic only: reflected inertia of each winch at the rope [kg]; None: `params.winch_mass`; with the rigid plant it raises |
+    | `actuator_dynamics` | ActuatorDynamics | None | friction of the slewing bearings and winches and first-order lags of the drives (`cpmmc_gym.actuators`, `docs/model.md` s. 13), between the (clipped) action and the joints; unknown to `model`; `info["tau_applied"]` is then the force reaching the joints; None: ideal actuators (the paper's) |
+    | `task` | Task, TaskSuite, TaskDistribution or str | None | a task per trial (`docs/model.md` s. 12.6): one `cpmmc_gym.tasks.Task`, a suite (`"validation"`, `"test"`, `"paper"`, a `.json` file; taken in order, `options={"task": i}` picks one) or a distribution (`"train"`: sampled from `np_random` at every reset, every sample feasible). The task sets the path, duration, nominal and true load, disturbance and its seeded noise, observation noise and model error, so `payload_mass`, `duration`, `disturbance`, `disturbance_noise_std`, `reference`, `observation_noise_std`, `nominal_params` and `actuator_dynamics` must keep their defaults. `info` at reset and the trial log hold `task` (its dict) and `task_index`; `env.n_steps`, `joint_reference`, `reference_path`, `true_params` and `task` follow the current trial |
+    | `reference_preview` | tuple of int | None | append to the observation, per horizon h [control steps], q_d(k+h) - q_d(k), q_d_dot(k+h), q_d_ddot(k+h), then the nominal load [t] (`observation_structure` names the slices; `docs/model.md` s. 12.6); None: the plain observation. `CPMMCTasks-v0` sets (0, 10, 25) |
+
+    ## Tasks
+
+    ``gym.make("CPMMCTasks-v0")`` is this env with ``task="train"`` and
+    ``reference_preview=(0, 10, 25)``: a task of the training distribution
+    per trial, with model error (the plant's load, boom and turret differ
+    from the nominal ``model``; friction and actuator lag act), and the
+    preview observation.  ``gym.make("CPMMCTasks-v0", task="test")`` runs
+    the frozen test suite in order.  ``CPMMC-v0`` keeps the paper's trial.
 
     ## Version History
 
@@ -246,7 +264,9 @@ class CPMMCEnv(gym.Env):
       rigid plant as before.)  (Attribute renames without a change of numbers:
       the observation slice ``load_error`` is now ``load_position_error``;
       ``env.reference``, a JointReference, is now ``env.joint_reference``,
-      the old name a deprecated alias.)
+      the old name a deprecated alias.)  (Opt-in, without a change of the
+      default: ``actuator_dynamics``, ``task`` and ``reference_preview``;
+      ``CPMMCTasks-v0`` registered.)
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
@@ -277,7 +297,12 @@ class CPMMCEnv(gym.Env):
         rope_stiffness: float | None = None,
         rope_damping: float | None = None,
         winch_mass: float | None = None,
+        actuator_dynamics: ActuatorDynamics | None = None,
+        task: Task | TaskSuite | TaskDistribution | str | None = None,
+        reference_preview: tuple[int, ...] | None = None,
     ):
+        if task is not None:
+            check_task_arguments(locals())  # before the setup: the task defines these
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -309,6 +334,28 @@ class CPMMCEnv(gym.Env):
         self._action_shape = (d,)
         # the trial log, preallocated once (a trial's log is copied out of it at the trial's end)
         K = self.n_steps if self.record_log else 0
+        # tasks (docs/model.md s. 12.6): a source of tasks, one per trial; buffers sized to its longest trial
+        self.task_source = TaskSource(task, s.params) if task is not None else None
+        self._task_tables = None
+        self._task_count = 0
+        self._times = s.times_ro
+        if self.task_source is not None:
+            self._max_steps = max_steps_of(self.task_source, s.dt)
+            K = self._max_steps if self.record_log else 0
+            self._times = np.arange(self._max_steps + 1) * s.dt
+            self._times.flags.writeable = False
+        self._obs_std = np.asarray(s.observation_noise_std, dtype=np.float64)
+        # friction and actuator lag of the plant (s. 13), unknown to the nominal model
+        self._actuators = ActuatorState(d, 1, s.dt)
+        if actuator_dynamics is not None:
+            self._actuators.configure(0, actuator_dynamics)
+        # the reference preview and nominal load appended to the observation (task envs, s. 12.6)
+        if reference_preview is not None:
+            self._task_obs = TaskObservation(d, reference_preview, s.obs_low_f32, s.obs_high_f32)
+            self.observation_space = spaces.Box(self._task_obs.low, self._task_obs.high, dtype=np.float32)
+            self.observation_structure = dict(self._task_obs.layout)
+        else:
+            self._task_obs = None
         self._log_state = np.empty((1, K + 1, lay.width(s.state_layout)))  # a batch of one env
         self._log64 = np.empty((1, max(K, 1), lay.width(s.log_step64_layout)))
         self._log32 = np.empty((1, max(K, 1), lay.width(s.log_step32_layout)), dtype=np.float32)
@@ -348,27 +395,36 @@ class CPMMCEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        j = requested_trial(options, seed)
+        j = requested_trial(options, seed, allowed=("trial", "task") if self.task_source is not None else ("trial",))
         self._trial = self._trial + 1 if j is None else j
         s = self.setup
-        self._dist = s.disturbance_for_trial(self.np_random)
-        self._state[:] = s.initial_state
         self._k = 0
         self._done = False
         self._was_reset = True
         self._termination_reason = None
+        self._actuators.reset(0)
+        if self.task_source is not None:
+            plain_obs, row = self._start_task(seed, options)
+        else:
+            self._dist = s.disturbance_for_trial(self.np_random)
+            self._state[:] = s.initial_state
+            if self.record_log:
+                self._log_state[0, 0] = s.initial_state_record
+            row = s.initial_info_record.copy()
+            plain_obs = s.initial_observation.copy()
         limit = _time_limit_of(self)
         self._log_limit = self.n_steps if limit is None else min(limit, self.n_steps)
-        if self.record_log:
-            self._log_state[0, 0] = s.initial_state_record
-        self._row = row = s.initial_info_record.copy()
+        self._row = row
         row.flags.writeable = False
         info = {"trial": self._trial, "t": 0.0, "k": 0, "payload_mass": self._nominal_mass}
         for key, sl in self._state_arrays:
             info[key] = row[sl]
-        info["load_error"] = s.initial_load_error
+        info["load_error"] = float(row[self._sc][S_LOAD_ERROR])
         info["termination_reason"] = None
-        self._last_obs = self._observation(s.initial_observation.copy())
+        if self._task_tables is not None:
+            info["task"] = self._task_tables.task.to_dict()
+            info["task_index"] = self._task_tables.index
+        self._last_obs = self._observation(plain_obs, 0)
         if self.render_mode == "human":
             self.render()
         return self._last_obs, info
@@ -395,6 +451,9 @@ class CPMMCEnv(gym.Env):
                 "termination_reason": self._termination_reason
             }
         k = self._k
+        if self._actuators.active:  # friction and lag act between the command and the joints (s. 13)
+            limit = self._kernel_constants[5]
+            a = self._actuators.apply(np.clip(a, -limit, limit)[None], self._state[1:2, : self.dof])[0]
         row = np.empty(self._w_info)
         obs = np.empty(self._n_obs, dtype=np.float32)
         code = tr.env_step_kernel(self._state, a, k, k, self._dist, *self._kernel_constants, obs, row, 0.0,
@@ -403,10 +462,10 @@ class CPMMCEnv(gym.Env):
             raise ValueError(f"action must be finite [N m, N]; got {np.asarray(action).tolist()}")
         row.flags.writeable = False
         self._row = row
-        if self._obs_noise:
-            obs = self._observation(obs)
-        self._last_obs = obs
         kk = k + 1
+        if self._obs_noise or self._task_obs is not None:
+            obs = self._observation(obs, kk)
+        self._last_obs = obs
         self._k = kk
         sc = row[self._sc].tolist()
         terminated = code != 0
@@ -456,23 +515,72 @@ class CPMMCEnv(gym.Env):
             raise RuntimeError("trial_log() needs record_log=True")
         if not self._was_reset:
             raise RuntimeError("trial_log() needs a reset() first")
+        tables = self._task_tables
         return build_trial_log(
             self.setup, self._log_state[0], self._log64[0], self._log32[0], self._k, self._termination_reason, self._trial,
-            self._nominal_mass, plant_mass=self._mass,
+            self._nominal_mass, plant_mass=self._mass, ref_table=None if tables is None else tables.ref_table,
+            times=self._times, extra=None if tables is None else {"task": tables.task.to_dict(),
+                                                                 "task_index": tables.index},
         )
 
     @property
     def true_params(self) -> CPMMCParams:
-        """The plant's true parameters, for analysis only (controllers get :attr:`model`, the nominal model)."""
+        """The plant's true parameters, for analysis only (controllers get :attr:`model`, the nominal model).
+
+        With ``task=``, those of the current trial's task."""
+        if self._task_tables is not None:
+            return self._task_tables.task.true_params(self.setup.params)
         return self.setup.params
 
+    @property
+    def task(self):
+        """The current trial's :class:`~cpmmc_gym.tasks.Task` (None without ``task=``)."""
+        return None if self._task_tables is None else self._task_tables.task
+
     # ------------------------------------------------------------ internals
-    def _observation(self, obs: np.ndarray) -> np.ndarray:
-        """``obs`` plus the configured seeded observation noise (in place), kept within the bounds."""
+    def _start_task(self, seed, options):
+        """Pick the trial's task, install its tables and start its initial state; returns (obs, info record)."""
+        src = self.task_source
+        if seed is not None:
+            self._task_count = 0
+        requested = None
+        if options and "task" in options:
+            requested = src.check_requested(options["task"])
+        task, index = src.pick(self.np_random, 0, self._task_count, 1, requested)
+        self._task_count += 1
+        t = task_tables(self.setup, task, max(self._trial, 0), index, self._max_steps)
+        self._task_tables = t
+        self.n_steps = t.n_steps
+        self.joint_reference = t.joint_reference
+        self.reference_path = t.path
+        self._mass = t.plant_mass
+        self._nominal_mass = t.nominal_mass
+        self._p = t.plant_vector
+        self._dist = t.dist_table
+        self._obs_std = np.asarray(t.observation_noise_std)
+        self._obs_noise = t.observation_noise_std > 0
+        self._actuators.configure(0, t.actuators)
+        self._actuators.reset(0)
+        c = self._kernel_constants
+        self._kernel_constants = (t.ref_table, t.plant_mass, t.plant_vector) + c[3:]
+        obs = np.empty(self._n_obs, dtype=np.float32)
+        row = np.empty(self._w_info)
+        st = tr.env_reset_kernel(self._state, t.ref_table, t.plant_mass, t.plant_vector, self._actuated,
+                                 self.setup.settings, self._scratch, obs, row, self._log_state, 0, self.record_log,
+                                 self.setup.rope)
+        if st != 0:
+            raise ValueError(f"the task's initial state is not a valid configuration (status {st})")
+        return obs, row
+
+    def _observation(self, obs: np.ndarray, k: int) -> np.ndarray:
+        """``obs`` plus the seeded observation noise (in place, within the bounds), then the task entries."""
         if self._obs_noise:
-            std = self.setup.observation_noise_std
+            std = self._obs_std
             obs += (self.np_random.standard_normal(obs.shape) * std).astype(np.float32)
-            np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
+            np.clip(obs, self.setup.obs_low_f32, self.setup.obs_high_f32, out=obs)
+        if self._task_obs is not None:
+            ref = self._kernel_constants[0]
+            obs = self._task_obs(obs, ref, min(k, self.n_steps), self.n_steps, self._nominal_mass)
         return obs
 
     # --------------------------------------------------------------- render

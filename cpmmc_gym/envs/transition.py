@@ -246,6 +246,13 @@ def _thread_copy(a):
 
 
 @njit(**ENV_JIT_OPTIONS)
+def _copy_row(table, r, out):
+    """Row ``r`` of a shared (R, n) table into a thread's own (n,) copy, element by element."""
+    for j in range(out.shape[0]):
+        out[j] = table[r, j]
+
+
+@njit(**ENV_JIT_OPTIONS)
 def _write_back(i, x, obs_i, row, state, obs, info):
     """Env i's results, computed in its thread's working copies, written to the shared outputs element by element."""
     for j in range(x.shape[1]):
@@ -258,12 +265,13 @@ def _write_back(i, x, obs_i, row, state, obs, info):
 
 
 @njit(parallel=True, **ENV_JIT_OPTIONS)
-def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated, settings, obs, info, record,
+def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, p_index, actuated, settings, obs, info, record,
                         log_state, rope=None):
     """Start the next trial of the envs with ``mask[i]``: :func:`env_reset_kernel` per env, trial + 1, k = 0.
 
     ``state`` (2, W, N) structure of arrays; ``obs`` (N, n_obs) float32,
-    ``info`` (N, info record), ``log_state`` (N, K + 1, .).  Returns the
+    ``info`` (N, info record), ``log_state`` (N, K + 1, .); env i's plant
+    parameters are ``p[p_index[i]]`` ((R, n_params)).  Returns the
     number of envs whose initial state is not valid (0 for every reference
     :class:`~cpmmc_gym.envs.trial.TrialSetup` accepts).
     """
@@ -280,10 +288,11 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated
         ref_rows = np.empty((1, ref.shape[2]))
         obs_i = np.empty(n_obs, dtype=np.float32)
         row = np.empty(w_info)
-        p_c = _thread_copy(p)
+        p_c = _thread_copy(p[0])
         settings_c = _thread_copy(settings)
         for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
             if mask[i]:
+                _copy_row(p, p_index[i], p_c)
                 r = ref_index[i]
                 for j in range(ref.shape[2]):
                     ref_rows[0, j] = ref[r, 0, j]
@@ -298,7 +307,7 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, actuated
 
 @njit(parallel=True, **ENV_JIT_OPTIONS)
 def vector_step_kernel(
-    actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p, actuated,
+    actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p, p_index, actuated,
     settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated, truncated, slack, clipped, codes,
     record, log_state, log64, log32, rope=None,
 ):
@@ -311,7 +320,8 @@ def vector_step_kernel(
     code and ``truncated`` at ``episode_steps[i]``; ``pending`` then marks the
     envs that ended.  Per env ``i``: the disturbance table
     ``dist[dist_index[i]]``, the reference table ``ref[ref_index[i]]``, the
-    payload mass ``mass[i]``.  ``state`` is (2, W, N), structure of arrays;
+    payload mass ``mass[i]``, the plant parameters ``p[p_index[i]]`` (``p`` (R, n_params): one row shared, or
+    one per env with tasks).  ``state`` is (2, W, N), structure of arrays;
     ``obs`` (N, n_obs) float32, ``info`` (N, info record) (its running max
     load error is read and updated), ``rewards`` (N,), the flags (N,) bool,
     ``codes`` (N,) int64; the logs (N, K + 1, .), (N, K, .).
@@ -352,7 +362,7 @@ def vector_step_kernel(
         # a typed int64 zero, not the literal 0: a literal would compile a second specialization of the whole
         # env step tree (the single env passes a runtime k)
         first_row = np.int64(0)
-        p_c = _thread_copy(p)
+        p_c = _thread_copy(p[0])
         settings_c = _thread_copy(settings)
         limit_c = _thread_copy(action_limit)
         low_c = _thread_copy(obs_low)
@@ -360,6 +370,8 @@ def vector_step_kernel(
         ended_here = 0
         for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
             r = ref_index[i]
+            if p.shape[0] > 1:
+                _copy_row(p, p_index[i], p_c)
             if pending[i]:
                 for j in range(w_ref):
                     ref_rows[0, j] = ref[r, 0, j]

@@ -39,20 +39,21 @@ DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "effort": 0.1, "lateral": 0.1}
 MAX_TRIAL = 2**62
 
 
-def requested_trial(options: dict | None, seed: int | None) -> int | None:
+def requested_trial(options: dict | None, seed: int | None, allowed: tuple[str, ...] = ("trial",)) -> int | None:
     """The trial index a ``reset`` asks for, shared by the single and the vector env.
 
     ``options={"trial": j}`` sets it explicitly (0 <= j < :data:`MAX_TRIAL`);
     a seeded reset starts a new, reproducible experiment at trial 0;
-    otherwise None (the next trial).
+    otherwise None (the next trial).  ``allowed`` lists the option keys the
+    env accepts (the task envs also take ``"task"``, checked by them).
     """
     if options is None:
         options = {}
     if not isinstance(options, Mapping):
         raise ValueError(f"reset options must be a dict such as {{'trial': 3}}, or None; got {options!r}")
-    unknown = set(options) - {"trial"}
+    unknown = set(options) - set(allowed)
     if unknown:
-        raise ValueError(f"reset options must be among ['trial'], got {sorted(map(repr, unknown))}")
+        raise ValueError(f"reset options must be among {list(allowed)}, got {sorted(map(repr, unknown))}")
     if "trial" in options:
         j = options["trial"]
         if not (is_integer(j) and 0 <= j < MAX_TRIAL):
@@ -329,17 +330,9 @@ class TrialSetup:
         self.times_ro.flags.writeable = False
         self.joint_reference = JointReference.from_path(self.model, path, self.times)
         self.phase = np.ascontiguousarray(self.times / self.duration)
-        jr = self.joint_reference
-        ref_cols = lay.reference_layout(dof)  # what the task kernel reads and info reports of the path
-        self.ref_table = np.empty((self.n_steps + 1, lay.width(ref_cols)))
-        # the rigid plant's cable tensions along the path per kg of load (the winch rows of the inverse dynamics
-        # see the load alone, docs/model.md s. 9.1): the elastic plant's initial stretch and quasi-static tension
-        tension_per_kg = -self.model.inverse_dynamics(jr.q, jr.q_dot, jr.q_ddot, payload_mass=1.0)[:, 3:6]
-        for key, values in (("q", jr.q), ("qdot", jr.q_dot), ("qddot", jr.q_ddot), ("P", jr.P), ("P_dot", jr.P_dot),
-                            ("phase", self.phase[:, None]), ("tension_per_kg", tension_per_kg)):
-            self.ref_table[:, ref_cols[key]] = values
+        self.ref_table = reference_table(self.model, self.joint_reference, self.phase)
         self.ref_table.setflags(write=False)
-        self.ref_layout = ref_cols
+        self.ref_layout = lay.reference_layout(dof)
         # RK4 sub-steps: 1 on the rigid plant (within nanometres of 16, tests/test_env_accuracy.py); on the
         # elastic plant the rule of docs/model.md s. 10.7 over the reference's states (its fastest rope mode)
         if self.n_substeps is None:
@@ -448,6 +441,22 @@ class TrialSetup:
         return termination_reason(code)
 
 
+def reference_table(model: CPMMCModel, jr: JointReference, phase: np.ndarray) -> np.ndarray:
+    """The reference table (K + 1, :func:`layouts.reference_layout`) the task kernel reads, of a joint reference.
+
+    ``phase`` (K + 1,) is t / T.  The column ``tension_per_kg`` holds the rigid plant's cable tensions along the
+    path per kg of load (the winch rows of the inverse dynamics see the load alone, docs/model.md s. 9.1): the
+    elastic plant's initial stretch and quasi-static tension.
+    """
+    ref_cols = lay.reference_layout(model.dof)
+    table = np.empty((jr.q.shape[0], lay.width(ref_cols)))
+    tension_per_kg = -model.inverse_dynamics(jr.q, jr.q_dot, jr.q_ddot, payload_mass=1.0)[:, 3:6]
+    for key, values in (("q", jr.q), ("qdot", jr.q_dot), ("qddot", jr.q_ddot), ("P", jr.P), ("P_dot", jr.P_dot),
+                        ("phase", np.asarray(phase)[:, None]), ("tension_per_kg", tension_per_kg)):
+        table[:, ref_cols[key]] = values
+    return table
+
+
 def trial_setup_arguments(namespace: dict) -> dict:
     """The :class:`TrialSetup` arguments found in ``namespace`` (an env ``__init__``'s ``locals()``)."""
     return {f.name: namespace[f.name] for f in fields(TrialSetup) if f.init}
@@ -455,7 +464,8 @@ def trial_setup_arguments(namespace: dict) -> dict:
 
 def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarray, log32: np.ndarray, k: int,
                     termination_reason: str | None, trial: int, payload_mass: float,
-                    ref_table: np.ndarray | None = None, plant_mass: float | None = None) -> TrialLog:
+                    ref_table: np.ndarray | None = None, plant_mass: float | None = None,
+                    times: np.ndarray | None = None, extra: dict | None = None) -> TrialLog:
     """The :class:`TrialLog` of one env's trial from its log buffers, up to step ``k``.
 
     ``log_state`` (K + 1, state record), ``log64`` (K, float64 step record)
@@ -486,7 +496,7 @@ def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarra
     st = setup.log_step64_layout
     s32 = setup.log_step32_layout
     data = {
-        "t": setup.times_ro[: k + 1],
+        "t": (setup.times_ro if times is None else times)[: k + 1],
         "q": ls[:, sl["q"]],
         "qdot": ls[:, sl["qdot"]],
         "q_desired": ref[: k + 1, rl["q"]],
@@ -515,6 +525,8 @@ def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarra
         snaps.flags.writeable = False
         data.update({"rope_stretch": stretch, "rope_slack": slack, "rope_peak_tension": lp[:, st["rope_peak_tension"]],
                      "rope_snaps": snaps, "quasi_static_tensions": qs})
+    if extra:
+        data.update(extra)
     return TrialLog(data)
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 from gymnasium import spaces
@@ -16,6 +16,12 @@ from ..trajectory import CartesianPath, JointReference
 from . import layouts as lay
 from .cpmmc_env import ROPE_INFO_KEYS
 from . import transition as tr
+from ..actuators import ActuatorDynamics, ActuatorState
+from .task_observation import TaskObservation
+
+if TYPE_CHECKING:
+    from ..tasks import Task, TaskDistribution, TaskSuite
+from .task_source import TaskSource, check_task_arguments, max_steps_of, task_tables
 from .trial import (
     TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, is_integer,
     requested_trial, trial_setup_arguments,
@@ -66,6 +72,9 @@ class CPMMCVectorEnv(VectorEnv):
     | `rope_stiffness` | float | None (1.8e7) | as in :class:`CPMMCEnv` (elastic only) |
     | `rope_damping` | float | None (0.02) | as in :class:`CPMMCEnv` (elastic only) |
     | `winch_mass` | float | None (1000.0) | as in :class:`CPMMCEnv` (elastic only) |
+    | `actuator_dynamics` | ActuatorDynamics | None | as in :class:`CPMMCEnv` (friction and lag, every env) |
+    | `task` | Task, TaskSuite, TaskDistribution or str | None | as in :class:`CPMMCEnv`, per env: env i of N takes a fixed suite's tasks i, i + N, ...; a distribution is sampled per env and trial; `payload_mass_range` and `payload_masses` must then be None; `infos["task_index"]` (-1 if sampled), `env.tasks` the current tasks; the buffers are sized to the longest task (`n_steps`) |
+    | `reference_preview` | tuple of int | None | as in :class:`CPMMCEnv` |
 
     ## Info
 
@@ -135,7 +144,15 @@ class CPMMCVectorEnv(VectorEnv):
         rope_stiffness: float | None = None,
         rope_damping: float | None = None,
         winch_mass: float | None = None,
+        actuator_dynamics: ActuatorDynamics | None = None,
+        task: Task | TaskSuite | TaskDistribution | str | None = None,
+        reference_preview: tuple[int, ...] | None = None,
     ):
+        if task is not None:
+            check_task_arguments(locals())  # before the setup: the task defines these
+            if payload_mass_range is not None or payload_masses is not None:
+                raise ValueError("payload_mass_range and payload_masses are defined by the task: with task= "
+                                 "leave them None")
         if not (is_integer(num_envs) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if render_mode is not None:
@@ -157,13 +174,6 @@ class CPMMCVectorEnv(VectorEnv):
         self.n_steps = s.n_steps
         #: the step at which an episode is truncated (``max_episode_steps``, at most K)
         self.episode_steps = self.n_steps if max_episode_steps is None else min(int(max_episode_steps), self.n_steps)
-        self.single_action_space = spaces.Box(
-            -s.action_limit.astype(np.float32), s.action_limit.astype(np.float32), dtype=np.float32
-        )
-        self.single_observation_space = spaces.Box(s.obs_low_f32, s.obs_high_f32, dtype=np.float32)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.observation_structure = dict(s.layout)
         if payload_mass_range is not None and payload_masses is not None:
             raise ValueError("give payload_mass_range or payload_masses, not both")
         if payload_mass_range is not None:
@@ -194,11 +204,50 @@ class CPMMCVectorEnv(VectorEnv):
                 args = trial_setup_arguments(locals())
                 args["n_substeps"] = n_sub
                 self.setup = s = TrialSetup(**args)
-        self._p = s.params.vector()  # the plant's true parameters; self.model is the nominal model
         #: the nominal load over the true load: controllers are told the nominal mass (issue 9 model error)
         self._nominal_mass_ratio = float(self.model.payload_mass / s.params.payload_mass)
         self._actuated = self.model.params.luffing == "actuated"
         N, d = self.num_envs, self.dof
+        # tasks (docs/model.md s. 12.6): one per env and trial, its tables in row i of the per-env tables below
+        self.task_source = TaskSource(task, s.params) if task is not None else None
+        self._task_tables = [None] * N
+        self._task_count = np.zeros(N, dtype=np.int64)
+        self._times = s.times_ro
+        if self.task_source is not None:
+            self.n_steps = max_steps_of(self.task_source, s.dt)
+            self._times = np.arange(self.n_steps + 1) * s.dt
+            self._times.flags.writeable = False
+            if max_episode_steps is not None:
+                self.episode_steps = int(max_episode_steps)
+            else:
+                self.episode_steps = self.n_steps
+        # the plant's true parameters, one row shared or one per env (tasks); self.model is the nominal model
+        self._p_table = np.repeat(s.params.vector()[None], N if self.task_source is not None else 1, axis=0)
+        self._p_index = np.arange(N, dtype=np.int64) if self.task_source is not None else np.zeros(N, dtype=np.int64)
+        self._p = self._p_table[0]
+        self._nominal_mass = self._mass * self._nominal_mass_ratio  # the loads controllers are told [kg]
+        self._trial_steps = np.full(N, self.n_steps, dtype=np.int64)  # each env's K of its current trial
+        self._obs_std = np.broadcast_to(np.asarray(s.observation_noise_std, dtype=np.float64), (s.n_obs,)).copy()
+        self._obs_std_env = None  # (N, 1) with tasks: each env's task's observation noise
+        # friction and actuator lag of the plant (s. 13), unknown to the nominal model
+        self._actuators = ActuatorState(d, N, s.dt)
+        if actuator_dynamics is not None:
+            self._actuators.configure(np.arange(N), actuator_dynamics)
+        if reference_preview is not None:
+            self._task_obs = TaskObservation(d, reference_preview, s.obs_low_f32, s.obs_high_f32)
+        else:
+            self._task_obs = None
+        self.single_action_space = spaces.Box(
+            -s.action_limit.astype(np.float32), s.action_limit.astype(np.float32), dtype=np.float32
+        )
+        if self._task_obs is not None:
+            self.single_observation_space = spaces.Box(self._task_obs.low, self._task_obs.high, dtype=np.float32)
+            self.observation_structure = dict(self._task_obs.layout)
+        else:
+            self.single_observation_space = spaces.Box(s.obs_low_f32, s.obs_high_f32, dtype=np.float32)
+            self.observation_structure = dict(s.layout)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.copy = check_flag("copy", copy)
         self._n_obs = s.n_obs
         self._action_shape = (N, d)
@@ -221,10 +270,18 @@ class CPMMCVectorEnv(VectorEnv):
         self._obs_noise = bool(np.any(s.observation_noise_std > 0))
         # reference tables (R, K + 1, .) and disturbance tables (T, ., dof), env i reads table index[i]:
         # one shared table each today; one per env when noise is on (disturbance)
-        self._ref = s.ref_table[None]
-        self._ref_index = np.zeros(N, dtype=np.int64)
-        self._dist = s.disturbance_table[None]
-        self._dist_index = np.zeros(N, dtype=np.int64)
+        if self.task_source is None:
+            self._ref = s.ref_table[None]
+            self._ref_index = np.zeros(N, dtype=np.int64)
+            self._dist = s.disturbance_table[None]
+            self._dist_index = np.zeros(N, dtype=np.int64)
+        else:
+            rows = self.n_steps * 2 * s.n_substeps + 1
+            self._ref = np.zeros((N, self.n_steps + 1, s.ref_table.shape[1]))
+            self._ref_index = np.arange(N, dtype=np.int64)
+            self._dist = np.zeros((N, rows, d))
+            self._dist_index = np.arange(N, dtype=np.int64)
+            self._obs_std_env = np.zeros((N, 1))
         self._reasons = np.full(N, None, dtype=object)
         # per-env trial logs, preallocated once (the kernel writes its rows into them)
         K = self.n_steps if self.record_log else 0
@@ -245,12 +302,21 @@ class CPMMCVectorEnv(VectorEnv):
 
     @property
     def true_params(self) -> CPMMCParams:
-        """The plant's true parameters, for analysis only (controllers get :attr:`model`, the nominal model)."""
+        """The plant's true parameters, for analysis only (controllers get :attr:`model`, the nominal model).
+
+        With ``task=`` each env has its own: see :attr:`tasks` (``Task.true_params``)."""
         return self.setup.params
+
+    @property
+    def tasks(self) -> list:
+        """Each env's current :class:`~cpmmc_gym.tasks.Task` (None without ``task=``)."""
+        return [None if t is None else t.task for t in self._task_tables]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         j = requested_trial(options, seed)
+        if seed is not None:
+            self._task_count[:] = 0  # a seeded reset starts each env's task sequence anew (as the single env)
         if j is not None:
             self._trial[:] = j - 1  # the reset moves every env on to trial j
         self._reset_envs(np.ones(self.num_envs, dtype=bool))
@@ -287,14 +353,36 @@ class CPMMCVectorEnv(VectorEnv):
         """What Python draws for the envs ``idx`` that start a trial: masses, disturbance noise; reason None."""
         s = self.setup
         self._reasons[idx] = None
+        self._actuators.reset(idx)
+        if self.task_source is not None:
+            for i in idx:
+                self._install_task(int(i))
+            return
         if self._mass_range is not None:
             self._mass[idx] = self.np_random.uniform(*self._mass_range, size=idx.size)
+            self._nominal_mass[idx] = self._mass[idx] * self._nominal_mass_ratio
         if s.has_noise:
             if self._dist.shape[0] != self.num_envs:
                 self._dist = np.repeat(s.disturbance_table[None], self.num_envs, axis=0)
                 self._dist_index = np.arange(self.num_envs, dtype=np.int64)
             for i in idx:
                 self._dist[i] = s.disturbance_for_trial(self.np_random)
+
+    def _install_task(self, i: int) -> None:
+        """Env i's next task: picked from the source, its tables written into env i's rows."""
+        task, index = self.task_source.pick(self.np_random, i, int(self._task_count[i]), self.num_envs)
+        self._task_count[i] += 1
+        t = task_tables(self.setup, task, max(int(self._trial[i]) + 1, 0), index, self.n_steps)
+        self._task_tables[i] = t
+        self._ref[i] = t.ref_table
+        self._dist[i] = t.dist_table
+        self._p_table[i] = t.plant_vector
+        self._mass[i] = t.plant_mass
+        self._nominal_mass[i] = t.nominal_mass
+        self._trial_steps[i] = t.n_steps
+        self._episode_steps[i] = min(t.n_steps, self.episode_steps)
+        self._obs_std_env[i] = t.observation_noise_std
+        self._actuators.configure(i, t.actuators)
 
     def _reset_envs(self, mask: np.ndarray) -> None:
         """Start the next trial in the envs of ``mask`` now: initial state, k = 0, new noise and masses."""
@@ -303,7 +391,8 @@ class CPMMCVectorEnv(VectorEnv):
             return
         self._draw_for_new_trials(idx)
         tr.vector_reset_kernel(
-            mask, self._state, self._k, self._trial, self._ref, self._ref_index, self._mass, self._p, self._actuated,
+            mask, self._state, self._k, self._trial, self._ref, self._ref_index, self._mass, self._p_table,
+            self._p_index, self._actuated,
             self.setup.settings, self._obs, self._info, self.record_log, self._log_state, self.setup.rope,
         )
         self._rewards[idx] = 0.0
@@ -326,6 +415,15 @@ class CPMMCVectorEnv(VectorEnv):
         # NEXT_STEP autoreset: envs that ended on the previous step restart in the kernel, their action ignored
         if self._n_pending:
             self._draw_for_new_trials(np.flatnonzero(self._pending))
+        if self._actuators.active:  # friction and lag act between the command and the joints (s. 13)
+            limit = self.setup.action_limit
+            a = np.clip(a, -limit, limit)
+            qdot = self._state[1, : self.dof].T
+            if self._n_pending:  # envs that restart now ignore their action: their drives do not see it
+                run = np.flatnonzero(~self._pending)
+                a[run] = self._actuators.apply(a[run], qdot[run], index=run)
+            else:
+                a = self._actuators.apply(a, qdot)
         n_ended = tr.vector_step_kernel(a, *self._step_args)
         if n_ended < 0:
             as_action_array(actions, self._action_shape, "actions")  # raises, naming the envs
@@ -351,10 +449,12 @@ class CPMMCVectorEnv(VectorEnv):
         log_arr = np.full(N, None, dtype=object)
         met_arr = np.full(N, None, dtype=object)
         for i in np.flatnonzero(ended):
+            t = self._task_tables[i]
             log = build_trial_log(
                 self.setup, self._log_state[i], self._log64[i], self._log32[i], int(self._k[i]), self._reasons[i],
-                int(self._trial[i]), float(self._mass[i]) * self._nominal_mass_ratio,
-                ref_table=self._ref[self._ref_index[i]], plant_mass=float(self._mass[i]),
+                int(self._trial[i]), float(self._nominal_mass[i]),
+                ref_table=self._ref[self._ref_index[i]], plant_mass=float(self._mass[i]), times=self._times,
+                extra=None if t is None else {"task": t.task.to_dict(), "task_index": t.index},
             )
             log_arr[i] = log
             met_arr[i] = trial_metrics(log, self.dt)
@@ -373,7 +473,8 @@ class CPMMCVectorEnv(VectorEnv):
         s = self.setup
         self._step_args = (
             self._state, self._k, self._trial, self._pending, self._dist, self._dist_index, self._ref,
-            self._ref_index, self._mass, self._episode_steps, self._p, self._actuated, s.settings, s.action_limit,
+            self._ref_index, self._mass, self._episode_steps, self._p_table, self._p_index, self._actuated,
+            s.settings, s.action_limit,
             s.obs_low, s.obs_high, self._obs, self._info, self._rewards, self._terminated, self._truncated,
             self._slack, self._clipped, self._codes, self.record_log, self._log_state, self._log64, self._log32,
             s.rope,
@@ -410,12 +511,18 @@ class CPMMCVectorEnv(VectorEnv):
         else:
             obs = self._obs
             infos = dict(self._own_views)
-        if self._obs_noise:
-            std = self.setup.observation_noise_std
+        std = self._obs_std if self._obs_std_env is None else self._obs_std_env
+        if self._obs_noise or (self._obs_std_env is not None and np.any(std > 0)):
             obs = obs + (self.np_random.standard_normal(obs.shape) * std).astype(np.float32)
-            np.clip(obs, self.single_observation_space.low, self.single_observation_space.high, out=obs)
-        if self._nominal_mass_ratio != 1.0:
-            infos["payload_mass"] = infos["payload_mass"] * self._nominal_mass_ratio
+            np.clip(obs, self.setup.obs_low_f32, self.setup.obs_high_f32, out=obs)
+        if self._task_obs is not None:
+            obs = self._task_obs(obs, [self._ref[r] for r in self._ref_index], np.minimum(self._k, self._trial_steps),
+                                 self._trial_steps, self._nominal_mass)
+        if self._nominal_mass_ratio != 1.0 or self.task_source is not None:
+            infos["payload_mass"] = self._nominal_mass.copy()
+        if self.task_source is not None:
+            infos["task_index"] = np.array([-1 if t is None else t.index for t in self._task_tables])
+            infos["_task_index"] = self._all_true
         if self.setup.elastic:
             infos["rope_slack"] = infos["rope_stretch"] <= 0.0
             infos["_rope_slack"] = self._all_true
