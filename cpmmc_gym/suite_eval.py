@@ -88,6 +88,7 @@ def run_suite(controller: str | Callable, suite, trials: int = 1, env_kwargs: di
         raise ValueError(f"suite {suite.name!r} is a distribution: evaluate on a fixed suite "
                          "('validation', 'test', 'paper' or a file)")
     kw = dict(EVAL_DEFAULTS)
+    kw.update(_policy_kwargs(controller))
     kw.update(env_kwargs or {})
     env = CPMMCVectorEnv(num_envs=len(suite), task=suite, **kw)
     ctrl = make_controller(controller, env) if isinstance(controller, str) else controller(env)
@@ -107,6 +108,22 @@ def run_suite(controller: str | Callable, suite, trials: int = 1, env_kwargs: di
     env.close()
     rows.sort(key=lambda r: (r["task_index"], r["trial"]))
     return rows
+
+
+def _policy_kwargs(controller) -> dict:
+    """The env arguments a ``policy:DIR`` (or ``DIR``) spec was trained with; {} for any other controller."""
+    if not isinstance(controller, str):
+        return {}
+    import json
+    from pathlib import Path
+
+    path = Path(controller[len("policy:"):] if controller.startswith("policy:") else controller)
+    cfg_file = path / "policy.json"
+    if not cfg_file.is_file():
+        return {}
+    from .controllers.policy import policy_env_kwargs
+
+    return policy_env_kwargs(json.loads(cfg_file.read_text()))
 
 
 def per_task(rows: list[dict], metric: str = "max_load_error", trial: int | None = None) -> np.ndarray:

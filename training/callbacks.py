@@ -15,7 +15,12 @@ from cpmmc_gym.runner import run_vector_trials
 
 from .common import build_residual_controller, make_eval_vector_env
 
-__all__ = ["TqdmCallback", "EpisodeStatsCallback", "PaperTrialEvalCallback", "TimeLimitCallback", "evaluation_score"]
+__all__ = ["TqdmCallback", "EpisodeStatsCallback", "PaperTrialEvalCallback", "TimeLimitCallback", "evaluation_score",
+           "suite_score"]
+
+#: the headline metrics an evaluation row keeps (cpmmc_gym.metrics.headline)
+_HEADLINE_KEYS = ("max_load_error", "rms_load_error", "max_slewing_error", "max_cable_error", "max_cylinder_error",
+                  "max_lateral_force", "max_cable_tension", "peak_power", "energy", "slack_steps")
 
 
 class TimeLimitCallback(BaseCallback):
@@ -103,6 +108,16 @@ def evaluation_score(rows: list[dict]) -> float:
     return float(max(r["max_load_error"] + 0.05 * r["slack_steps"] for r in rows))
 
 
+def suite_score(rows: list[dict]) -> float:
+    """Lower is better, on a task suite: the mean over its tasks of max load error [m] + 0.05 m per slack step.
+
+    The mean (not the worst task) because a suite's tasks differ in difficulty by
+    an order of magnitude and the worst one would decide alone; slack costs as in
+    :func:`evaluation_score`.
+    """
+    return float(np.mean([r["max_load_error"] + 0.05 * r["slack_steps"] for r in rows]))
+
+
 class PaperTrialEvalCallback(BaseCallback):
     """Every ``eval_freq`` timesteps, run the deterministic paper trial for each load in ``masses``.
 
@@ -112,11 +127,24 @@ class PaperTrialEvalCallback(BaseCallback):
     Writes one row per evaluation and load to ``<run_dir>/evaluations.csv``,
     records ``eval/*`` in the SB3 logger, and saves the best policy (lowest
     :func:`evaluation_score`) to ``<run_dir>/best`` through ``save_fn``.
+
+    With ``suite`` (a fixed suite: ``"validation"``, a file; never ``"test"``)
+    it evaluates one trial per task of the suite instead
+    (:func:`cpmmc_gym.suite_eval.run_suite`, the env built with the policy's
+    observation arguments), rows with ``task_index``, and selects on
+    :func:`suite_score`.
     """
 
     def __init__(self, run_dir, eval_freq: int, masses, config: dict, save_fn, progress: TqdmCallback | None = None,
-                 verbose: int = 0):
+                 verbose: int = 0, suite=None):
         super().__init__(verbose)
+        if suite is not None:
+            from cpmmc_gym.tasks import load_suite
+
+            suite = load_suite(suite) if isinstance(suite, str) else suite
+            if suite.name == "test":
+                raise ValueError("the test suite is never used in training or model selection: select on 'validation'")
+        self.suite = suite
         self.run_dir = Path(run_dir)
         self.eval_freq = int(eval_freq)
         self.masses = [float(m) for m in masses]
@@ -137,6 +165,8 @@ class PaperTrialEvalCallback(BaseCallback):
 
     def evaluate(self) -> list[dict]:
         """One deterministic trial per load, all loads side by side in one vector env (the vector runner)."""
+        if self.suite is not None:
+            return self._evaluate_suite()
         # the evaluation runs on the training plant (rigid or elastic cables)
         plant = {k: v for k, v in self.config.get("env_kwargs", {}).items() if k == "cable"}
         env = make_eval_vector_env(self.masses, plant)
@@ -153,6 +183,17 @@ class PaperTrialEvalCallback(BaseCallback):
             rows.append(row)
         return rows
 
+    def _evaluate_suite(self) -> list[dict]:
+        """One trial per task of the selection suite, the policy as evaluated later (same env arguments)."""
+        from cpmmc_gym.controllers.policy import policy_env_kwargs
+        from cpmmc_gym.suite_eval import run_suite
+
+        rows = run_suite(lambda env: build_residual_controller(self.model, self.config, env), self.suite,
+                         env_kwargs=policy_env_kwargs(self.config), name="policy", seed=0)
+        t = time.perf_counter() - self._t0
+        return [{"timesteps": self.num_timesteps, "wall_time": t, "task_index": r["task_index"],
+                 "payload_mass": r["payload_mass"], **{k: r[k] for k in r if k in _HEADLINE_KEYS}} for r in rows]
+
     def _on_step(self) -> bool:
         if self.num_timesteps < self._next:
             return True
@@ -162,7 +203,7 @@ class PaperTrialEvalCallback(BaseCallback):
 
     def _run(self) -> None:
         rows = self.evaluate()
-        score = evaluation_score(rows)
+        score = suite_score(rows) if self.suite is not None else evaluation_score(rows)
         new_file = not self._csv.exists()
         with open(self._csv, "a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]) + ["score"])
@@ -182,7 +223,11 @@ class PaperTrialEvalCallback(BaseCallback):
         if self.progress is not None:
             self.progress.set_postfix(err=f"{worst['max_load_error']:.3f}",
                                       slack=sum(r["slack_steps"] for r in rows), best=f"{self.best_score:.3f}")
-        if self.verbose:
+        if self.verbose and self.suite is not None:
+            errs = np.array([r["max_load_error"] for r in rows])
+            print(f"[eval {self.suite.name}] t={self.num_timesteps} score={score:.4f} median={np.median(errs):.4f} m "
+                  f"max={errs.max():.4f} m slack_tasks={sum(r['slack_steps'] > 0 for r in rows)}", flush=True)
+        elif self.verbose:
             print(f"[eval] t={self.num_timesteps} score={score:.4f} " + " ".join(
                 f"{r['payload_mass'] / 1000:.0f}t:{r['max_load_error']:.3f}m/{r['slack_steps']}sl" for r in rows),
                 flush=True)

@@ -109,10 +109,15 @@ def make_train_env(
 
     kw = dict(TRAIN_ENV_DEFAULTS)
     kw.update(env_kwargs or {})
-    mass_kw = {"payload_mass_range": tuple(payload_mass_range)} if payload_mass_range else {}
+    if kw.get("task") is not None:  # the tasks set the loads
+        mass_kw = {}
+    else:
+        mass_kw = {"payload_mass": payload_mass}
+        if payload_mass_range:
+            mass_kw["payload_mass_range"] = tuple(payload_mass_range)
     venv = ResidualVecEnv(n_envs, base=base, scale=scale, obs_scaler="physical", slack_penalty=slack_penalty,
                           margin_penalty=margin_penalty, tension_margin=tension_margin, seed=seed,
-                          base_options=base_options, payload_mass=payload_mass, **mass_kw, **kw)
+                          base_options=base_options, **mass_kw, **kw)
     return monitored(venv)
 
 

@@ -126,6 +126,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cable", choices=("rigid", "elastic"), default="rigid",
                    help="the plant: rigid cables (the paper's) or elastic ropes that go slack and snap taut; "
                         "training and the periodic evaluation run on the same plant")
+    g = p.add_argument_group("tasks (issue 9; docs/model.md s. 12)")
+    g.add_argument("--tasks", default=None, metavar="SUITE",
+                   help="train on a task source: 'train' (the training distribution, a task sampled per episode, "
+                        "with model error), 'paper', or a .json suite file; never 'validation' or 'test'")
+    g.add_argument("--path", default=None, metavar="FILE",
+                   help="train on one path: a JSON or YAML file of 'times' and 'points' (cpmmc_gym.tasks.load_waypoints)")
+    g.add_argument("--duration", type=POSITIVE, default=None, help="trial length [s] of the one task (default 4, "
+                                                                   "or the path file's last time)")
+    g.add_argument("--disturbance-scale", type=NON_NEGATIVE, default=None,
+                   help="amplitude scale of the eq. 98 disturbance of the one task (1: the paper's; 0: none)")
+    g.add_argument("--disturbance-frequency", type=POSITIVE, default=None,
+                   help="frequency scale of the eq. 98 disturbance of the one task (1: the paper's)")
+    g.add_argument("--disturbance-noise", type=NON_NEGATIVE, nargs=2, default=None, metavar=("SLEWING", "CABLE"),
+                   help="std of the seeded non-repetitive disturbance noise [N m] [N] of the one task")
+    g.add_argument("--observation-noise", type=NON_NEGATIVE, default=None,
+                   help="std of the seeded observation noise of the one task (observation units)")
+    g.add_argument("--preview", type=_number(int, 0), nargs="*", default=None, metavar="H",
+                   help="reference preview horizons [control steps] in the observation (default with tasks: "
+                        "0 10 25; give no value for none)")
+    g.add_argument("--select-on", default=None, metavar="SUITE",
+                   help="suite of the periodic evaluation that selects best/ (default: 'validation' with "
+                        "--tasks train, else the training task(s)); never 'test'")
     p.add_argument("--eval-freq", type=POSITIVE_INT, default=20_000,
                    help="timesteps between evaluations (at least one vector step, --n-envs)")
     p.add_argument("--eval-masses", type=POSITIVE, nargs="+", default=[3000.0],
@@ -175,6 +197,44 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"argument --checkpoint-freq: must be >= --n-envs ({args.n_envs}), got {args.checkpoint_freq}")
     if args.slewing_scale is not None and args.scale != "plant":
         p.error("argument --slewing-scale: applies to --scale plant only")
+    single_task_flags = [f for f, v in (("--path", args.path), ("--duration", args.duration),
+                                        ("--disturbance-scale", args.disturbance_scale),
+                                        ("--disturbance-frequency", args.disturbance_frequency),
+                                        ("--disturbance-noise", args.disturbance_noise),
+                                        ("--observation-noise", args.observation_noise)) if v is not None]
+    if args.tasks is not None:
+        if args.tasks in ("validation", "test"):
+            p.error(f"argument --tasks: {args.tasks!r} is held out (model selection uses 'validation', the report "
+                    "'test'); train on 'train', 'paper' or a .json file")
+        if single_task_flags:
+            p.error(f"argument {single_task_flags[0]}: defines one task; with --tasks the tasks come from the suite")
+        if args.mass_range is not None:
+            p.error("argument --mass-range: with --tasks the tasks set the loads")
+        from cpmmc_gym.tasks import load_suite
+
+        try:
+            load_suite(args.tasks)
+        except ValueError as exc:
+            p.error(f"argument --tasks: {exc}")
+    elif single_task_flags and args.mass_range is not None:
+        p.error(f"argument --mass-range: {single_task_flags[0]} defines one task of one load (--mass)")
+    if args.select_on is not None:
+        if args.select_on in ("test", "train"):
+            p.error(f"argument --select-on: {args.select_on!r} cannot select a model: 'test' is never seen in "
+                    "training or selection, 'train' is the distribution trained on; use 'validation' or a file")
+        from cpmmc_gym.tasks import load_suite
+
+        try:
+            load_suite(args.select_on)
+        except ValueError as exc:
+            p.error(f"argument --select-on: {exc}")
+    if args.path is not None:
+        from cpmmc_gym.tasks import load_waypoints
+
+        try:
+            args.waypoints = load_waypoints(args.path)
+        except (ValueError, OSError) as exc:
+            p.error(f"argument --path: {exc}")
     name, sep, arg = args.base.partition(":")
     if name not in controller_names() and not sep:
         p.error(f"argument --base: unknown controller {args.base!r}; known: {controller_names()}, ilc:PATH, "
@@ -222,6 +282,37 @@ def make_model(args, env, run_dir: Path):
     return model, record
 
 
+def training_tasks(args):
+    """The ``task=`` of the training env and its record for ``policy.json``: the ``--tasks`` suite, the one task
+    of ``--path``/``--duration``/``--disturbance-*``/``--observation-noise``, or (None, None) for the paper
+    trial of ``CPMMC-v0`` (``--mass``, ``--mass-range``)."""
+    from cpmmc_gym.tasks import DisturbanceSpec, HelixParameters, Task, load_suite
+
+    if args.tasks is not None:
+        suite = load_suite(args.tasks)
+        record = {"suite": args.tasks}
+        if suite.distribution is not None:
+            record["distribution"] = suite.distribution.to_dict()
+        return args.tasks, record
+    waypoints = getattr(args, "waypoints", None)
+    flags = (args.duration, args.disturbance_scale, args.disturbance_frequency, args.disturbance_noise,
+             args.observation_noise)
+    if waypoints is None and all(v is None for v in flags):
+        return None, None
+    noise = args.disturbance_noise or (0.0, 0.0)
+    task = Task(
+        path=waypoints if waypoints is not None else HelixParameters(),
+        duration=args.duration or (float(waypoints.times[-1]) if waypoints is not None else 4.0),
+        payload_mass=args.mass,
+        disturbance=DisturbanceSpec(
+            amplitude_scale=1.0 if args.disturbance_scale is None else args.disturbance_scale,
+            frequency_scale=1.0 if args.disturbance_frequency is None else args.disturbance_frequency,
+            noise_std_slewing=noise[0], noise_std_cable=noise[1], noise_seed=int(args.seed)),
+        observation_noise_std=args.observation_noise or 0.0,
+    )
+    return task, {"task": task.to_dict()}
+
+
 def git_commit() -> str | None:
     """The repository's HEAD commit (and ``-dirty`` with uncommitted changes), recorded in ``policy.json``."""
     root = Path(__file__).resolve().parent.parent
@@ -256,6 +347,17 @@ def main(argv=None) -> dict:
         env_kwargs["tracking_scale"] = args.tracking_scale
     if args.reward_weights is not None:
         env_kwargs["reward_weights"] = args.reward_weights
+    task_spec, task_record = training_tasks(args)
+    select_on = args.select_on
+    if task_spec is not None:
+        env_kwargs["task"] = task_spec
+        preview = (0, 10, 25) if args.preview is None else tuple(args.preview)
+        if preview:
+            env_kwargs["reference_preview"] = preview
+        if select_on is None:
+            select_on = "validation" if args.tasks == "train" else task_spec
+    elif args.preview:
+        env_kwargs["reference_preview"] = tuple(args.preview)
     scale = args.scale
     if args.slewing_scale is not None:
         scale = {"kind": "plant", "slewing": args.slewing_scale}
@@ -281,7 +383,9 @@ def main(argv=None) -> dict:
         "slack_penalty": args.slack_penalty,
         "margin_penalty": args.margin_penalty,
         "tension_margin": args.tension_margin,
-        "env_kwargs": {**TRAIN_ENV_DEFAULTS, **env_kwargs},
+        "env_kwargs": {**TRAIN_ENV_DEFAULTS, **{k: v for k, v in env_kwargs.items() if k != "task"}},
+        "tasks": task_record,
+        "select_on": None if select_on is None else (select_on if isinstance(select_on, str) else "the training task"),
         "hyperparameters": hp,
         "command": command,
     }
@@ -290,8 +394,12 @@ def main(argv=None) -> dict:
         save_policy(directory, m, {**config, **(extra or {})})
 
     progress = TqdmCallback(args.total_steps, disable=args.no_progress)
+    if select_on is not None and not isinstance(select_on, str):  # the one training task
+        from cpmmc_gym.tasks import TaskSuite
+
+        select_on = TaskSuite("training task", (select_on,))
     evaluator = PaperTrialEvalCallback(run_dir, args.eval_freq, args.eval_masses, config, save_fn, progress,
-                                       verbose=args.verbose)
+                                       verbose=args.verbose, suite=select_on)
     ckpt = CheckpointCallback(max(args.checkpoint_freq // args.n_envs, 1), str(run_dir / "checkpoints"),
                               name_prefix=f"{args.algo}_{tag}")
     limiter = TimeLimitCallback(args.time_limit)

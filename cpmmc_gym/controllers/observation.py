@@ -7,6 +7,8 @@ re-exports it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .base import EnvContext
@@ -40,6 +42,12 @@ class ObservationScaler:
     | ``load_position_error`` | 0 | 0.25 m |
     | ``load_velocity_error`` | 0 | 0.5 m/s |
     | ``phase`` t/T | 0.5 | 0.5 (so it spans [-1, 1]) |
+
+    On a task env (``reference_preview``, whose reference changes per
+    trial) ``q`` and ``q_dot`` take fixed workspace-wide ranges instead
+    (slewing 0 ± pi rad, cables 12 ± 6 m; rates ± 0.5 rad/s, ± 1.5 m/s),
+    the preview offsets ± 0.3 rad / 1.5 m, its rates as q_dot's, its
+    accelerations ± 1 rad/s^2 / 3 m/s^2, and the nominal load 6 ± 4 t.
 
     so that the plant-scaled PD's trial gives entries of order one.  It is
     plain numpy: ``to_dict`` / ``from_dict`` store it as JSON next to a model.
@@ -86,6 +94,24 @@ class ObservationScaler:
         sc[lay["load_velocity_error"]] = S["load_velocity_error"]
         off[lay["phase"]] = 0.5
         sc[lay["phase"]] = 0.5
+        if "nominal_payload_mass" in lay:  # a task env: the preview and the load (docs/model.md s. 12.6)
+            n = lay["nominal_payload_mass"].stop
+            off = np.concatenate([off, np.zeros(n - off.size)])
+            sc = np.concatenate([sc, np.ones(n - sc.size)])
+            # q and q_dot: the reference changes with the task, so fixed workspace-wide ranges replace its own
+            off[lay["q"]] = per_joint((0.0, 12.0), 4.0)
+            sc[lay["q"]] = per_joint((math.pi, 6.0), 1.0)
+            off[lay["qdot"]] = 0.0
+            sc[lay["qdot"]] = per_joint((0.5, 1.5), 0.2)
+            for key, sl in lay.items():
+                if key.startswith("preview_q_"):
+                    sc[sl] = per_joint((0.3, 1.5), 0.2)
+                elif key.startswith("preview_qdot_"):
+                    sc[sl] = per_joint((0.5, 1.5), 0.2)
+                elif key.startswith("preview_qddot_"):
+                    sc[sl] = per_joint((1.0, 3.0), 0.5)
+            off[lay["nominal_payload_mass"]] = 6.0  # [t]: the training distribution's 2-10 t to [-1, 1]
+            sc[lay["nominal_payload_mass"]] = 4.0
         return cls(off, sc, clip)
 
     def __call__(self, obs) -> np.ndarray:

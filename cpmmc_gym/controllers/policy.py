@@ -19,7 +19,7 @@ from .observation import ObservationScaler
 from .registry import make_controller, register_controller
 from .residual import ResidualController
 
-__all__ = ["ALGORITHMS", "base_spec", "save_policy", "load_policy", "build_residual_controller", "load_controller",
+__all__ = ["ALGORITHMS", "POLICY_ENV_ARGUMENTS", "policy_env_kwargs", "base_spec", "save_policy", "load_policy", "build_residual_controller", "load_controller",
            "load_residual_controller"]
 
 #: The stable-baselines3 algorithms a policy directory may hold.
@@ -100,6 +100,19 @@ def load_policy(path: str | os.PathLike, model_file: str | None = None):
     return model, cfg
 
 
+#: the env arguments a policy's observation and plant depend on: an env it runs in must be built with them
+POLICY_ENV_ARGUMENTS = ("reference_preview", "cable", "rope_stiffness", "rope_damping", "winch_mass", "luffing")
+
+
+def policy_env_kwargs(config: dict) -> dict:
+    """The env arguments of :data:`POLICY_ENV_ARGUMENTS` a policy was trained with (its ``policy.json``)."""
+    kw = config.get("env_kwargs") or {}
+    out = {k: kw[k] for k in POLICY_ENV_ARGUMENTS if kw.get(k) is not None}
+    if "reference_preview" in out:
+        out["reference_preview"] = tuple(int(h) for h in out["reference_preview"])
+    return out
+
+
 def build_residual_controller(policy, config: dict, env, base: str | None = None) -> ResidualController:
     """The :class:`ResidualController` of ``policy`` (an SB3 model) trained with ``config`` (``policy.json``), for ``env``.
 
@@ -115,6 +128,13 @@ def build_residual_controller(policy, config: dict, env, base: str | None = None
     options = {"frozen": True} if spec.startswith("ilc:") else {}
     base_ctrl = make_controller(spec, env, **options)
     scaler = ObservationScaler.from_dict(cfg["obs_scaler"]) if cfg.get("obs_scaler") else None
+    n_obs = int(policy.observation_space.shape[0])
+    n_env = int(np.asarray(env.unwrapped.single_observation_space.shape if hasattr(env.unwrapped, "single_observation_space")
+                           else env.unwrapped.observation_space.shape)[-1])
+    if n_obs != n_env:
+        raise ValueError(
+            f"the policy observes {n_obs} entries but the env gives {n_env}: build the env with the policy's "
+            f"arguments {policy_env_kwargs(cfg)} (cpmmc_gym.controllers.policy.policy_env_kwargs)")
     ctrl = ResidualController(base_ctrl, policy, ctx.dof, scale=cfg.get("scale", "plant"), obs_transform=scaler,
                               model=ctx.model)
     if hasattr(base_ctrl, "frozen"):

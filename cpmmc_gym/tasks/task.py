@@ -118,8 +118,9 @@ class ModelError:
     """How the true plant differs from the nominal model the controllers get (s. 12.2).
 
     Ratios are true / nominal. The first three change fields of
-    :class:`~cpmmc_gym.CPMMCParams` (:meth:`apply`); the others describe
-    effects the rigid plant does not have yet, for the plant side to implement.
+    :class:`~cpmmc_gym.CPMMCParams` (:meth:`apply`); friction and lag are the
+    envs' :class:`~cpmmc_gym.actuators.ActuatorDynamics` (docs/model.md s. 13);
+    ``rope_stiffness`` needs an env with ``cable="elastic"`` (s. 10).
 
     Parameters
     ----------
