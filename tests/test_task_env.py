@@ -40,7 +40,7 @@ def test_tasks_env_passes_both_env_checkers():
     with pytest.warns(UserWarning, match="normalized"):
         check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(env.unwrapped, warn=True)
-    assert env.observation_space.shape == (4 * 6 + 7 + 3 * 3 * 6 + 1,)
+    assert env.observation_space.shape == (4 * 6 + 7 + 3 * 3 * 6 + 6 + 1,)
 
 
 def test_fixed_task_equals_the_plain_env_with_the_same_arguments():
@@ -142,6 +142,7 @@ def test_the_preview_is_the_reference_ahead_in_the_joint_frame():
     ct = make_controller("ct", env)
     _, info = env.reset(seed=0)
     ct.begin_trial(0, info, 0)
+    integral = np.zeros(6)
     for k in range(K):
         for h in (0, 10, 25):
             r = min(k + h, K)
@@ -149,7 +150,10 @@ def test_the_preview_is_the_reference_ahead_in_the_joint_frame():
             np.testing.assert_allclose(obs[lay[f"preview_qdot_{h}"]], jr.q_dot[r], atol=1e-5)
             np.testing.assert_allclose(obs[lay[f"preview_qddot_{h}"]], jr.q_ddot[r], rtol=1e-6, atol=1e-4)
         assert obs[lay["nominal_payload_mass"]][0] == pytest.approx(3.0)
+        # the integral of the observed joint error so far (rectangle rule over the steps taken)
+        np.testing.assert_allclose(obs[lay["joint_error_integral"]], integral, rtol=1e-5, atol=1e-9)
         obs, _, term, trunc, info = env.step(ct.act(obs, info, 0))
+        integral = integral + env.dt * obs[lay["joint_error"]].astype(np.float64)
         assert not term
     assert trunc
 

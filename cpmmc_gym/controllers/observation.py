@@ -47,7 +47,8 @@ class ObservationScaler:
     trial) ``q`` and ``q_dot`` take fixed workspace-wide ranges instead
     (slewing 0 ± pi rad, cables 12 ± 6 m; rates ± 0.5 rad/s, ± 1.5 m/s),
     the preview offsets ± 0.3 rad / 1.5 m, its rates as q_dot's, its
-    accelerations ± 1 rad/s^2 / 3 m/s^2, and the nominal load 6 ± 4 t.
+    accelerations ± 1 rad/s^2 / 3 m/s^2, the joint error integral
+    ± 0.02 rad s / 0.1 m s, and the nominal load 6 ± 4 t.
 
     so that the plant-scaled PD's trial gives entries of order one.  It is
     plain numpy: ``to_dict`` / ``from_dict`` store it as JSON next to a model.
@@ -110,6 +111,7 @@ class ObservationScaler:
                     sc[sl] = per_joint((0.5, 1.5), 0.2)
                 elif key.startswith("preview_qddot_"):
                     sc[sl] = per_joint((1.0, 3.0), 0.5)
+            sc[lay["joint_error_integral"]] = per_joint((0.02, 0.1), 0.02)  # [rad s, m s]: 0.1 m for 1 s
             off[lay["nominal_payload_mass"]] = 6.0  # [t]: the training distribution's 2-10 t to [-1, 1]
             sc[lay["nominal_payload_mass"]] = 4.0
         return cls(off, sc, clip)

@@ -351,7 +351,7 @@ class CPMMCEnv(gym.Env):
             self._actuators.configure(0, actuator_dynamics)
         # the reference preview and nominal load appended to the observation (task envs, s. 12.6)
         if reference_preview is not None:
-            self._task_obs = TaskObservation(d, reference_preview, s.obs_low_f32, s.obs_high_f32)
+            self._task_obs = TaskObservation(d, reference_preview, s.obs_low_f32, s.obs_high_f32, 1, s.dt)
             self.observation_space = spaces.Box(self._task_obs.low, self._task_obs.high, dtype=np.float32)
             self.observation_structure = dict(self._task_obs.layout)
         else:
@@ -579,6 +579,10 @@ class CPMMCEnv(gym.Env):
             obs += (self.np_random.standard_normal(obs.shape) * std).astype(np.float32)
             np.clip(obs, self.setup.obs_low_f32, self.setup.obs_high_f32, out=obs)
         if self._task_obs is not None:
+            if k == 0:
+                self._task_obs.reset(0)
+            else:
+                self._task_obs.integrate(obs)
             ref = self._kernel_constants[0]
             obs = self._task_obs(obs, ref, min(k, self.n_steps), self.n_steps, self._nominal_mass)
         return obs

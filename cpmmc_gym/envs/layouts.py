@@ -110,18 +110,19 @@ def observation_size(dof: int) -> int:
 #: horizons [control steps] of the reference preview of the task envs (``CPMMCTasks-v0``): now, 0.1 s, 0.25 s
 DEFAULT_PREVIEW_STEPS = (0, 10, 25)
 #: the task observation's entries after the plain observation, per horizon h: q_d(k+h) - q_d(k), q_d_dot(k+h),
-#: q_d_ddot(k+h) (3 dof each); then the nominal load [t]
+#: q_d_ddot(k+h) (3 dof each); then the integral of the joint error over the trial (dof) and the nominal load [t]
 PREVIEW_FIELDS = ("preview_q", "preview_qdot", "preview_qddot")
 
 
 def task_observation_layout(dof: int, preview_steps: tuple[int, ...]) -> dict[str, slice]:
     """Named slices of the task envs' observation: :func:`observation_layout`, then per horizon ``h`` of
     ``preview_steps`` the slices ``preview_q_h``, ``preview_qdot_h``, ``preview_qddot_h`` (dof each), then
-    ``nominal_payload_mass`` (1, in tonnes).  Empty ``preview_steps``: the plain layout plus the load."""
+    ``joint_error_integral`` (dof) and ``nominal_payload_mass`` (1, in tonnes).  Empty ``preview_steps``: the
+    plain layout plus the integral and the load."""
     fields = tuple(zip(OBSERVATION_FIELDS, (dof, dof, dof, dof, 3, 3, 1)))
     for h in preview_steps:
         fields += tuple((f"{name}_{h}", dof) for name in PREVIEW_FIELDS)
-    return packed(fields + (("nominal_payload_mass", 1),))
+    return packed(fields + (("joint_error_integral", dof), ("nominal_payload_mass", 1)))
 
 
 REFERENCE_FIELDS = ("q", "qdot", "qddot", "P", "P_dot", "phase", "tension_per_kg")

@@ -9,9 +9,13 @@ on where in the workspace the path lies:
 
     q_d(k + h) - q_d(k),   q_d_dot(k + h),   q_d_ddot(k + h)
 
-(rows past the trial's end repeat its last row), and the nominal load
-m [t] the controllers are told.  Computed in numpy from the env's reference
-table, one implementation for the single and the vector env.
+(rows past the trial's end repeat its last row); then the integral of the
+observed joint error over the trial so far, sum_k e_k dt (the information
+about a constant model error, such as an unknown load, that a memoryless
+policy otherwise lacks: with it a policy can act as a PI controller and
+adapt within the trial); and the nominal load m [t] the controllers are
+told.  Computed in numpy from the env's reference table, one implementation
+for the single and the vector env.
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ class TaskObservation:
         Bounds of the plain observation.
     """
 
-    def __init__(self, dof: int, preview_steps, plain_low, plain_high):
+    def __init__(self, dof: int, preview_steps, plain_low, plain_high, num_envs: int = 1, dt: float = 0.01):
         steps = tuple(preview_steps)
         if any(isinstance(h, bool) or not isinstance(h, (int, np.integer)) or not 0 <= h <= 1000 for h in steps) \
                 or list(steps) != sorted(set(steps)):
@@ -65,7 +69,25 @@ class TaskObservation:
                 low[sl], high[sl] = -b, b
         low[self.layout["nominal_payload_mass"]] = 0.0
         high[self.layout["nominal_payload_mass"]] = 20.0
+        low[self.layout["joint_error_integral"]] = -per_joint
+        high[self.layout["joint_error_integral"]] = per_joint
         self.low, self.high = low, high
+        self.dt = float(dt)
+        self._error = lay.observation_layout(dof)["joint_error"]
+        #: the integral of the observed joint error of each env's trial so far [rad s, m s]
+        self.integral = np.zeros((num_envs, dof))
+
+    def reset(self, index) -> None:
+        """Start the integral of envs ``index`` anew (a trial starts)."""
+        self.integral[index] = 0.0
+
+    def integrate(self, plain: np.ndarray, index=None) -> None:
+        """Add e_k dt of the observed plain observation(s) (after the step) to the envs' integrals."""
+        e = np.atleast_2d(plain)[:, self._error]
+        if index is None:
+            self.integral += self.dt * e
+        else:
+            self.integral[index] += self.dt * e[index]
 
     def __call__(self, plain: np.ndarray, ref: np.ndarray, k, last, nominal_mass) -> np.ndarray:
         """The task observation of one env (plain (n,), ref (K+1, w), scalars) or of N envs.
@@ -91,6 +113,7 @@ class TaskObservation:
         block[:, :, 1] = ahead[:, :, self._cols[1]]
         block[:, :, 2] = ahead[:, :, self._cols[2]]
         out[:, self.n_plain : self.n_plain + 3 * d * H] = block.reshape(n, -1)
+        out[:, self.layout["joint_error_integral"]] = self.integral[:n]
         out[:, -1] = np.atleast_1d(np.asarray(nominal_mass, dtype=np.float64)) / 1000.0
         np.clip(out, self.low, self.high, out=out)
         return out[0] if single else out

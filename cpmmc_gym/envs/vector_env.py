@@ -234,7 +234,7 @@ class CPMMCVectorEnv(VectorEnv):
         if actuator_dynamics is not None:
             self._actuators.configure(np.arange(N), actuator_dynamics)
         if reference_preview is not None:
-            self._task_obs = TaskObservation(d, reference_preview, s.obs_low_f32, s.obs_high_f32)
+            self._task_obs = TaskObservation(d, reference_preview, s.obs_low_f32, s.obs_high_f32, N, s.dt)
         else:
             self._task_obs = None
         self.single_action_space = spaces.Box(
@@ -436,7 +436,7 @@ class CPMMCVectorEnv(VectorEnv):
                 self._reasons[i] = termination_reason(int(self._codes[i]))
             if self.record_log:
                 logs = self._trial_logs(ended)
-        obs, infos = self._outputs()
+        obs, infos = self._outputs(stepped=True)
         if logs is not None:
             infos.update(logs)
         if self.copy:
@@ -502,8 +502,8 @@ class CPMMCVectorEnv(VectorEnv):
             views["_" + key] = self._all_true
         return views
 
-    def _outputs(self) -> tuple[np.ndarray, dict]:
-        """The observations and the ``infos`` now, under the ``copy`` policy."""
+    def _outputs(self, stepped: bool = False) -> tuple[np.ndarray, dict]:
+        """The observations and the ``infos`` now, under the ``copy`` policy (``stepped``: after a step)."""
         if self.copy:
             obs = self._obs.copy()
             infos = self._info_views(self._info.copy(), self._k.copy(), self._trial.copy(), self._slack.copy(),
@@ -516,6 +516,10 @@ class CPMMCVectorEnv(VectorEnv):
             obs = obs + (self.np_random.standard_normal(obs.shape) * std).astype(np.float32)
             np.clip(obs, self.setup.obs_low_f32, self.setup.obs_high_f32, out=obs)
         if self._task_obs is not None:
+            start = self._k == 0  # envs at a trial's start (reset now, or on this autoreset step)
+            self._task_obs.reset(start)
+            if stepped:
+                self._task_obs.integrate(obs, ~start)
             obs = self._task_obs(obs, [self._ref[r] for r in self._ref_index], np.minimum(self._k, self._trial_steps),
                                  self._trial_steps, self._nominal_mass)
         if self._nominal_mass_ratio != 1.0 or self.task_source is not None:
