@@ -26,6 +26,13 @@ tension, peak power, total energy, slack steps, wall time -- and, with
 ``--out PREFIX``, ``PREFIX.csv``, ``PREFIX.json`` (full per-joint vectors) and
 ``PREFIX.png`` (the metrics across episodes, one line per controller; needs
 matplotlib, the ``plots`` extra).
+
+With ``--suite validation|test|paper|FILE.json`` every controller runs on
+every task of that fixed suite instead (:func:`cpmmc_gym.suite_eval.run_suite`,
+``--episodes`` trials per task, ``--mass`` ignored: each task sets its load;
+a policy directory gets the env arguments it was trained with), and the table
+and ``PREFIX.csv``/``.json`` have one row per (controller, task, trial);
+``PREFIX.png`` then shows the median over tasks per trial.
 """
 
 from __future__ import annotations
@@ -47,12 +54,22 @@ from cpmmc_gym.controllers.registry import load_class  # noqa: F401  (re-exporte
 from cpmmc_gym.metrics import headline
 from cpmmc_gym.runner import run_trials
 
-__all__ = ["make_controller", "run_benchmark", "format_table", "write_results", "plot_results", "main"]
+from .generalisation import suite_argument
+
+__all__ = ["make_controller", "run_benchmark", "run_suite_benchmark", "format_table", "format_suite_table",
+           "write_results", "plot_results", "main"]
 
 COLUMNS = [
     "controller", "episode", "trial", "max_load_error", "rms_load_error", "max_slewing_error", "max_cable_error",
     "max_lateral_force", "max_cable_tension", "peak_power", "energy", "slack_steps", "termination_reason",
     "wall_time",
+]
+#: Columns of ``--suite`` rows (:func:`cpmmc_gym.suite_eval.run_suite`).
+SUITE_COLUMNS = [
+    "controller", "task_index", "trial", "max_load_error", "rms_load_error", "max_slewing_error", "max_cable_error",
+    "max_lateral_force", "max_cable_tension", "peak_power", "energy", "slack_steps", "termination_reason", "family",
+    "duration", "payload_mass", "payload_mass_ratio", "boom_mass_ratio", "turret_inertia_ratio", "winch_lag",
+    "amplitude_scale",
 ]
 #: Columns the elastic-cable plant adds (``--env-kwargs '{"cable": "elastic"}'``): rope slack and snap loads.
 ELASTIC_COLUMNS = ["slack_duration", "snap_events", "peak_dynamic_tension", "dynamic_amplification"]
@@ -127,6 +144,69 @@ def run_benchmark(controllers: list[tuple[str, str]], episodes: int = 3, payload
     return rows
 
 
+def _policy_dir(spec: str) -> str | None:
+    d = spec[len("policy:"):] if spec.startswith("policy:") else spec
+    return d if (Path(d) / "policy.json").is_file() else None
+
+
+def run_suite_benchmark(controllers: list[tuple[str, str]], suite, episodes: int = 1, seed: int = 0,
+                        env_kwargs: dict | None = None, progress=None) -> list[dict]:
+    """One row per controller, task and trial of ``suite`` (:func:`cpmmc_gym.suite_eval.run_suite`)."""
+    from cpmmc_gym.suite_eval import run_suite
+
+    from .generalisation import policy_env_kwargs
+
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    rows = []
+    for name, spec in controllers:
+        kw = dict(env_kwargs or {})
+        d = _policy_dir(spec)
+        if d is not None:
+            kw = {**policy_env_kwargs(d), **kw}
+            spec = f"policy:{d}"
+        new = run_suite(spec, suite, trials=episodes, env_kwargs=kw, name=name, seed=seed)
+        for r in new:
+            r["episode"] = r["trial"]
+            if progress is not None:
+                progress(r)
+        rows.extend(new)
+    return rows
+
+
+SUITE_HEADER = ("controller", "task", "trial", "family", "load [t]", "max e_P [m]", "RMS e_P [m]", "max F_lat [N]",
+                "slack")
+
+
+def format_suite_header(width: int = 14) -> str:
+    widths = [width, 4, 5, 8, 8, 11, 11, 13, 5]
+    return " ".join(f"{h:<{w}}" if i == 0 else f"{h:>{w}}" for i, (h, w) in enumerate(zip(SUITE_HEADER, widths)))
+
+
+def format_suite_row(r: dict, width: int = 14) -> str:
+    return " ".join([
+        f"{r['controller'][:width]:<{width}}", f"{r['task_index']:>4d}", f"{r['trial']:>5d}", f"{r['family'][:8]:>8}",
+        f"{r['payload_mass'] / 1e3:>8.2f}", f"{r['max_load_error']:>11.4f}", f"{r['rms_load_error']:>11.4f}",
+        f"{r['max_lateral_force']:>13.1f}", f"{r['slack_steps']:>5d}",
+    ])
+
+
+def format_suite_table(rows: list[dict]) -> str:
+    width = max([14] + [len(r["controller"]) for r in rows])
+    return "\n".join([format_suite_header(width)] + [format_suite_row(r, width) for r in rows])
+
+
+def suite_median_rows(rows: list[dict]) -> list[dict]:
+    """Per controller and trial, the median over tasks of the plotted metrics (for :func:`plot_results`)."""
+    out = []
+    keys = ("max_load_error", "slack_steps", "max_lateral_force", "peak_power")
+    for name in dict.fromkeys(r["controller"] for r in rows):
+        for trial in sorted({r["trial"] for r in rows if r["controller"] == name}):
+            rs = [r for r in rows if r["controller"] == name and r["trial"] == trial]
+            out.append({"controller": name, "episode": trial, **{k: float(np.median([r[k] for r in rs])) for k in keys}})
+    return out
+
+
 HEADER = ("controller", "ep", "max e_P [m]", "RMS e_P [m]", "max e_phi [rad]", "max e_l [m]", "max F_lat [N]",
           "max T [kN]", "peak P [kW]", "energy [kJ]", "slack", "wall [s]")
 
@@ -151,14 +231,16 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join([format_header(width)] + [format_row(r, width) for r in rows])
 
 
-def write_results(rows: list[dict], prefix: str | os.PathLike, meta: dict | None = None) -> list[Path]:
-    """``prefix.csv`` (the table's columns) and ``prefix.json`` (everything, per-joint vectors included)."""
+def write_results(rows: list[dict], prefix: str | os.PathLike, meta: dict | None = None,
+                  columns: list[str] | None = None) -> list[Path]:
+    """``prefix.csv`` (the table's columns, or ``columns``) and ``prefix.json`` (everything, per-joint vectors included)."""
     p = Path(prefix)
     p.parent.mkdir(parents=True, exist_ok=True)
     csv_path, json_path = p.with_name(p.name + ".csv"), p.with_name(p.name + ".json")
     with open(csv_path, "w", newline="") as f:
         extra = [c for c in ELASTIC_COLUMNS if any(c in r for r in rows)]
-        w = csv.DictWriter(f, fieldnames=COLUMNS[:-2] + extra + COLUMNS[-2:], extrasaction="ignore")
+        cols = COLUMNS[:-2] + extra + COLUMNS[-2:] if columns is None else columns + extra
+        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
     with open(json_path, "w") as f:
@@ -212,9 +294,13 @@ def main(argv=None) -> list[dict]:
                    help='extra CPMMC-v0 arguments as JSON, e.g. \'{"disturbance_noise_std": 20}\'')
     p.add_argument("--out", default=None, help="write PREFIX.csv, PREFIX.json and PREFIX.png")
     p.add_argument("--no-plot", action="store_true")
+    p.add_argument("--suite", type=suite_argument, default=None, metavar="validation|test|paper|FILE",
+                   help="run every controller on every task of this fixed suite (--episodes trials per task)")
     args = p.parse_args(argv)
     specs = parse_specs(args.controllers)
     width = max([14] + [len(n) for n, _ in specs])
+    if args.suite is not None:
+        return _main_suite(args, specs, width, argv)
     print(format_header(width), flush=True)
     t0 = time.perf_counter()
     rows = run_benchmark(specs, args.episodes, args.mass, args.seed, args.env_kwargs,
@@ -227,6 +313,28 @@ def main(argv=None) -> list[dict]:
         if not args.no_plot:
             files.append(plot_results(rows, Path(args.out).with_name(Path(args.out).name + ".png"),
                                       f"CPMMC-v0, {args.mass / 1000:g} t, seed {args.seed}"))
+        print("wrote " + ", ".join(str(f) for f in files))
+    return rows
+
+
+def _main_suite(args, specs, width, argv) -> list[dict]:
+    suite = args.suite
+    print(format_suite_header(width), flush=True)
+    t0 = time.perf_counter()
+    rows = run_suite_benchmark(specs, suite, args.episodes, args.seed, args.env_kwargs,
+                               progress=lambda r: print(format_suite_row(r, width), flush=True))
+    if args.out:
+        meta = {"command": "python -m baselines.benchmark " + " ".join(sys.argv[1:] if argv is None else argv),
+                "controllers": dict(specs), "suite": suite.name, "n_tasks": len(suite), "episodes": args.episodes,
+                "seed": args.seed, "env_kwargs": args.env_kwargs, "total_wall_time": time.perf_counter() - t0}
+        files = write_results(rows, args.out, meta, columns=SUITE_COLUMNS)
+        if not args.no_plot:
+            try:
+                files.append(plot_results(suite_median_rows(rows),
+                                          Path(args.out).with_name(Path(args.out).name + ".png"),
+                                          f"suite {suite.name}: median over {len(suite)} tasks, seed {args.seed}"))
+            except ImportError as exc:
+                print(f"no PNG: {exc}")
         print("wrote " + ", ".join(str(f) for f in files))
     return rows
 
