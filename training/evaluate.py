@@ -15,6 +15,13 @@ For every payload m (a fresh ``CPMMC-v0`` with ``payload_mass=m``,
 
 Prints a markdown table and writes ``<out>.csv`` and ``<out>.json``.  The
 evaluation is deterministic: the same arguments give the same numbers.
+
+With ``--suite validation|test|paper|FILE.json`` (``--masses`` ignored) the
+controllers run on every task of that fixed suite instead
+(:func:`cpmmc_gym.suite_eval.run_suite`): PD one trial, the ILC re-learning
+each task over ``--ilc-trials`` trials (a row per trial), each policy one
+trial with the env arguments it was trained with; the table and files have
+one row per (controller, task, trial).
 """
 
 from __future__ import annotations
@@ -32,6 +39,8 @@ import cpmmc_gym  # noqa: F401
 from cpmmc_gym.controllers import make_controller
 from cpmmc_gym.metrics import headline
 from cpmmc_gym.runner import run_vector_trials
+
+from baselines.generalisation import suite_argument
 
 from .common import EVAL_ENV_DEFAULTS, PAPER_MASSES, set_threads
 
@@ -80,6 +89,43 @@ def sweep(policies: dict, masses=PAPER_MASSES, ilc_trials: int = 6, include_pd: 
     return rows
 
 
+SUITE_COLUMNS = ["controller", "task_index", "trial", "family", "payload_mass", "duration", "max_load_error",
+                 "rms_load_error", "slack_steps", "max_lateral_force", "max_cable_tension", "peak_power", "energy",
+                 "termination_reason", "payload_mass_ratio", "boom_mass_ratio", "turret_inertia_ratio", "winch_lag",
+                 "amplitude_scale"]
+
+
+def suite_sweep(policies: dict, suite, ilc_trials: int = 6, include_pd: bool = True, include_ilc: bool = True,
+                seed: int = 0, env_kwargs: dict | None = None) -> list[dict]:
+    """Rows (one per controller, task and trial) of PD, the ILC and ``policies`` on a fixed ``suite``."""
+    from baselines.generalisation import policy_env_kwargs
+    from cpmmc_gym.suite_eval import run_suite
+
+    rows = []
+    if include_pd:
+        rows += run_suite("pd", suite, trials=1, env_kwargs=env_kwargs, name="PD", seed=seed)
+    if include_ilc and ilc_trials > 0:
+        rows += run_suite("ilc", suite, trials=ilc_trials, env_kwargs=env_kwargs, name=f"ILC ({ilc_trials} trials)",
+                          seed=seed)
+    for name, path in policies.items():
+        kw = {**policy_env_kwargs(path), **(env_kwargs or {})}
+        rows += run_suite(f"policy:{path}", suite, trials=1, env_kwargs=kw, name=name, seed=seed)
+    return rows
+
+
+def suite_markdown_table(rows: list[dict]) -> str:
+    head = ("| controller | task | trial | family | load [t] | max load error [m] | RMS load error [m] | slack steps | "
+            "max lateral force [N] | max cable tension [kN] | peak power [kW] |")
+    lines = [head, "|" + "---|" * 11]
+    for r in rows:
+        lines.append(
+            f"| {r['controller']} | {r['task_index']} | {r['trial']} | {r['family']} | {r['payload_mass'] / 1000:.3g} | "
+            f"{r['max_load_error']:.3f} | {r['rms_load_error']:.3f} | {r['slack_steps']} | "
+            f"{r['max_lateral_force']:.0f} | {r['max_cable_tension'] / 1000:.1f} | {r['peak_power'] / 1000:.1f} |"
+        )
+    return "\n".join(lines)
+
+
 def markdown_table(rows: list[dict]) -> str:
     head = ("| controller | load [t] | max load error [m] | RMS load error [m] | slack steps | "
             "max lateral force [N] | max cable tension [kN] | peak power [kW] |")
@@ -93,17 +139,17 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def write(rows: list[dict], out: str | Path, meta: dict | None = None) -> None:
+def write(rows: list[dict], out: str | Path, meta: dict | None = None, suite: bool = False) -> None:
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out.with_suffix(".csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        w = csv.DictWriter(f, fieldnames=SUITE_COLUMNS if suite else COLUMNS, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
     with open(out.with_suffix(".json"), "w") as f:
         json.dump({"meta": meta or {}, "rows": rows}, f, indent=2)
     with open(out.with_suffix(".md"), "w") as f:
-        f.write(markdown_table(rows) + "\n")
+        f.write((suite_markdown_table(rows) if suite else markdown_table(rows)) + "\n")
 
 
 def plot_learning_curve(run_dir: str | Path, out: str | Path, pd_rows: list[dict] | None = None) -> Path:
@@ -157,6 +203,8 @@ def main(argv=None):
     p.add_argument("--out", default=None, help="write <out>.csv, <out>.json and <out>.md")
     p.add_argument("--curve", default=None, metavar="RUN_DIR",
                    help="also plot RUN_DIR/evaluations.csv (the training's learning curve) to <out>_curve.png")
+    p.add_argument("--suite", type=suite_argument, default=None, metavar="validation|test|paper|FILE",
+                   help="evaluate on every task of this fixed suite instead of the paper trial per load (--masses ignored)")
     args = p.parse_args(argv)
     set_threads(1, 1)
     policies = {}
@@ -169,12 +217,18 @@ def main(argv=None):
                 name = f"{name} ({path})"
         policies[name] = path
     t0 = time.perf_counter()
-    rows = sweep(policies, args.masses, args.ilc_trials, not args.no_pd, args.ilc_trials > 0, args.seed)
-    print(markdown_table(rows))
+    if args.suite is not None:
+        rows = suite_sweep(policies, args.suite, args.ilc_trials, not args.no_pd, args.ilc_trials > 0, args.seed)
+        print(suite_markdown_table(rows))
+    else:
+        rows = sweep(policies, args.masses, args.ilc_trials, not args.no_pd, args.ilc_trials > 0, args.seed)
+        print(markdown_table(rows))
     if args.out:
         meta = {"command": "python -m training.evaluate " + " ".join(sys.argv[1:] if argv is None else argv),
                 "policies": policies, "eval_time_s": time.perf_counter() - t0}
-        write(rows, args.out, meta)
+        if args.suite is not None:
+            meta.update(suite=args.suite.name, n_tasks=len(args.suite))
+        write(rows, args.out, meta, suite=args.suite is not None)
         print(f"wrote {args.out}.csv/.json/.md")
         if args.curve:
             png = plot_learning_curve(args.curve, f"{args.out}_curve.png", [r for r in rows if r["controller"] == "PD"])
