@@ -166,3 +166,23 @@ def test_elastic_plant_rows_carry_slack_and_snap_loads(tmp_path):
     csv_path, _ = write_results(rows, tmp_path / "elastic")
     header = csv_path.read_text().splitlines()[0].split(",")
     assert {"slack_duration", "snap_events", "peak_dynamic_tension", "dynamic_amplification"} <= set(header)
+
+
+def test_suite_flag_runs_every_task_and_trial(tmp_path, capsys):
+    from cpmmc_gym.tasks import load_suite
+
+    v = load_suite("validation")
+    suite = tmp_path / "two.json"
+    suite.write_text(json.dumps([v.tasks[30].to_dict(), v.tasks[34].to_dict()]))
+    out = tmp_path / "bench"
+    rows = main(["pd", "ilc", "--suite", str(suite), "--episodes", "2", "--out", str(out), "--no-plot"])
+    assert [(r["controller"], r["task_index"], r["trial"]) for r in rows] == [
+        (c, t, k) for c in ("pd", "ilc") for t in (0, 1) for k in (0, 1)]
+    ilc = {(r["task_index"], r["trial"]): r["max_load_error"] for r in rows if r["controller"] == "ilc"}
+    assert ilc[0, 1] < 0.5 * ilc[0, 0] and ilc[1, 1] < 0.5 * ilc[1, 0]  # re-learns each task
+    assert rows[0]["payload_mass"] == v.tasks[30].payload_mass  # the task's load, not --mass
+    printed = capsys.readouterr().out
+    assert "task" in printed.splitlines()[0] and len(printed.strip().splitlines()) >= 1 + 8
+    lines = (tmp_path / "bench.csv").read_text().strip().splitlines()
+    assert lines[0].startswith("controller,task_index,trial") and len(lines) == 9
+    assert json.loads((tmp_path / "bench.json").read_text())["meta"]["suite"] == "two"

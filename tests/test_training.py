@@ -250,3 +250,22 @@ def test_training_on_the_elastic_plant_evaluates_on_it_too(tmp_path):
     assert result["env_kwargs"]["cable"] == "elastic" and result["env_kwargs"]["terminate_on_slack"] is None
     (row,) = result["final_evaluation"]
     assert "snap_events" in row and "dynamic_amplification" in row  # evaluated on the elastic plant
+
+
+def test_evaluate_on_a_suite_has_a_row_per_controller_task_and_trial(tiny_run, tmp_path):
+    from cpmmc_gym.tasks import load_suite
+    from training.evaluate import main
+
+    v = load_suite("validation")
+    suite = tmp_path / "two.json"
+    suite.write_text(json.dumps([v.tasks[30].to_dict(), v.tasks[34].to_dict()]))
+    out, _ = tiny_run
+    rows = main(["--policy", f"tiny={out / 'best'}", "--suite", str(suite), "--ilc-trials", "2",
+                 "--out", str(tmp_path / "ev")])
+    assert [(r["controller"], r["task_index"], r["trial"]) for r in rows] == (
+        [("PD", 0, 0), ("PD", 1, 0)] + [("ILC (2 trials)", t, k) for t in (0, 1) for k in (0, 1)]
+        + [("tiny", 0, 0), ("tiny", 1, 0)])
+    lines = (tmp_path / "ev.csv").read_text().strip().splitlines()
+    assert lines[0].startswith("controller,task_index,trial") and len(lines) == 1 + 8
+    meta = json.loads((tmp_path / "ev.json").read_text())["meta"]
+    assert meta["suite"] == "two" and meta["n_tasks"] == 2
