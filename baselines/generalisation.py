@@ -70,7 +70,6 @@ TARGETS = (
     ("force_vs_pd", "median task [policy lateral force / PD's]", "<=", 1.0),
     ("vs_ilc1", "median task [policy err / ILC trial-1 err]", "<", 1.0),
 )
-_TARGET_METRIC = {"new_slack": "slack_steps", "force_vs_pd": "max_lateral_force"}
 FEW_SEEDS = "fewer than 5 seeds"
 
 PER_TASK_COLUMNS = ["controller", "seed", "policy_dir", "task_index", "trial", "max_load_error", "rms_load_error",
@@ -232,10 +231,9 @@ def target_ratios(err, pd_err, ct_err=None, ilc1_err=None, force=None, pd_force=
         if finite:
             from training.stats import iqm_interval_estimates
 
-            for k, v in finite.items():
-                est = iqm_interval_estimates({k: v[:, None]}, _TARGET_METRIC.get(k, "max_load_error"), reps=reps,
-                                             min_runs=min_seeds)[k]
-                estimates[k] = est
+            # one bootstrap for all targets (the metric only sets the ranking's direction, unused here)
+            estimates = iqm_interval_estimates({k: v[:, None] for k, v in finite.items()}, "max_load_error",
+                                               reps=reps, min_runs=min_seeds)
     out = {}
     for key, desc, op, thr in TARGETS:
         if key not in per_seed:
