@@ -154,16 +154,13 @@ def run_suite_benchmark(controllers: list[tuple[str, str]], suite, episodes: int
     """One row per controller, task and trial of ``suite`` (:func:`cpmmc_gym.suite_eval.run_suite`)."""
     from cpmmc_gym.suite_eval import run_suite
 
-    from .generalisation import policy_env_kwargs
-
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     rows = []
     for name, spec in controllers:
         kw = dict(env_kwargs or {})
         d = _policy_dir(spec)
-        if d is not None:
-            kw = {**policy_env_kwargs(d), **kw}
+        if d is not None:  # run_suite builds the env with the policy's own arguments (its policy.json)
             spec = f"policy:{d}"
         new = run_suite(spec, suite, trials=episodes, env_kwargs=kw, name=name, seed=seed)
         for r in new:

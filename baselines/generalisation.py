@@ -58,7 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TARGETS", "suite_argument", "policy_env_kwargs", "parse_policies", "run_generalisation",
+__all__ = ["TARGETS", "suite_argument", "parse_policies", "run_generalisation",
            "target_ratios", "summarise", "markdown", "write_outputs", "plot_outputs", "main"]
 
 #: (key, description, comparison, threshold) of the issue-9 target ratios
@@ -95,21 +95,6 @@ def suite_argument(text: str):
         raise argparse.ArgumentTypeError(f"{text} is a distribution; evaluate on a fixed suite "
                                          "('validation', 'test', 'paper' or a .json file)")
     return suite
-
-
-def policy_env_kwargs(policy_dir) -> dict:
-    """The env arguments a policy was trained with that its evaluation must share: ``reference_preview``, ``cable``."""
-    try:
-        from cpmmc_gym.controllers.policy import policy_env_kwargs as helper  # on main, later
-    except ImportError:
-        helper = None
-    cfg_file = Path(policy_dir) / "policy.json"
-    cfg = json.loads(cfg_file.read_text()) if cfg_file.exists() else {}
-    if helper is not None:
-        return dict(helper(cfg))
-    kw = cfg.get("env_kwargs") or {}
-    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in kw.items()
-            if k in ("reference_preview", "cable") and v is not None}
 
 
 def parse_policies(specs) -> dict[str, list[str]]:
@@ -159,7 +144,7 @@ def run_generalisation(suite, policies: dict[str, list[str]] | None = None, ilc_
             cfg = json.loads(cfg_file.read_text()) if cfg_file.exists() else {}
             s = cfg.get("seed", k)
             s = k if s is None else s
-            add(run_suite(f"policy:{d}", suite, trials=1, env_kwargs=policy_env_kwargs(d), name=label, seed=seed),
+            add(run_suite(f"policy:{d}", suite, trials=1, name=label, seed=seed),
                 seed_value=s, policy_dir=str(d))
             progress(f"{label} seed {s} ({d}): {time.perf_counter() - t0:.1f} s")
     return rows

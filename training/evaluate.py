@@ -98,7 +98,6 @@ SUITE_COLUMNS = ["controller", "task_index", "trial", "family", "payload_mass", 
 def suite_sweep(policies: dict, suite, ilc_trials: int = 6, include_pd: bool = True, include_ilc: bool = True,
                 seed: int = 0, env_kwargs: dict | None = None) -> list[dict]:
     """Rows (one per controller, task and trial) of PD, the ILC and ``policies`` on a fixed ``suite``."""
-    from baselines.generalisation import policy_env_kwargs
     from cpmmc_gym.suite_eval import run_suite
 
     rows = []
@@ -108,8 +107,7 @@ def suite_sweep(policies: dict, suite, ilc_trials: int = 6, include_pd: bool = T
         rows += run_suite("ilc", suite, trials=ilc_trials, env_kwargs=env_kwargs, name=f"ILC ({ilc_trials} trials)",
                           seed=seed)
     for name, path in policies.items():
-        kw = {**policy_env_kwargs(path), **(env_kwargs or {})}
-        rows += run_suite(f"policy:{path}", suite, trials=1, env_kwargs=kw, name=name, seed=seed)
+        rows += run_suite(f"policy:{path}", suite, trials=1, env_kwargs=env_kwargs, name=name, seed=seed)
     return rows
 
 
