@@ -563,11 +563,12 @@ class CPMMCEnv(gym.Env):
         self._actuators.reset(0)
         c = self._kernel_constants
         self._kernel_constants = (t.ref_table, t.plant_mass, t.plant_vector) + c[3:]
+        self._log_args = self._log_args[:5] + (t.rope,)
         obs = np.empty(self._n_obs, dtype=np.float32)
         row = np.empty(self._w_info)
         st = tr.env_reset_kernel(self._state, t.ref_table, t.plant_mass, t.plant_vector, self._actuated,
                                  self.setup.settings, self._scratch, obs, row, self._log_state, 0, self.record_log,
-                                 self.setup.rope)
+                                 t.rope)
         if st != 0:
             raise ValueError(f"the task's initial state is not a valid configuration (status {st})")
         return obs, row

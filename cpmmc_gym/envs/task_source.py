@@ -179,6 +179,8 @@ class TaskTables:
     actuators : ActuatorDynamics
         Friction and lag of the true plant (s. 13).
     observation_noise_std : float
+    rope : (3,) float64 or None
+        The elastic plant's rope vector (the task's rope stiffness); None on the rigid plant.
     """
 
     task: Any
@@ -193,15 +195,18 @@ class TaskTables:
     nominal_mass: float
     actuators: Any
     observation_noise_std: float
+    rope: Any = None
 
 
 def task_tables(setup, task, trial: int, index: int, max_steps: int) -> TaskTables:
     """The :class:`TaskTables` of ``task`` for trial ``trial`` of an env with this :class:`TrialSetup`.
 
     The task's nominal and true parameters are built on ``setup.params``
-    (geometry and luffing of the env). A task with ``rope_stiffness`` needs
-    the elastic plant, whose rope vector the envs take at construction: it
-    must then equal the env's ``rope_stiffness`` (ValueError otherwise).
+    (geometry and luffing of the env). A task with ``rope_stiffness`` (rope
+    elasticity as model error) needs the elastic plant (``cable="elastic"``)
+    and a stiffness at most the env's ``rope_stiffness``: the env chose its
+    RK4 sub-steps for that rope's fastest mode (docs/model.md s. 10.7), and a
+    softer rope's modes are slower (ValueError otherwise).
     """
     from ..actuators import ActuatorDynamics
     from ..trajectory import JointReference
@@ -209,10 +214,17 @@ def task_tables(setup, task, trial: int, index: int, max_steps: int) -> TaskTabl
 
     base = setup.params
     me = task.model_error
-    if me.rope_stiffness is not None and (not setup.elastic or me.rope_stiffness != base.rope_stiffness):
-        raise ValueError(
-            f"the task's rope_stiffness {me.rope_stiffness!r} N needs an env built with cable='elastic', "
-            f"rope_stiffness={me.rope_stiffness!r} (this env: cable={setup.cable!r})")
+    rope = setup.rope
+    if me.rope_stiffness is not None:
+        if not setup.elastic:
+            raise ValueError(f"the task's rope_stiffness {me.rope_stiffness!r} N needs an env built with "
+                             f"cable='elastic' (this env: cable={setup.cable!r})")
+        if me.rope_stiffness > base.rope_stiffness:
+            raise ValueError(
+                f"the task's rope_stiffness {me.rope_stiffness!r} N exceeds the env's {base.rope_stiffness!r} N, "
+                "for whose fastest mode the env chose its RK4 sub-steps: build the env with rope_stiffness >= "
+                "the stiffest task's")
+        rope = base.replace(rope_stiffness=me.rope_stiffness).rope_vector()
     dt = setup.dt
     K = task.n_steps(dt)
     if K > max_steps:
@@ -242,7 +254,7 @@ def task_tables(setup, task, trial: int, index: int, max_steps: int) -> TaskTabl
         task=task, index=int(index), n_steps=K, ref_table=ref, path=path, joint_reference=jr, dist_table=dist,
         plant_vector=np.ascontiguousarray(true.vector()), plant_mass=float(true.payload_mass),
         nominal_mass=float(nominal.payload_mass), actuators=actuators,
-        observation_noise_std=float(task.observation_noise_std),
+        observation_noise_std=float(task.observation_noise_std), rope=rope,
     )
 
 

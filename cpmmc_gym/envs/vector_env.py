@@ -373,6 +373,9 @@ class CPMMCVectorEnv(VectorEnv):
         task, index = self.task_source.pick(self.np_random, i, int(self._task_count[i]), self.num_envs)
         self._task_count[i] += 1
         t = task_tables(self.setup, task, max(int(self._trial[i]) + 1, 0), index, self.n_steps)
+        if t.rope is not None and not np.array_equal(t.rope, self.setup.rope):
+            raise ValueError("the vector env runs one rope for every env: a task's rope_stiffness must equal the "
+                             "env's; tasks of different rope stiffness run in the single env (CPMMCEnv(task=...))")
         self._task_tables[i] = t
         self._ref[i] = t.ref_table
         self._dist[i] = t.dist_table
