@@ -111,30 +111,34 @@ def suite_sweep(policies: dict, suite, ilc_trials: int = 6, include_pd: bool = T
     return rows
 
 
-def suite_markdown_table(rows: list[dict]) -> str:
-    head = ("| controller | task | trial | family | load [t] | max load error [m] | RMS load error [m] | slack steps | "
-            "max lateral force [N] | max cable tension [kN] | peak power [kW] |")
-    lines = [head, "|" + "---|" * 11]
-    for r in rows:
-        lines.append(
-            f"| {r['controller']} | {r['task_index']} | {r['trial']} | {r['family']} | {r['payload_mass'] / 1000:.3g} | "
-            f"{r['max_load_error']:.3f} | {r['rms_load_error']:.3f} | {r['slack_steps']} | "
-            f"{r['max_lateral_force']:.0f} | {r['max_cable_tension'] / 1000:.1f} | {r['peak_power'] / 1000:.1f} |"
-        )
+#: the metric columns of both tables: (header, row -> text)
+_METRIC_COLUMNS = (
+    ("max load error [m]", lambda r: f"{r['max_load_error']:.3f}"),
+    ("RMS load error [m]", lambda r: f"{r['rms_load_error']:.3f}"),
+    ("slack steps", lambda r: f"{r['slack_steps']}"),
+    ("max lateral force [N]", lambda r: f"{r['max_lateral_force']:.0f}"),
+    ("max cable tension [kN]", lambda r: f"{r['max_cable_tension'] / 1000:.1f}"),
+    ("peak power [kW]", lambda r: f"{r['peak_power'] / 1000:.1f}"),
+)
+
+
+def _markdown(rows: list[dict], columns) -> str:
+    lines = ["| " + " | ".join(h for h, _ in columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(f(r) for _, f in columns) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def suite_markdown_table(rows: list[dict]) -> str:
+    """One line per controller, task and trial of a suite evaluation."""
+    return _markdown(rows, (("controller", lambda r: f"{r['controller']}"), ("task", lambda r: f"{r['task_index']}"),
+                            ("trial", lambda r: f"{r['trial']}"), ("family", lambda r: f"{r['family']}"),
+                            ("load [t]", lambda r: f"{r['payload_mass'] / 1000:.3g}")) + _METRIC_COLUMNS)
 
 
 def markdown_table(rows: list[dict]) -> str:
-    head = ("| controller | load [t] | max load error [m] | RMS load error [m] | slack steps | "
-            "max lateral force [N] | max cable tension [kN] | peak power [kW] |")
-    lines = [head, "|" + "---|" * 8]
-    for r in rows:
-        lines.append(
-            f"| {r['controller']} | {r['payload_mass'] / 1000:g} | {r['max_load_error']:.3f} | "
-            f"{r['rms_load_error']:.3f} | {r['slack_steps']} | {r['max_lateral_force']:.0f} | "
-            f"{r['max_cable_tension'] / 1000:.1f} | {r['peak_power'] / 1000:.1f} |"
-        )
-    return "\n".join(lines)
+    """One line per controller and load of the paper-trial evaluation."""
+    return _markdown(rows, (("controller", lambda r: f"{r['controller']}"),
+                            ("load [t]", lambda r: f"{r['payload_mass'] / 1000:g}")) + _METRIC_COLUMNS)
 
 
 def write(rows: list[dict], out: str | Path, meta: dict | None = None, suite: bool = False) -> None:
