@@ -317,3 +317,45 @@ def test_the_elastic_keywords_reach_the_plant():
     np.testing.assert_array_equal(env.setup.rope, p.rope_vector())
     env2 = CPMMCEnv(params=CPMMCParams(cable="elastic", winch_mass=500.0))
     assert env2.setup.elastic and env2.true_params.winch_mass == 500.0
+
+
+# ---------------------------------------------------------------- tasks on the elastic plant (issue 9)
+def _quiet_task(**changes):
+    from dataclasses import replace
+
+    from cpmmc_gym.tasks import DisturbanceSpec, HelixParameters, Task
+
+    return replace(Task(path=HelixParameters(), duration=2.0, payload_mass=3000.0,
+                        disturbance=DisturbanceSpec(amplitude_scale=1.0)), **changes)
+
+
+def test_a_task_stiffer_than_the_env_rope_or_per_env_ropes_in_the_vector_env_raise():
+    from cpmmc_gym.envs import CPMMCEnv, CPMMCVectorEnv
+    from cpmmc_gym.tasks import ModelError
+
+    with pytest.raises(ValueError, match="exceeds the env's"):
+        CPMMCEnv(task=_quiet_task(model_error=ModelError(rope_stiffness=2e7)), cable="elastic").reset(seed=0)
+    with pytest.raises(ValueError, match="one rope for every env"):
+        CPMMCVectorEnv(num_envs=1, task=_quiet_task(model_error=ModelError(rope_stiffness=1e7)),
+                       cable="elastic").reset(seed=0)
+
+
+def test_rope_elasticity_as_model_error_a_softer_rope_stretches_more():
+    """A task's rope stiffness replaces the env's: at the static start the stretch is T / EA (Hooke), so half
+    the stiffness doubles it, while the controllers' nominal (rigid) model is the same."""
+    from cpmmc_gym.controllers import make_controller
+    from cpmmc_gym.tasks import ModelError
+
+    stretch = {}
+    for ea in (0.9e7, 1.8e7):
+        env = CPMMCEnv(task=_quiet_task(model_error=ModelError(rope_stiffness=ea)), cable="elastic",
+                       rope_stiffness=1.8e7)
+        obs, info = env.reset(seed=0)
+        ct = make_controller("ct", env)
+        ct.begin_trial(0, info, 0)
+        obs, _, _, _, info = env.step(ct.act(obs, info, 0))
+        stretch[ea] = np.asarray(info["rope_stretch"]).copy()
+        assert env.task.model_error.rope_stiffness == ea
+    # after one 10 ms step from the static start: within 3 % (the least loaded rope, at 14 % of its share,
+    # moves most in the step); the same rope would give a ratio of 1
+    np.testing.assert_allclose(stretch[0.9e7], 2.0 * stretch[1.8e7], rtol=0.03)

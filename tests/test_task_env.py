@@ -190,28 +190,6 @@ def test_task_arguments_conflict_and_bad_tasks_raise_naming_the_parameter():
     elastic_task = quiet_task(model_error=ModelError(rope_stiffness=2e7))
     with pytest.raises(ValueError, match="cable='elastic'"):
         CPMMCEnv(task=elastic_task).reset(seed=0)
-    with pytest.raises(ValueError, match="exceeds the env's"):
-        CPMMCEnv(task=elastic_task, cable="elastic").reset(seed=0)
-    with pytest.raises(ValueError, match="one rope for every env"):
-        CPMMCVectorEnv(num_envs=1, task=quiet_task(model_error=ModelError(rope_stiffness=1e7)),
-                       cable="elastic").reset(seed=0)
+    # (the elastic plant's own errors are in tests/test_env_elastic.py, which compiles its kernels anyway)
     with pytest.raises(ValueError, match="reference_preview"):
         CPMMCEnv(task=quiet_task(), reference_preview=(5, 5))
-
-
-def test_rope_elasticity_as_model_error_a_softer_rope_stretches_more():
-    """A task's rope stiffness replaces the env's: at the static start the stretch is T / EA (Hooke), so half
-    the stiffness doubles it, while the controllers' nominal (rigid) model is the same."""
-    stretch = {}
-    for ea in (0.9e7, 1.8e7):
-        env = CPMMCEnv(task=quiet_task(model_error=ModelError(rope_stiffness=ea)), cable="elastic",
-                       rope_stiffness=1.8e7)
-        obs, info = env.reset(seed=0)
-        ct = make_controller("ct", env)
-        ct.begin_trial(0, info, 0)
-        obs, _, _, _, info = env.step(ct.act(obs, info, 0))
-        stretch[ea] = np.asarray(info["rope_stretch"]).copy()
-        assert env.task.model_error.rope_stiffness == ea
-    # after one 10 ms step from the static start: within 3 % (the least loaded rope, at 14 % of its share,
-    # moves most in the step); the same rope would give a ratio of 1
-    np.testing.assert_allclose(stretch[0.9e7], 2.0 * stretch[1.8e7], rtol=0.03)

@@ -252,7 +252,9 @@ def task_tables(setup, task, trial: int, index: int, max_steps: int) -> TaskTabl
     actuators = ActuatorDynamics(**{name: getattr(me, name) for name in ACTUATOR_FIELDS})
     return TaskTables(
         task=task, index=int(index), n_steps=K, ref_table=ref, path=path, joint_reference=jr, dist_table=dist,
-        plant_vector=np.ascontiguousarray(true.vector()), plant_mass=float(true.payload_mass),
+        # a writable copy, typed like the single env's own: a read-only one would compile a second
+        # specialization of the whole env step tree (cold compile time)
+        plant_vector=np.array(true.vector()), plant_mass=float(true.payload_mass),
         nominal_mass=float(nominal.payload_mass), actuators=actuators,
         observation_noise_std=float(task.observation_noise_std), rope=rope,
     )
