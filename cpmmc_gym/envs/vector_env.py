@@ -271,9 +271,11 @@ class CPMMCVectorEnv(VectorEnv):
         # reference tables (R, K + 1, .) and disturbance tables (T, ., dof), env i reads table index[i]:
         # one shared table each today; one per env when noise is on (disturbance)
         if self.task_source is None:
-            self._ref = s.ref_table[None]
+            # writable copies, typed like the task tables: read-only ones would compile a second specialization
+            # of the whole vector step kernel (cold compile time)
+            self._ref = np.array(s.ref_table[None])
             self._ref_index = np.zeros(N, dtype=np.int64)
-            self._dist = s.disturbance_table[None]
+            self._dist = np.array(s.disturbance_table[None])
             self._dist_index = np.zeros(N, dtype=np.int64)
         else:
             rows = self.n_steps * 2 * s.n_substeps + 1
