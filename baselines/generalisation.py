@@ -51,7 +51,6 @@ import csv
 import json
 import math
 import re
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -426,15 +425,13 @@ def plot_outputs(rows: list[dict], summary: dict, out, suite_name: str) -> list[
 
 
 def _git() -> dict:
-    root = Path(__file__).resolve().parent.parent
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
-                              check=True).stdout.strip()
-        dirty = bool(subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True,
-                                    check=True).stdout.strip())
-        return {"git_commit": head, "git_dirty": dirty}
-    except (OSError, subprocess.CalledProcessError):
+    """The commit of the code that made the table (:func:`training.train_residual.git_commit`, the one lookup)."""
+    from training.train_residual import git_commit
+
+    commit = git_commit()
+    if commit is None:
         return {"git_commit": None, "git_dirty": None}
+    return {"git_commit": commit.removesuffix("-dirty"), "git_dirty": commit.endswith("-dirty")}
 
 
 def build_parser() -> argparse.ArgumentParser:

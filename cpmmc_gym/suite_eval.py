@@ -21,7 +21,7 @@ import numpy as np
 
 from .metrics import headline
 
-__all__ = ["EVAL_DEFAULTS", "task_descriptors", "run_suite", "per_task"]
+__all__ = ["EVAL_DEFAULTS", "task_descriptors", "run_suite"]
 
 #: env arguments of every suite evaluation: run each trial to its end even when a cable goes slack, so that
 #: slack steps are counted, not hidden
@@ -124,15 +124,3 @@ def _policy_kwargs(controller) -> dict:
     from .controllers.policy import policy_env_kwargs
 
     return policy_env_kwargs(json.loads(cfg_file.read_text()))
-
-
-def per_task(rows: list[dict], metric: str = "max_load_error", trial: int | None = None) -> np.ndarray:
-    """The metric per task index (rows of one controller; the given trial, else the last per task)."""
-    best: dict[int, tuple[int, float]] = {}
-    for r in rows:
-        if trial is not None and r["trial"] != trial:
-            continue
-        i = r["task_index"]
-        if i not in best or r["trial"] > best[i][0]:
-            best[i] = (r["trial"], float(r[metric]))
-    return np.array([best[i][1] for i in sorted(best)])

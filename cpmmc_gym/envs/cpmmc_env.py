@@ -585,7 +585,7 @@ class CPMMCEnv(gym.Env):
             else:
                 self._task_obs.integrate(obs)
             ref = self._kernel_constants[0]
-            obs = self._task_obs(obs, ref, min(k, self.n_steps), self.n_steps, self._nominal_mass)
+            obs = self._task_obs(obs, ref[None], 0, min(k, self.n_steps), self.n_steps, self._nominal_mass)
         return obs
 
     # --------------------------------------------------------------- render

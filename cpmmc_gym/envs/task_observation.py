@@ -89,23 +89,23 @@ class TaskObservation:
         else:
             self.integral[index] += self.dt * e[index]
 
-    def __call__(self, plain: np.ndarray, ref: np.ndarray, k, last, nominal_mass) -> np.ndarray:
-        """The task observation of one env (plain (n,), ref (K+1, w), scalars) or of N envs.
+    def __call__(self, plain: np.ndarray, ref: np.ndarray, ref_index, k, last, nominal_mass) -> np.ndarray:
+        """The task observation of one env (``plain`` (n,)) or of N envs (``plain`` (N, n)).
 
-        For N envs: ``plain`` (N, n), ``ref`` a list of N tables (or one (R, K+1, w) array indexed by ``k``'s
-        env), ``k``, ``last`` (each env's K) and ``nominal_mass`` (N,) arrays.
+        ``ref`` (R, K+1, w) holds the reference tables, env i reads ``ref[ref_index[i]]``; ``ref_index``,
+        ``k``, ``last`` (each env's K) and ``nominal_mass`` are scalars for one env, (N,) arrays for N.
         """
         single = plain.ndim == 1
         P = plain[None] if single else plain
         n = P.shape[0]
+        r = np.atleast_1d(np.asarray(ref_index, dtype=np.int64))
         k = np.atleast_1d(np.asarray(k, dtype=np.int64))
         last = np.atleast_1d(np.asarray(last, dtype=np.int64))
         out = np.empty((n, self.size), dtype=np.float32)
         out[:, : self.n_plain] = P
         rows = np.minimum(k[:, None] + self.steps[None, :], last[:, None])  # (n, H)
-        tables = [ref] if single else ref
-        now = np.stack([tables[i][k[i], self._cols[0]] for i in range(n)])  # (n, dof)
-        ahead = np.stack([tables[i][rows[i]] for i in range(n)])  # (n, H, w)
+        now = ref[r, k][:, self._cols[0]]  # (n, dof)
+        ahead = ref[r[:, None], rows]  # (n, H, w)
         d = self.dof
         H = self.steps.size
         block = np.empty((n, H, 3, d))

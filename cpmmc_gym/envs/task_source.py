@@ -54,9 +54,8 @@ def check_task_arguments(arguments: dict) -> None:
     """ValueError naming the first argument a task defines that was also given."""
     for name, default in TASK_DEFINED_ARGUMENTS.items():
         value = arguments.get(name, default)
-        same = value is default or (isinstance(value, (int, float, str)) and isinstance(default, (int, float, str))
-                                    and type(value) is type(default) and value == default)
-        if not same:
+        # the default itself, or an equal value of its type (not an array: == would be elementwise)
+        if not (value is default or (type(value) is type(default) and value == default)):
             raise ValueError(f"{name} is defined by the task: with task= leave {name} at its default "
                              f"({default!r}); got {value!r}")
 
@@ -143,14 +142,6 @@ class TaskSource:
             what = f"an integer in [0, {n})" if self.distribution is None else "not given (the env samples tasks)"
             raise ValueError(f"options['task'] must be {what}, got {value!r}")
         return int(value)
-
-    def describe(self) -> dict:
-        """A JSON-ready description (``policy.json``, results): the suite name, or the distribution's ranges."""
-        if self.distribution is not None:
-            return {"source": self.name, "distribution": self.distribution.to_dict()}
-        if self.name == "task":
-            return {"source": "task", "task": self.tasks[0].to_dict()}
-        return {"source": self.name, "n_tasks": len(self.tasks)}
 
 
 @dataclass(frozen=True)

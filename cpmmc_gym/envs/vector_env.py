@@ -525,7 +525,7 @@ class CPMMCVectorEnv(VectorEnv):
             self._task_obs.reset(start)
             if stepped:
                 self._task_obs.integrate(obs, ~start)
-            obs = self._task_obs(obs, [self._ref[r] for r in self._ref_index], np.minimum(self._k, self._trial_steps),
+            obs = self._task_obs(obs, self._ref, self._ref_index, np.minimum(self._k, self._trial_steps),
                                  self._trial_steps, self._nominal_mass)
         if self._nominal_mass_ratio != 1.0 or self.task_source is not None:
             infos["payload_mass"] = self._nominal_mass.copy()
