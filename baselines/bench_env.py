@@ -10,7 +10,7 @@ summarised by the median over repeats:
   users make it) with a constant action, the gravity vector at q_d(0);
   ``gym.make("InvertedDoublePendulum-v5")`` (MuJoCo) and
   ``gym.make("Pendulum-v1")`` with a constant zero action; and the single
-  env's kernel alone (one :func:`~cpmmc_gym.envs.transition.transition_kernel`
+  env's kernel alone (one :func:`~cpmmc_gym.envs.transition.env_step_kernel`
   call from Python);
 * in a fresh subprocess per numba thread count (numba fixes its thread
   count at its first parallel call): the native vector env
@@ -110,7 +110,7 @@ def gravity_action(env):
 
 
 class KernelBench:
-    """The physics alone: the single env's transition kernel called in a loop (no env, no info)."""
+    """The single env's step kernel alone (:func:`~cpmmc_gym.envs.transition.env_step_kernel`) called in a loop."""
 
     def __init__(self, name: str):
         from cpmmc_gym.envs import CPMMCEnv
@@ -122,15 +122,14 @@ class KernelBench:
         self.env = env
         self.x0 = env._state.copy()
         obs = np.empty(env._n_obs, np.float32)
-        rs, rp = np.empty(lay.width(s.state_layout)), np.empty(lay.width(s.step_layout))
-        self.args = (env._state, gravity_action(env).astype(np.float64), 0, s.disturbance_table, s.ref_table,
-                     env._mass, env._p, env._actuated, s.settings, s.action_limit, s.obs_low, s.obs_high,
-                     env._scratch, obs, rs, rp)
+        row = np.empty(lay.width(s.info_layout))
+        self.args = (env._state, gravity_action(env).astype(np.float64), 0, s.disturbance_table,
+                     *env._kernel_constants, obs, row, 0.0, *env._log_args)
         self.envs_per_step = 1
         self.block(50)
 
     def block(self, n: int) -> float:
-        state, x0, kernel, args = self.env._state, self.x0, tr.transition_kernel, self.args
+        state, x0, kernel, args = self.env._state, self.x0, tr.env_step_kernel, self.args
         t0 = time.perf_counter()
         for _ in range(n):
             state[:] = x0  # always the first step of the trial

@@ -66,6 +66,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
+from .finite import is_finite
 from ._jit import FAST_JIT_OPTIONS
 from .closed_form import (
     SOA_CHUNK,
@@ -154,7 +155,7 @@ def _rope(px, py, pz, pdx, pdy, pdz, geo, l, ld, mass, e):
 
 @njit(**_INLINE)
 def _all_finite3(x) -> bool:
-    return math.isfinite(x[0]) & math.isfinite(x[1]) & math.isfinite(x[2])
+    return is_finite(x[0]) & is_finite(x[1]) & is_finite(x[2])
 
 
 @njit(**FAST_JIT_OPTIONS)

@@ -508,10 +508,9 @@ def test_kernel_status_codes_map_to_documented_reasons():
     env._state[0, 3] = -1.0  # a cable of negative length: no hanging configuration
     bad = env._state.copy()
     obs = np.empty(layouts.observation_size(6), np.float32)
-    rs, rp = np.empty(layouts.width(s.state_layout)), np.empty(layouts.width(s.step_layout))
-    code = tr.transition_kernel(env._state, np.zeros(6), 0, s.disturbance_table, s.ref_table, 3000.0,
-                                env._p, False, s.settings, s.action_limit, s.obs_low, s.obs_high,
-                                env._scratch, obs, rs, rp)
+    row = np.empty(layouts.width(s.info_layout))
+    code = tr.env_step_kernel(env._state, np.zeros(6), 0, s.disturbance_table, *env._kernel_constants, obs, row, 0.0,
+                              *env._log_args)
     assert code == 1 and s.termination_reason(code) == "infeasible_geometry"
     np.testing.assert_array_equal(env._state, bad)
     assert np.isfinite(obs).all()

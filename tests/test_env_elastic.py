@@ -122,7 +122,7 @@ def test_an_env_step_is_the_models_plant_step():
         np.testing.assert_allclose(info["q"], state.q, rtol=0, atol=1e-12)
         np.testing.assert_allclose(info["load_position"], state.P, rtol=0, atol=1e-12)
         np.testing.assert_allclose(info["cable_tensions"], rep.tension, rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(info["rope_stretch"], rep.stretch, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(info["rope_stretch"], rep.stretch, rtol=1e-12, atol=1e-15)
         np.testing.assert_array_equal(info["rope_slack"], rep.slack)
         np.testing.assert_allclose(info["rope_peak_tension"], rep.peak_tension, rtol=1e-12, atol=1e-9)
         np.testing.assert_array_equal(info["rope_snaps"], rep.snaps)

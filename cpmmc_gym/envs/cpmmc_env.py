@@ -327,7 +327,6 @@ class CPMMCEnv(gym.Env):
         self._nominal_mass = float(self.model.payload_mass)  # the load controllers are told (info, log)
         self._n_obs = s.n_obs
         self._state = np.array(s.initial_state)  # rows q, q_dot (elastic: then P, P_dot); updated in place by the kernel
-        self._scratch = tr.make_scratch(d)
         self._min_tension = s.min_tension
         self._dist = s.disturbance_table
         self._obs_noise = bool(np.any(s.observation_noise_std > 0))
@@ -364,9 +363,9 @@ class CPMMCEnv(gym.Env):
         # compile a second specialization of the whole step kernel tree (cold compile time)
         self._kernel_constants = (
             np.array(s.ref_table), self._mass, np.array(self._p), self._actuated, s.settings, s.action_limit,
-            s.obs_low, s.obs_high, self._scratch,
+            s.obs_low, s.obs_high,
         )
-        self._log_args = (self._log_state, self._log64, self._log32, 0, self.record_log, s.rope)
+        self._log_args = (self._log_state, self._log64, self._log32, self.record_log, s.rope)
         # info entries: slices of the info record (layouts.info_record_layout), bound once
         il = s.info_layout
         self._w_info = lay.width(il)
@@ -456,7 +455,7 @@ class CPMMCEnv(gym.Env):
             a = self._actuators.apply(np.clip(a, -limit, limit)[None], self._state[1:2, : self.dof])[0]
         row = np.empty(self._w_info)
         obs = np.empty(self._n_obs, dtype=np.float32)
-        code = tr.env_step_kernel(self._state, a, k, k, self._dist, *self._kernel_constants, obs, row, 0.0,
+        code = tr.env_step_kernel(self._state, a, k, self._dist, *self._kernel_constants, obs, row, 0.0,
                                   *self._log_args)
         if code < 0:
             raise ValueError(f"action must be finite [N m, N]; got {np.asarray(action).tolist()}")
@@ -563,11 +562,12 @@ class CPMMCEnv(gym.Env):
         self._actuators.reset(0)
         c = self._kernel_constants
         self._kernel_constants = (t.ref_table, t.plant_mass, t.plant_vector) + c[3:]
-        self._log_args = self._log_args[:5] + (t.rope,)
+        self._log_args = self._log_args[:4] + (t.rope,)
         obs = np.empty(self._n_obs, dtype=np.float32)
         row = np.empty(self._w_info)
         st = tr.env_reset_kernel(self._state, t.ref_table, t.plant_mass, t.plant_vector, self._actuated,
-                                 self.setup.settings, self._scratch, obs, row, self._log_state, 0, self.record_log,
+                                 self.setup.settings, obs, self.setup.obs_low, self.setup.obs_high, row,
+                                 self._log_state, self.record_log,
                                  t.rope)
         if st != 0:
             raise ValueError(f"the task's initial state is not a valid configuration (status {st})")

@@ -1,29 +1,30 @@
 """The plant half of an env transition: the rigid-cable CPMMC (``docs/model.md`` s. 4-6) or the elastic one (s. 10).
 
-A plant owns its state and its state record (:func:`layouts.state_record_layout`)
-and knows nothing of rewards, references or observations.  Its contract with
-the task half (:mod:`cpmmc_gym.envs.task`), the seam where a second plant
-(elastic cables) plugs in:
+A plant owns its state and knows nothing of rewards, references or
+observations.  Every function here works on **one** state held in scalars
+and tuples (no arrays, no scratch, no views), so the single env and the
+vector env run the same code with no per-state allocation.  Its contract
+with the task half (:mod:`cpmmc_gym.envs.task`), the seam where a second
+plant (elastic cables) plugs in, is the :data:`PlantStep` tuple that
+:func:`rigid_plant_step` and :func:`elastic_plant_step` return:
 
-* :func:`rigid_plant_step_kernel` (state, applied generalized force tau,
-  disturbance samples of the step) -> next state in place, validity code
-  (:mod:`cpmmc_gym.status`, 0 or 1-6), and into the records: the state record
-  after the step, and the plant columns of the step record (disturbance at
-  the step's start, cable tensions, lateral forces, actuator powers, the
-  smallest tension over the step's RK4 stage times, the largest |F_lat|);
-* ``load`` (2, 3): the load's position and velocity after the step, the
-  only thing of the plant's state the task reads besides q and q_dot;
-* :func:`rigid_load_state_kernel`: that ``load`` for a state, without a step.
+* the state after the step (x, v: 9-tuples; their last three entries are
+  zero on the 6-input model) and the load's position and velocity after it
+  (P, P_dot: 3-tuples), the only things of the plant's state the task reads;
+* the validity code (:mod:`cpmmc_gym.status`, 0 or 1-6);
+* the plant's columns of the step record: the disturbance at the step's
+  start, the cable tensions, the lateral forces, the smallest tension over
+  the step, the largest |F_lat|, and the rope flag and rope record (zeros on
+  the rigid plant).
 
-The elastic plant (:func:`elastic_plant_step_kernel`, ``docs/model.md`` s. 10)
-keeps the same contract with a wider state, (2, dof + 3): rows (q, P) and
-(q_dot, P_dot) (:func:`layouts.plant_state_width`), and fills the rope record
-too (:data:`layouts.ROPE_RECORD_FIELDS`).  The plant is chosen by the
-argument ``rope``: None for the rigid plant, the rope vector
-(:meth:`CPMMCParams.rope_vector`) for the elastic one.  The dispatchers
-:func:`plant_step_kernel`, :func:`load_state_kernel` and
-:func:`initial_state_kernel` test ``rope is None``, which numba decides at
-compile time: each plant's env kernels hold only that plant's code.
+:func:`rigid_load_state` gives (P, P_dot) of a state without a step.
+
+The elastic plant keeps the same contract with a wider kernel state,
+(2, dof + 3): rows (q, P) and (q_dot, P_dot) (:func:`layouts.plant_state_width`).
+The plant is chosen by the argument ``rope``: None for the rigid plant, the
+rope vector (:meth:`CPMMCParams.rope_vector`) for the elastic one; numba
+decides ``rope is None`` at compile time, so each plant's env kernels hold
+only that plant's code.
 
 Choices (the paper is silent): quantities *of the step* (tensions, lateral
 forces, powers) are evaluated at its start, with the applied tau and the
@@ -37,291 +38,164 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
-
-from ..closed_form import _crane_kinematics, load_state, plant_constants, store_state
-from ..elastic import control_step, rope_constants, rope_state
-from ..integrator import rk4_step_kernel
-from ..kinematics import WORK_ROWS, forward_kinematics_kernel, lateral_force_kernel, load_kinematics_kernel
-from ..params import IDX_ROPE_EA
+from ..closed_form import ZERO9, load_motion, rk4_substep
+from ..elastic import control_step, rope_state
+from ..finite import is_finite
 from ..status import NON_FINITE, OK
-from .layouts import (
-    ENV_JIT_OPTIONS, S_MAX_LATERAL, S_MIN_TENSION, S_ROPE_SLACK, reference_views, rope_record_views, state_record_views,
-    step_record_views,
-)
+from .layouts import ENV_JIT_OPTIONS
 
-#: scratch rows of one plant step (9 columns): kinematics work, J, J_dot, the start state
-PLANT_SCRATCH_ROWS = WORK_ROWS + 7
-
-
-def make_plant_scratch(dof: int) -> np.ndarray:
-    """Scratch array of one :func:`rigid_plant_step_kernel` call (reusable, never shared between threads)."""
-    return np.empty((PLANT_SCRATCH_ROWS, max(9, 2 * dof)))
+NAN3 = (math.nan, math.nan, math.nan)
+ZERO3 = (0.0, 0.0, 0.0)
 
 
 @njit(**ENV_JIT_OPTIONS)
-def rigid_load_state_kernel(state, p, actuated, scratch, load):
-    """The load's position and velocity (rows of ``load``) of a plant state (2, dof).  Returns a status code."""
-    dof = state.shape[1]
-    w = WORK_ROWS
-    return load_kinematics_kernel(
-        state[0], state[1], p, actuated, scratch[0:w, 0:9], load[0], load[1],
-        scratch[w : w + 3, 0:dof], scratch[w + 3 : w + 6, 0:dof],
-    )
+def dist_sample(dist, t, row, actuated):
+    """The disturbance 9-tuple of row ``row`` of table ``t`` of a (T, rows, dof) disturbance array."""
+    if actuated:
+        return (dist[t, row, 0], dist[t, row, 1], dist[t, row, 2], dist[t, row, 3], dist[t, row, 4],
+                dist[t, row, 5], dist[t, row, 6], dist[t, row, 7], dist[t, row, 8])
+    return (dist[t, row, 0], dist[t, row, 1], dist[t, row, 2], dist[t, row, 3], dist[t, row, 4],
+            dist[t, row, 5], 0.0, 0.0, 0.0)
 
 
 @njit(**ENV_JIT_OPTIONS)
-def rigid_plant_step_kernel(state, tau, d_k, mass, p, actuated, dt, n_substeps, scratch, load, rec_state, rec_step):
-    """Advance the rigid-cable plant by one control step of ``n_substeps`` RK4 steps.  Returns the validity code.
+def rigid_load_state(x, v, k, actuated):
+    """(P, P_dot, status) of a rigid-plant state (9-tuples): forward kinematics and the load velocity."""
+    P, Pd, _, _, code = load_motion(x, v, k, actuated)
+    return P, Pd, code
+
+
+@njit(**ENV_JIT_OPTIONS)
+def _lateral_forces(x, P, tips, headings, tension):
+    """F_lat,i = T_i (P - A_i)/l_i . n_i, n_i = e_z x u_i: cable i's pull normal to boom i's plane [N] (s. 6)."""
+    f0 = tension[0] * (-(P[0] - tips[0]) * headings[1] + (P[1] - tips[1]) * headings[0]) / x[3]
+    f1 = tension[1] * (-(P[0] - tips[3]) * headings[3] + (P[1] - tips[4]) * headings[2]) / x[4]
+    f2 = tension[2] * (-(P[0] - tips[6]) * headings[5] + (P[1] - tips[7]) * headings[4]) / x[5]
+    return f0, f1, f2
+
+
+@njit(**ENV_JIT_OPTIONS)
+def rigid_plant_step(x, v, tau, dist, t, row0, n_substeps, h, mass, k, actuated):
+    """Advance the rigid-cable plant by one control step of ``n_substeps`` RK4 steps.
 
     Parameters
     ----------
-    state : (2, dof) float64
-        Rows q and q_dot; updated in place (restored to the start of the
-        step if the step leaves the model's validity).
-    tau : (dof,) float64
-        Applied generalized force, held over the step.
-    d_k : (2 n_substeps + 1, dof) float64
-        Disturbance at the step's RK4 stage times.
+    x, v, tau : 9-tuples
+        q, q_dot at the step's start and the applied generalized force, held over the step.
+    dist, t, row0 : (T, rows, dof) array, int, int
+        The step's disturbance is rows row0 .. row0 + 2 n_substeps of table t (its RK4 stage times).
+    h : float
+        Sub-step length [s].
     mass : float
         Payload mass m [kg].
-    scratch : from :func:`make_plant_scratch`.
-    load : (2, 3) float64
-        Receives the load position and velocity after the step.
-    rec_state, rec_step : float64 records
-        Receive the state record after the step and the plant columns of
-        the step record (:mod:`cpmmc_gym.envs.layouts`).
+    k : PlantConstants
+
+    Returns
+    -------
+    (x, v, P, P_dot, code, d_start, tensions, lateral, min_tension, max_lateral, rope_slack,
+    stretch, peak_tension, snaps)
+        The state after the step (restored to its start if the step left the
+        model's validity; P is NaN only if the start itself is invalid), the
+        validity code, the disturbance at the start (9-tuple), the tensions
+        and lateral forces at the start, the smallest tension over every
+        stage time, the largest |F_lat| and the rope fields (zero).
     """
-    dof = state.shape[1]
-    q = state[0]
-    qdot = state[1]
-    rs_q, rs_qdot, rs_P = state_record_views(rec_state, dof)
-    _, r_dist, r_tension, r_lateral, r_power, sc = step_record_views(rec_step, dof)
-    w = WORK_ROWS
-    work = scratch[0:w, 0:9]
-    tips = work[0:3, 0:3]
-    J = scratch[w : w + 3, 0:dof]
-    Jd = scratch[w + 3 : w + 6, 0:dof]
-    x0 = scratch[w + 6, 0 : 2 * dof]
-    P_start = load[0]  # overwritten by the end state below
-    P_new = load[0]
-    Pd_new = load[1]
-    for j in range(dof):
-        r_dist[j] = d_k[0, j]
-        r_power[j] = tau[j] * qdot[j]
-        x0[j] = q[j]
-        x0[dof + j] = qdot[j]
-    # --- at the start of the step: tensions (smallest over every stage time), lateral forces
-    code = forward_kinematics_kernel(q, p, actuated, tips, P_start)
+    d0 = dist_sample(dist, t, row0, actuated)
+    P0, _, tips, headings, code = load_motion(x, v, k, actuated)
     tmin = math.inf
-    for s in range(d_k.shape[0]):
+    for s in range(2 * n_substeps + 1):
         for i in range(3):
-            t_i = -(tau[3 + i] + d_k[s, 3 + i])
-            if t_i < tmin:
-                tmin = t_i
-    for i in range(3):
-        r_tension[i] = -(tau[3 + i] + d_k[0, 3 + i])
-    lateral_force_kernel(q, P_start, tips, r_tension, p, r_lateral)
-    lat_max = 0.0
-    for i in range(3):
-        lat_max = max(lat_max, abs(r_lateral[i]))
-    sc[S_MIN_TENSION] = tmin
-    sc[S_MAX_LATERAL] = lat_max
-    # --- integrate
+            tmin = min(tmin, -(tau[3 + i] + dist[t, row0 + s, 3 + i]))
+    tension = (-(tau[3] + d0[3]), -(tau[4] + d0[4]), -(tau[5] + d0[5]))
+    lateral = _lateral_forces(x, P0, tips, headings, tension)
+    lat_max = max(abs(lateral[0]), max(abs(lateral[1]), abs(lateral[2])))
+    x1 = x
+    v1 = v
     if code == OK:
-        code = rk4_step_kernel(q, qdot, tau, d_k, mass, p, actuated, dt, n_substeps, q, qdot)
-    # --- at the end of the step: the load
+        for s in range(n_substeps):
+            r = row0 + 2 * s
+            x1, v1, code = rk4_substep(
+                x1, v1, code, tau, dist_sample(dist, t, r, actuated), dist_sample(dist, t, r + 1, actuated),
+                dist_sample(dist, t, r + 2, actuated), h, mass, k, actuated,
+            )
     if code == OK:
-        code = load_kinematics_kernel(q, qdot, p, actuated, work, P_new, Pd_new, J, Jd)
-    if code != OK:
-        # invalid state: back to the last valid one (the start of the step)
-        for j in range(dof):
-            q[j] = x0[j]
-            qdot[j] = x0[dof + j]
-        if load_kinematics_kernel(q, qdot, p, actuated, work, P_new, Pd_new, J, Jd) != OK:
-            # only if the kernel was *given* an invalid state (the envs never hold one): no load position
-            for c in range(3):
-                P_new[c] = math.nan
-                Pd_new[c] = math.nan
-    for j in range(dof):
-        rs_q[j] = q[j]
-        rs_qdot[j] = qdot[j]
-    for c in range(3):
-        rs_P[c] = P_new[c]
-    return code
-
-
-# ------------------------------------------------------------------ elastic plant (docs/model.md s. 10)
-@njit(**ENV_JIT_OPTIONS)
-def _elastic_tips(x, v, k, actuated, tips):
-    """Boom tips A_i of a 9-tuple state into the rows of ``tips`` (3, 3)."""
-    g0 = _crane_kinematics(x[0], x[6], v[0], v[6], k.psi0, k.ox0, k.oy0, k, actuated)
-    g1 = _crane_kinematics(x[1], x[7], v[1], v[7], k.psi1, k.ox1, k.oy1, k, actuated)
-    g2 = _crane_kinematics(x[2], x[8], v[2], v[8], k.psi2, k.ox2, k.oy2, k, actuated)
-    tips[0, 0], tips[0, 1], tips[0, 2] = g0[7], g0[8], g0[9]
-    tips[1, 0], tips[1, 1], tips[1, 2] = g1[7], g1[8], g1[9]
-    tips[2, 0], tips[2, 1], tips[2, 2] = g2[7], g2[8], g2[9]
+        P1, Pd1, code = rigid_load_state(x1, v1, k, actuated)
+    if code != OK:  # invalid state: back to the last valid one, the start of the step
+        x1 = x
+        v1 = v
+        P1, Pd1, code0 = rigid_load_state(x, v, k, actuated)
+        if code0 != OK:  # only if the step was *given* an invalid state (the envs never hold one)
+            P1 = NAN3
+            Pd1 = NAN3
+    return (x1, v1, P1, Pd1, code, d0, tension, lateral, tmin, lat_max, 0.0, ZERO3, ZERO3, ZERO3)
 
 
 @njit(**ENV_JIT_OPTIONS)
-def elastic_plant_step_kernel(state, tau, d_k, mass, p, rope, actuated, dt, n_substeps, scratch, load, rec_state,
-                              rec_step, rec_rope):
-    """Advance the elastic-cable plant by one control step of ``n_substeps`` RK4 steps.  Returns the validity code.
+def elastic_plant_step(x, v, P, Pd, tau, dist_k, mass, h, n_substeps, k, e, actuated):
+    """Advance the elastic-cable plant by one control step (the per-state step :func:`cpmmc_gym.elastic.control_step`).
 
-    The one per-state step is :func:`cpmmc_gym.elastic.control_step`.  Arguments as
-    :func:`rigid_plant_step_kernel`, with ``state`` (2, dof + 3), rows (q, P) and
-    (q_dot, P_dot), ``rope`` the rope vector and ``rec_rope`` the rope record.
+    ``x, v, tau`` 9-tuples, ``P, Pd`` 3-tuples, ``dist_k`` the step's
+    disturbance at its stage times as a (2 n_substeps + 1, dof, 1) array;
+    ``e`` the rope constants.  Returns the :func:`rigid_plant_step` tuple.
 
-    Choices: the tensions (``cable_tensions``), stretches and lateral forces
-    are those of the state at the step's *end* (a rope's tension is a
-    function of the state, not of the applied force); the peak tension and
-    the snap count are over the step's sub-step grid; the actuator powers,
-    as on the rigid plant, at the step's start.  ``min_tension`` is the
-    smallest end tension, 0 if a rope snapped taut during the step (it was
-    slack at a grid point); ``rope_slack`` is 1 if a rope is slack at the
-    end or snapped during the step.  A step that fails (a non-finite state,
-    a paid-out length <= 0, a cylinder out of range) restores the state to
-    its start, as on the rigid plant.
+    Choices: the tensions, stretches and lateral forces are those of the
+    state at the step's *end* (a rope's tension is a function of the state,
+    not of the applied force); the peak tension and the snap count are over
+    the step's sub-step grid.  ``min_tension`` is the smallest end tension,
+    0 if a rope snapped taut during the step (it was slack at a grid point);
+    ``rope_slack`` is 1 if a rope is slack at the end or snapped during the
+    step.  A step that fails (a non-finite state, a paid-out length <= 0, a
+    cylinder out of range) restores the state to its start.
     """
-    dof = tau.shape[0]
-    pos = state[0]
-    vel = state[1]
-    rs_q, rs_qdot, rs_P = state_record_views(rec_state, dof)
-    _, r_dist, r_tension, r_lateral, r_power, sc = step_record_views(rec_step, dof)
-    r_stretch, r_peak, r_snaps = rope_record_views(rec_rope, dof)
-    for j in range(dof):
-        r_dist[j] = d_k[0, j]
-        r_power[j] = tau[j] * vel[j]
-    k = plant_constants(p)
-    e = rope_constants(rope)
-    d3 = d_k.reshape((d_k.shape[0], d_k.shape[1], 1))
-    x0 = load_state(pos, actuated)
-    v0 = load_state(vel, actuated)
-    P0 = (pos[dof], pos[dof + 1], pos[dof + 2])
-    Pd0 = (vel[dof], vel[dof + 1], vel[dof + 2])
-    x, v, P, Pd, code, t, dl, peak, snaps = control_step(
-        x0, v0, P0, Pd0, load_state(tau, actuated), d3, 0, mass, dt / n_substeps, n_substeps, k, e, actuated,
+    d0 = (dist_k[0, 0, 0], dist_k[0, 1, 0], dist_k[0, 2, 0], dist_k[0, 3, 0], dist_k[0, 4, 0], dist_k[0, 5, 0],
+          0.0, 0.0, 0.0)
+    if actuated:
+        d0 = d0[:6] + (dist_k[0, 6, 0], dist_k[0, 7, 0], dist_k[0, 8, 0])
+    x1, v1, P1, Pd1, code, tn, dl, peak, snaps = control_step(
+        x, v, P, Pd, tau, dist_k, 0, mass, h, n_substeps, k, e, actuated,
     )
     if code != OK:  # back to the last valid state, the start of the step
-        x, v, P, Pd = x0, v0, P0, Pd0
-        t, dl = rope_state(x, v, P, Pd, mass, k, e, actuated)
-        snaps = (0.0, 0.0, 0.0)
-        peak = t
-    store_state(pos, x, actuated)
-    store_state(vel, v, actuated)
+        x1, v1, P1, Pd1 = x, v, P, Pd
+        tn, dl = rope_state(x1, v1, P1, Pd1, mass, k, e, actuated)
+        snaps = ZERO3
+        peak = tn
     tmin = math.inf
     slack = False
     for c in range(3):
-        pos[dof + c] = P[c]
-        vel[dof + c] = Pd[c]
-        load[0, c] = P[c]
-        load[1, c] = Pd[c]
-        r_tension[c] = t[c]
-        r_stretch[c] = dl[c]
-        r_peak[c] = peak[c]
-        r_snaps[c] = snaps[c]
-        tmin = min(tmin, t[c])
+        tmin = min(tmin, tn[c])
         slack |= (dl[c] <= 0.0) | (snaps[c] > 0.0)
         if snaps[c] > 0.0:
             tmin = 0.0
-    # lateral forces at the end: lateral_force_kernel with the tip-to-load distances d_i = l_i + delta_i
-    tips = scratch[0:3, 0:3]
-    qd = scratch[3, 0:6]
-    _elastic_tips(x, v, k, actuated, tips)
-    for i in range(3):
-        qd[i] = pos[i]
-        qd[3 + i] = pos[3 + i] + dl[i]
-    lateral_force_kernel(qd, load[0], tips, r_tension, p, r_lateral)
-    lat_max = 0.0
-    for i in range(3):
-        lat_max = max(lat_max, abs(r_lateral[i]))
-    sc[S_MIN_TENSION] = tmin
-    sc[S_MAX_LATERAL] = lat_max
-    sc[S_ROPE_SLACK] = 1.0 if slack else 0.0
-    for j in range(dof):
-        rs_q[j] = pos[j]
-        rs_qdot[j] = vel[j]
-    for c in range(3):
-        rs_P[c] = P[c]
-    return code
+    # lateral forces at the end, with the tip-to-load distances d_i = l_i + delta_i
+    _, _, tips, headings, _ = load_motion(x1, v1, k, actuated)
+    reach = (x1[0], x1[1], x1[2], x1[3] + dl[0], x1[4] + dl[1], x1[5] + dl[2])
+    lateral = _lateral_forces(reach, P1, tips, headings, tn)
+    lat_max = max(abs(lateral[0]), max(abs(lateral[1]), abs(lateral[2])))
+    return (x1, v1, P1, Pd1, code, d0, tn, lateral, tmin, lat_max, 1.0 if slack else 0.0, dl, peak, snaps)
 
 
 @njit(**ENV_JIT_OPTIONS)
-def elastic_initial_state_kernel(ref_row, mass, rope, dof, state):
-    """The elastic plant's state at rest on its ropes at the reference's start, into ``state`` (2, dof + 3).
+def elastic_load_state(P, Pd):
+    """(P, P_dot, status) of an elastic-plant state: read from the state (NON_FINITE if not finite)."""
+    ok = True
+    for c in range(3):
+        ok &= is_finite(P[c]) & is_finite(Pd[c])
+    return P, Pd, (OK if ok else NON_FINITE)
+
+
+@njit(**ENV_JIT_OPTIONS)
+def elastic_initial_stretch(l, ld, tension_per_kg, mass, ea):
+    """Paid-out length and rate of a rope at rest under its rigid-plant tension T = m ``tension_per_kg``.
 
     ``ElasticCPMMCModel.equilibrium_state`` on the kernel side (docs/model.md
-    s. 10.1): q, q_dot = q_d, q_d_dot but each winch's paid-out length
-    shortened by the rope's stretch under the rigid plant's tension T_i =
-    m ``tension_per_kg``_i, l_i = EA d_i / (EA + T_i), l_dot_i = d_dot_i EA / (EA + T_i);
-    P, P_dot = P_d, P_d_dot.
+    s. 10.1): l = EA d / (EA + T), l_dot = d_dot EA / (EA + T), with d, d_dot
+    the rigid plant's (reference) length and rate.
     """
-    r_q, r_qdot, _, r_P, r_Pdot, _, r_tpk = reference_views(ref_row, dof)
-    ea = rope[IDX_ROPE_EA]
-    for j in range(dof):
-        state[0, j] = r_q[j]
-        state[1, j] = r_qdot[j]
-    for i in range(3):
-        f = ea / (ea + mass * r_tpk[i])
-        state[0, 3 + i] = r_q[3 + i] * f
-        state[1, 3 + i] = r_qdot[3 + i] * f
-    for c in range(3):
-        state[0, dof + c] = r_P[c]
-        state[1, dof + c] = r_Pdot[c]
+    f = ea / (ea + mass * tension_per_kg)
+    return l * f, ld * f
 
 
-# ---------------------------------------------------------------- dispatch by plant (compile time)
-@njit(**ENV_JIT_OPTIONS)
-def plant_step_kernel(state, tau, d_k, mass, p, actuated, dt, n_substeps, scratch, load, rec_state, rec_step, rope,
-                      rec_rope):
-    """The step of the plant ``rope`` names (None: :func:`rigid_plant_step_kernel`; else :func:`elastic_plant_step_kernel`).
-
-    On the rigid plant the rope record and ``rope_slack`` are set to 0.
-    """
-    if rope is None:
-        code = rigid_plant_step_kernel(state, tau, d_k, mass, p, actuated, dt, n_substeps, scratch, load, rec_state,
-                                       rec_step)
-        if rec_rope is not None:
-            for j in range(rec_rope.shape[0]):
-                rec_rope[j] = 0.0
-        step_record_views(rec_step, tau.shape[0])[5][S_ROPE_SLACK] = 0.0
-        return code
-    else:
-        return elastic_plant_step_kernel(state, tau, d_k, mass, p, rope, actuated, dt, n_substeps, scratch, load,
-                                         rec_state, rec_step, rec_rope)
-
-
-@njit(**ENV_JIT_OPTIONS)
-def load_state_kernel(state, p, actuated, scratch, load, rope):
-    """The load's position and velocity (rows of ``load``) of a plant state.  Returns a status code.
-
-    Rigid (``rope`` None): forward kinematics (:func:`rigid_load_state_kernel`); elastic: read from the state.
-    """
-    if rope is None:
-        return rigid_load_state_kernel(state, p, actuated, scratch, load)
-    else:
-        dof = 9 if actuated else 6
-        ok = True
-        for c in range(3):
-            load[0, c] = state[0, dof + c]
-            load[1, c] = state[1, dof + c]
-            ok &= math.isfinite(load[0, c]) & math.isfinite(load[1, c])
-        return OK if ok else NON_FINITE
-
-
-@njit(**ENV_JIT_OPTIONS)
-def initial_state_kernel(ref_row, mass, actuated, state, rope):
-    """A trial's initial state from row 0 of the reference, for the plant ``rope`` names.
-
-    Rigid: q(0) = q_d(0), q_dot(0) = q_d_dot(0).  Elastic: :func:`elastic_initial_state_kernel`.
-    """
-    dof = 9 if actuated else 6
-    if rope is None:
-        r_q, r_qdot, _, _, _, _, _ = reference_views(ref_row, dof)
-        for j in range(dof):
-            state[0, j] = r_q[j]
-            state[1, j] = r_qdot[j]
-    else:
-        elastic_initial_state_kernel(ref_row, mass, rope, dof, state)
+__all__ = ["ZERO9", "dist_sample", "rigid_load_state", "rigid_plant_step", "elastic_plant_step",
+           "elastic_load_state", "elastic_initial_stretch"]

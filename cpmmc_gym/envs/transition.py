@@ -1,45 +1,44 @@
 """One env transition as numba kernels, shared by the single and the vector env.
 
-:func:`transition_kernel` composes the two halves of a step: the action
-(:func:`task.apply_action_kernel`: clipping, zero-order hold), the **plant**
-(:func:`plant.plant_step_kernel`: state, generalized force,
-disturbance -> next state, validity, tensions, lateral forces, powers) and
-the **task** (:func:`task.task_step_kernel`: observation against the
-reference, termination, reward).  :func:`env_step_kernel` adds what an env
-reports of the step (its info record and its trial-log rows) and
-:func:`env_reset_kernel` starts a trial.  The single env calls these two on
-its one state; the vector env calls :func:`vector_step_kernel` (and
-:func:`vector_reset_kernel`), which runs the same two per state over all N
-envs in threaded chunks: one implementation.
+:func:`env_step_one` is the whole step of one env: the action
+(:func:`task.apply_action`: clipping, zero-order hold), the **plant**
+(:func:`plant.rigid_plant_step` or :func:`plant.elastic_plant_step`: state,
+generalized force, disturbance -> next state, validity, tensions, lateral
+forces), the **task** (:func:`task.observe`, :func:`task.terminate_and_reward`)
+and what the env reports of it (its info record and its trial-log rows).
+:func:`env_reset_one` starts a trial.  Both work on env ``i`` of the batch
+arrays, in scalars, writing element by element: no per-env view, scratch or
+allocation.  The vector env calls :func:`vector_step_kernel` (and
+:func:`vector_reset_kernel`), which runs them over all N envs in threaded
+chunks; the single env calls :func:`env_step_kernel` and
+:func:`env_reset_kernel`, which run them on a batch of one: one
+implementation.
 
 Data layout (float64 unless said otherwise; ``d`` = dof; the columns are
 named in :mod:`cpmmc_gym.envs.layouts`):
 
-* ``state`` (2, W): row 0 is q, row 1 is q_dot; updated in place; W = d on
+* ``state`` (2, W, N): row 0 the positions, row 1 their rates, states along
+  the contiguous axis (the single env's (2, W) is a batch of one); W = d on
   the rigid plant, d + 3 on the elastic plant, whose rows continue with P
-  and P_dot (:func:`~layouts.plant_state_width`).  The vector env holds its
-  states as structure of arrays, (2, W, N), states along the contiguous axis,
-  the layout of the batched RK4 kernels.
+  and P_dot (:func:`~layouts.plant_state_width`).
 * ``rope``: which plant (the last, optional argument of every kernel): None
   for the rigid plant (the default), the rope vector
   (:meth:`~cpmmc_gym.CPMMCParams.rope_vector`) for the elastic one; numba
-  compiles each plant's kernels separately (:mod:`cpmmc_gym.envs.plant`).
-* ``ref`` (K + 1, :func:`~layouts.reference_layout`): one row per control
-  instant t_k (q_d, q_d_dot, q_d_ddot, P_d, P_d_dot, phase t/T).  The vector
-  env holds R tables (R, K + 1, .), env i reads ``ref[ref_index[i]]``.
-* ``dist`` (2 n K + 1, d): the trial's disturbance at every RK4 stage time
+  compiles each plant's kernels separately.
+* ``ref`` (R, K + 1, :func:`~layouts.reference_layout`): one row per control
+  instant t_k (q_d, q_d_dot, q_d_ddot, P_d, P_d_dot, phase t/T,
+  tension_per_kg); env i reads table ``ref_index[i]``.
+* ``dist`` (T, 2 n K + 1, d): the trials' disturbance at every RK4 stage time
   (:func:`cpmmc_gym.disturbances.sample_on_grid`); step k reads rows
-  2 n k .. 2 n (k + 1).  The vector env holds T tables (T, ., d), env i
-  reads ``dist[dist_index[i]]``.
+  2 n k .. 2 n (k + 1) of table ``dist_index[i]``.
 * ``settings`` (:data:`~layouts.N_SETTINGS`,): the ``C_*`` slots.
-* ``info_row`` (:func:`~layouts.info_record_layout`): receives the state
-  record, the step record, the desired state at the new k and the
-  ``I_*`` extras; every float entry of the env's ``info`` is a view of it.
-* ``log_state`` (K + 1, state record), ``log64`` (K, :func:`~layouts.log_step64_layout`),
-  ``log32`` (K, :func:`~layouts.log_step32_layout`, float32): the trial log,
-  written row k + 1 (state) and row k (step) when ``record``.
-* ``obs`` (:func:`~layouts.observation_size`,) float32: receives the observation.
-* ``scratch``: :func:`make_scratch` (no allocation per call).
+* ``info`` (N, :func:`~layouts.info_record_layout`): the state record, the
+  step record, the desired state at the new k and the ``I_*`` extras; every
+  float entry of the env's ``info`` is a view of it.
+* ``log_state`` (N, K + 1, state record), ``log64`` (N, K, :func:`~layouts.log_step64_layout`),
+  ``log32`` (N, K, :func:`~layouts.log_step32_layout`, float32): the trial
+  logs, written row k + 1 (state) and row k (step) when ``record``.
+* ``obs`` (N, :func:`~layouts.observation_size`) float32: the observations.
 """
 
 from __future__ import annotations
@@ -49,199 +48,271 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..closed_form import plant_constants
+from ..elastic import rope_constants
+from ..params import IDX_ROPE_EA
+from ..finite import is_finite
 from ..status import INVALID_ACTION, OK
 from .layouts import (
-    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, N_INFO_EXTRAS,
-    I_TENSION_MARGIN, I_T, S_CLIPPED, S_LOAD_ERROR, S_MIN_TENSION, S_REWARD, S_SLACK, info_record_views, info_record_widths,
-    observation_size,
-    reference_views, rope_record_views, state_record_views, step_record_views,
+    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T,
+    I_TENSION_MARGIN, N_SCALARS, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT,
+    S_R_LATERAL, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK, info_record_widths, reference_widths,
 )
-from .plant import PLANT_SCRATCH_ROWS, initial_state_kernel, load_state_kernel, plant_step_kernel
-from .task import apply_action_kernel, observation_kernel, task_step_kernel
+from .plant import (
+    elastic_initial_stretch, elastic_load_state, elastic_plant_step, rigid_load_state, rigid_plant_step,
+)
+from .task import action_is_finite, apply_action, observe, terminate_and_reward
 
-#: scratch rows of one transition: the plant's, then the load (P, P_dot), the float64 observation and a state
-SCRATCH_ROWS = PLANT_SCRATCH_ROWS + 5
-
-#: states per chunk of :func:`vector_step_kernel`: one thread's unit of work (the batched RK4 kernels' chunk)
+#: envs per chunk of the vector kernels: one thread's unit of work
 CHUNK = 32
 
 
-def make_scratch(dof: int) -> np.ndarray:
-    """Scratch array of one :func:`transition_kernel` call (reusable, never shared between threads)."""
-    return np.empty((SCRATCH_ROWS, max(9, 2 * dof, observation_size(dof))))
+# ------------------------------------------------------------------ state and record access
+@njit(**ENV_JIT_OPTIONS)
+def _state_column(state, row, i, actuated):
+    """9-tuple of row ``row`` (0: positions, 1: rates) of env i's state (2, W, N); zeros beyond dof."""
+    if actuated:
+        return (state[row, 0, i], state[row, 1, i], state[row, 2, i], state[row, 3, i], state[row, 4, i],
+                state[row, 5, i], state[row, 6, i], state[row, 7, i], state[row, 8, i])
+    return (state[row, 0, i], state[row, 1, i], state[row, 2, i], state[row, 3, i], state[row, 4, i],
+            state[row, 5, i], 0.0, 0.0, 0.0)
 
 
 @njit(**ENV_JIT_OPTIONS)
-def observe_kernel(state, p, actuated, ref_row, obs, load, scratch, rope=None):
-    """Float64 observation of a plant state without stepping (the reset state).
-
-    ``load`` (2, 3) receives the load's position and velocity.  Returns the
-    plant's status code (the observation is filled only if it is 0).
-    """
-    dof = 9 if actuated else 6
-    st = load_state_kernel(state, p, actuated, scratch, load, rope)
-    if st == 0:
-        observation_kernel(state[0, 0:dof], state[1, 0:dof], ref_row, load[0], load[1], obs)
-    return st
+def _load_column(state, row, i, dof):
+    """The load entries (P or P_dot) of row ``row`` of env i's elastic-plant state (columns dof .. dof + 2)."""
+    return state[row, dof, i], state[row, dof + 1, i], state[row, dof + 2, i]
 
 
 @njit(**ENV_JIT_OPTIONS)
-def transition_kernel(
-    state, tau_in, k, dist, ref, mass, p, actuated, settings,
-    action_limit, obs_low, obs_high, scratch, obs, rec_state, rec_step, rope=None, rec_rope=None,
-):
-    """Advance one state by control step k -> k + 1 and report on it.  Returns the code.
-
-    ``rope`` None is the rigid plant, a rope vector the elastic one, which
-    also fills the rope record ``rec_rope`` (:data:`~layouts.ROPE_RECORD_FIELDS`).
-
-    ``tau_in`` (dof,) is the raw action (float32 or float64): it is clipped
-    to ``action_limit`` and held over the step (zero-order hold).  A
-    non-finite action returns :data:`~cpmmc_gym.status.INVALID_ACTION` and
-    changes nothing.  The observation and the tracking error are taken at
-    the step's end, against the reference row k + 1.  If the step leaves the
-    model's validity (codes 1-6) the plant restores the state to the start of
-    the step, the last valid one, and everything returned describes that
-    state, so that nothing returned is NaN.
-    """
-    dof = action_limit.shape[0]
-    tau = step_record_views(rec_step, dof)[0]
-    valid, clipped = apply_action_kernel(tau_in, action_limit, tau)
-    if not valid:
-        return INVALID_ACTION
-    n_sub = int(settings[C_N_SUBSTEPS])
-    rows = 2 * n_sub
-    d_k = dist[rows * k : rows * (k + 1) + 1]
-    plant_scratch = scratch[0:PLANT_SCRATCH_ROWS]
-    load = scratch[PLANT_SCRATCH_ROWS : PLANT_SCRATCH_ROWS + 2, 0:3]
-    obs64 = scratch[PLANT_SCRATCH_ROWS + 2, 0 : obs.shape[0]]
-    code = plant_step_kernel(
-        state, tau, d_k, mass, p, actuated, settings[C_DT], n_sub, plant_scratch, load, rec_state, rec_step, rope,
-        rec_rope,
-    )
-    return task_step_kernel(
-        code, clipped, state, load, ref[k + 1], settings, action_limit, obs_low, obs_high, obs64, obs, rec_step
-    )
-
-
-@njit(**ENV_JIT_OPTIONS)
-def _desired_at(ref_row, desired, dof):
-    """Copy q_d, q_d_dot, q_d_ddot and P_d of a reference row into the info record's desired fields."""
-    r_q, r_qdot, r_qddot, r_P, _, _, _ = reference_views(ref_row, dof)
+def _store_state(state, i, x, v, P, Pd, dof, elastic):
+    """Write env i's state (and on the elastic plant its load) into ``state`` (2, W, N)."""
     for j in range(dof):
-        desired[j] = r_q[j]
-        desired[dof + j] = r_qdot[j]
-        desired[2 * dof + j] = r_qddot[j]
-    for c in range(3):
-        desired[3 * dof + c] = r_P[c]
-
-
-@njit(**ENV_JIT_OPTIONS)
-def env_reset_kernel(state, ref, mass, p, actuated, settings, scratch, obs, info_row, log_state, log_index, record,
-                     rope=None):
-    """Start a trial: q(0) = q_d(0), q_dot(0) = q_d_dot(0) from row 0 of ``ref``.  Returns the plant's status.
-
-    (The elastic plant, ``rope`` not None, starts at rest on its ropes:
-    :func:`plant.elastic_initial_state_kernel`.)
-
-    Fills the float32 observation ``obs``, the info record (no forces: the
-    step record is 0 but for the load error |P_d(0) - P(0)|; t = 0, the
-    episode's max load error 0) and, with ``record``, row 0 of the trial
-    log ``log_state[log_index]`` ((n, K + 1, .); the single env's n is 1).
-    """
-    dof = 9 if actuated else 6
-    rs, rp, desired, extras, ropes = info_record_views(info_row, dof)
-    initial_state_kernel(ref[0], mass, actuated, state, rope)
-    load = scratch[PLANT_SCRATCH_ROWS : PLANT_SCRATCH_ROWS + 2, 0:3]
-    obs64 = scratch[PLANT_SCRATCH_ROWS + 2, 0 : obs.shape[0]]
-    code = load_state_kernel(state, p, actuated, scratch[0:PLANT_SCRATCH_ROWS], load, rope)
-    err = observation_kernel(state[0, 0:dof], state[1, 0:dof], ref[0], load[0], load[1], obs64)
-    for j in range(obs.shape[0]):
-        obs[j] = obs64[j]
-    rs_q, rs_qdot, rs_P = state_record_views(rs, dof)
-    for j in range(dof):
-        rs_q[j] = state[0, j]
-        rs_qdot[j] = state[1, j]
-    for c in range(3):
-        rs_P[c] = load[0, c]
-    for j in range(rp.shape[0]):
-        rp[j] = 0.0
-    for j in range(ropes.shape[0]):
-        ropes[j] = 0.0
-    sc = step_record_views(rp, dof)[5]
-    sc[S_LOAD_ERROR] = err
-    _desired_at(ref[0], desired, dof)
-    extras[I_T] = 0.0
-    extras[I_PAYLOAD_MASS] = mass
-    extras[I_EPISODE_MAX_LOAD_ERROR] = 0.0
-    extras[I_TENSION_MARGIN] = -settings[C_MIN_TENSION]
-    if record:
-        for j in range(rs.shape[0]):
-            log_state[log_index, 0, j] = rs[j]
-    return code
-
-
-@njit(**ENV_JIT_OPTIONS)
-def env_step_kernel(
-    state, action, k, table_k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch,
-    obs, info_row, max_load_error_before, log_state, log64, log32, log_index, record, rope=None,
-):
-    """:func:`transition_kernel` of step k plus what the env reports of it.  Returns the code.
-
-    On the elastic plant (``rope`` not None) the log's step rows also take
-    the rope record (:func:`~layouts.log_step64_layout` ``(dof, "elastic")``).
-
-    ``table_k`` is the row of step k in ``dist`` and ``ref``: k for whole
-    trial tables (the single env), 0 for tables cut to the step (the vector
-    env copies the step's rows next to each thread).  Fills ``info_row``
-    (state record, step record, the desired state at k + 1, t_{k+1}, the
-    payload mass, the episode's running max load error from
-    ``max_load_error_before``, the tension margin) and, with ``record``, the
-    trial log's rows of env ``log_index``: state k + 1, step k.  A
-    non-finite action returns :data:`~cpmmc_gym.status.INVALID_ACTION` and
-    changes nothing but the applied-tau field of the info record.
-    """
-    dof = action_limit.shape[0]
-    rs, rp, desired, extras, ropes = info_record_views(info_row, dof)
-    code = transition_kernel(
-        state, action, table_k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, scratch,
-        obs, rs, rp, rope, ropes,
-    )
-    if code == INVALID_ACTION:
-        return code
-    kk = k + 1
-    tau, d0, tension, lateral, power, sc = step_record_views(rp, dof)
-    _desired_at(ref[table_k + 1], desired, dof)
-    err = sc[S_LOAD_ERROR]
-    extras[I_T] = kk * settings[C_DT]
-    extras[I_PAYLOAD_MASS] = mass
-    extras[I_EPISODE_MAX_LOAD_ERROR] = max(max_load_error_before, err) if math.isfinite(err) else max_load_error_before
-    extras[I_TENSION_MARGIN] = sc[S_MIN_TENSION] - settings[C_MIN_TENSION]
-    if record:
-        i = log_index
-        for j in range(rs.shape[0]):
-            log_state[i, kk, j] = rs[j]
-        for j in range(dof):
-            log64[i, k, j] = tau[j]
-            log64[i, k, dof + j] = d0[j]
-            log64[i, k, 2 * dof + 3 + j] = power[j]
+        state[0, j, i] = x[j]
+        state[1, j, i] = v[j]
+    if elastic:
         for c in range(3):
-            log64[i, k, 2 * dof + c] = tension[c]
-            log32[i, k, c] = lateral[c]
-        log64[i, k, 3 * dof + 3] = sc[S_REWARD]
-        log32[i, k, 3] = sc[S_SLACK]
-        if rope is not None:
-            r_stretch, r_peak, r_snaps = rope_record_views(ropes, dof)
-            for c in range(3):
-                log64[i, k, 3 * dof + 4 + c] = r_stretch[c]
-                log64[i, k, 3 * dof + 7 + c] = r_peak[c]
-                log32[i, k, 4 + c] = r_snaps[c]
+            state[0, dof + c, i] = P[c]
+            state[1, dof + c, i] = Pd[c]
+
+
+@njit(**ENV_JIT_OPTIONS)
+def info_offsets(dof):
+    """Start columns of the info record's fields: state, step, desired, extras, ropes (:func:`info_record_widths`)."""
+    w = info_record_widths(dof)
+    return 0, w[0], w[0] + w[1], w[0] + w[1] + w[2], w[0] + w[1] + w[2] + w[3]
+
+
+@njit(**ENV_JIT_OPTIONS)
+def _write_state_record(info, i, x, v, P, dof):
+    """The state record (q, q_dot, P) at the start of env i's info record."""
+    for j in range(dof):
+        info[i, j] = x[j]
+        info[i, dof + j] = v[j]
+    for c in range(3):
+        info[i, 2 * dof + c] = P[c]
+
+
+@njit(**ENV_JIT_OPTIONS)
+def _write_desired(info, i, ref, r, kk, dof):
+    """q_d, q_d_dot, q_d_ddot and P_d of reference row ``kk`` into env i's info record."""
+    des = info_offsets(dof)[2]
+    for j in range(3 * dof + 3):  # the reference row starts with the same fields
+        info[i, des + j] = ref[r, kk, j]
+
+
+# ------------------------------------------------------------------ one env
+@njit(**ENV_JIT_OPTIONS)
+def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_high, info, record, log_state, k,
+                  rope=None):
+    """Start env i's trial from row 0 of reference table ``r``.  Returns the plant's status of the initial state.
+
+    Rigid: q(0) = q_d(0), q_dot(0) = q_d_dot(0).  Elastic (``rope`` not
+    None): at rest on its ropes, each paid-out length shortened by its
+    stretch under the rigid plant's tension (:func:`plant.elastic_initial_stretch`),
+    P, P_dot = P_d, P_d_dot.  Fills the float32 observation (as it is,
+    unclipped), the info record (no forces: the step record is 0 but for
+    the load error |P_d(0) - P(0)|; t = 0, the episode's max load error 0) and,
+    with ``record``, row 0 of the trial log.  ``k`` are the plant constants.
+    """
+    dof = 9 if actuated else 6
+    rw = reference_widths(dof)
+    x = (ref[r, 0, 0], ref[r, 0, 1], ref[r, 0, 2], ref[r, 0, 3], ref[r, 0, 4], ref[r, 0, 5], 0.0, 0.0, 0.0)
+    v = (ref[r, 0, dof], ref[r, 0, dof + 1], ref[r, 0, dof + 2], ref[r, 0, dof + 3], ref[r, 0, dof + 4],
+         ref[r, 0, dof + 5], 0.0, 0.0, 0.0)
+    if actuated:
+        x = x[:6] + (ref[r, 0, 6], ref[r, 0, 7], ref[r, 0, 8])
+        v = v[:6] + (ref[r, 0, dof + 6], ref[r, 0, dof + 7], ref[r, 0, dof + 8])
+    r_P = rw[0] + rw[1] + rw[2]
+    if rope is None:
+        P, Pd, code = rigid_load_state(x, v, k, actuated)
+    else:
+        r_t = r_P + rw[3] + rw[4] + rw[5]  # tension_per_kg
+        l0, ld0 = elastic_initial_stretch(x[3], v[3], ref[r, 0, r_t], mass, rope[IDX_ROPE_EA])
+        l1, ld1 = elastic_initial_stretch(x[4], v[4], ref[r, 0, r_t + 1], mass, rope[IDX_ROPE_EA])
+        l2, ld2 = elastic_initial_stretch(x[5], v[5], ref[r, 0, r_t + 2], mass, rope[IDX_ROPE_EA])
+        x = x[:3] + (l0, l1, l2) + x[6:]
+        v = v[:3] + (ld0, ld1, ld2) + v[6:]
+        P, Pd, code = elastic_load_state((ref[r, 0, r_P], ref[r, 0, r_P + 1], ref[r, 0, r_P + 2]),
+                                         (ref[r, 0, r_P + 3], ref[r, 0, r_P + 4], ref[r, 0, r_P + 5]))
+    _store_state(state, i, x, v, P, Pd, dof, rope is not None)
+    err, _ = observe(x, v, P, Pd, ref, r, 0, obs, i, obs_low, obs_high, actuated, False)
+    o_state, o_step, o_desired, o_extra, o_rope = info_offsets(dof)
+    _write_state_record(info, i, x, v, P, dof)
+    for j in range(o_step, o_desired):
+        info[i, j] = 0.0
+    for j in range(9):
+        info[i, o_rope + j] = 0.0
+    info[i, o_step + 3 * dof + 6 + S_LOAD_ERROR] = err
+    _write_desired(info, i, ref, r, 0, dof)
+    info[i, o_extra + I_T] = 0.0
+    info[i, o_extra + I_PAYLOAD_MASS] = mass
+    info[i, o_extra + I_EPISODE_MAX_LOAD_ERROR] = 0.0
+    info[i, o_extra + I_TENSION_MARGIN] = -settings[C_MIN_TENSION]
+    if record:
+        for j in range(2 * dof + 3):
+            log_state[i, 0, j] = info[i, o_state + j]
     return code
 
 
+@njit(**ENV_JIT_OPTIONS)
+def env_step_one(i, actions, state, ki, dist, t, ref, r, mass, k, actuated, settings, action_limit, obs_low,
+                 obs_high, obs, info, max_load_error_before, record, log_state, log64, log32, dist_k, rope=None):
+    """Step k -> k + 1 of env i and report on it.  Returns the code.
+
+    ``actions`` (N, dof) raw (float32 or float64): row i is clipped to
+    ``action_limit`` and held over the step (zero-order hold); a non-finite
+    row returns :data:`~cpmmc_gym.status.INVALID_ACTION` and changes nothing.
+    The observation and the tracking error are taken at the step's end,
+    against reference row k + 1.  If the step leaves the model's validity
+    (codes 1-6) the plant restores the state to the start of the step, the
+    last valid one, and everything reported describes that state, so that
+    nothing reported is NaN.  ``k`` are the plant constants and ``dist_k`` a (2 n + 1, dof, 1) working array (the elastic
+    plant; unused on the rigid one).  Fills env i's info record (state
+    record, step record, the desired state at k + 1, t_{k+1}, the payload
+    mass, the episode's running max load error from ``max_load_error_before``,
+    the tension margin) and, with ``record``, its trial log's rows: state
+    k + 1, step k.
+    """
+    dof = 9 if actuated else 6
+    if not action_is_finite(actions, i, dof):
+        return INVALID_ACTION
+    tau, clipped = apply_action(actions, i, action_limit, actuated)
+    n_sub = int(settings[C_N_SUBSTEPS])
+    h = settings[C_DT] / n_sub
+    rows = 2 * n_sub
+    x = _state_column(state, 0, i, actuated)
+    v = _state_column(state, 1, i, actuated)
+    if rope is None:
+        res = rigid_plant_step(x, v, tau, dist, t, rows * ki, n_sub, h, mass, k, actuated)
+    else:
+        for s_ in range(rows + 1):
+            for j in range(dof):
+                dist_k[s_, j, 0] = dist[t, rows * ki + s_, j]
+        res = elastic_plant_step(x, v, _load_column(state, 0, i, dof), _load_column(state, 1, i, dof), tau, dist_k,
+                                 mass, h, n_sub, k, rope_constants(rope), actuated)
+    x1, v1, P1, Pd1, code, d0, tension, lateral, tmin, lat_max, rope_slack, stretch, peak, snaps = res
+    _store_state(state, i, x1, v1, P1, Pd1, dof, rope is not None)
+    kk = ki + 1
+    err, oob = observe(x1, v1, P1, Pd1, ref, r, kk, obs, i, obs_low, obs_high, actuated, True)
+    code, slack, reward, r_track, r_effort, r_lat = terminate_and_reward(
+        code, err, oob, P1, tau, lateral, tmin, rope_slack, settings, action_limit, actuated
+    )
+    # --- the info record
+    _, o_step, _, o_extra, o_rope = info_offsets(dof)
+    _write_state_record(info, i, x1, v1, P1, dof)
+    o_sc = o_step + 3 * dof + 6
+    for j in range(dof):
+        info[i, o_step + j] = tau[j]
+        info[i, o_step + dof + j] = d0[j]
+        info[i, o_step + 2 * dof + 6 + j] = tau[j] * v[j]  # actuator power at the step's start
+    for c in range(3):
+        info[i, o_step + 2 * dof + c] = tension[c]
+        info[i, o_step + 2 * dof + 3 + c] = lateral[c]
+        info[i, o_rope + c] = stretch[c]
+        info[i, o_rope + 3 + c] = peak[c]
+        info[i, o_rope + 6 + c] = snaps[c]
+    info[i, o_sc + S_REWARD] = reward
+    info[i, o_sc + S_R_TRACK] = r_track
+    info[i, o_sc + S_R_EFFORT] = r_effort
+    info[i, o_sc + S_R_LATERAL] = r_lat
+    info[i, o_sc + S_LOAD_ERROR] = err
+    info[i, o_sc + S_MIN_TENSION] = tmin
+    info[i, o_sc + S_CODE] = code
+    info[i, o_sc + S_SLACK] = 1.0 if slack else 0.0
+    info[i, o_sc + S_CLIPPED] = 1.0 if clipped else 0.0
+    info[i, o_sc + S_MAX_LATERAL] = lat_max
+    info[i, o_sc + S_ROPE_SLACK] = rope_slack
+    _write_desired(info, i, ref, r, kk, dof)
+    info[i, o_extra + I_T] = kk * settings[C_DT]
+    info[i, o_extra + I_PAYLOAD_MASS] = mass
+    info[i, o_extra + I_EPISODE_MAX_LOAD_ERROR] = (
+        max(max_load_error_before, err) if is_finite(err) else max_load_error_before
+    )
+    info[i, o_extra + I_TENSION_MARGIN] = tmin - settings[C_MIN_TENSION]
+    # --- the trial log
+    if record:
+        for j in range(2 * dof + 3):
+            log_state[i, kk, j] = info[i, j]
+        for j in range(dof):
+            log64[i, ki, j] = tau[j]
+            log64[i, ki, dof + j] = d0[j]
+            log64[i, ki, 2 * dof + 3 + j] = tau[j] * v[j]
+        for c in range(3):
+            log64[i, ki, 2 * dof + c] = tension[c]
+            log32[i, ki, c] = lateral[c]
+        log64[i, ki, 3 * dof + 3] = reward
+        log32[i, ki, 3] = 1.0 if slack else 0.0
+        if rope is not None:
+            for c in range(3):
+                log64[i, ki, 3 * dof + 4 + c] = stretch[c]
+                log64[i, ki, 3 * dof + 7 + c] = peak[c]
+                log32[i, ki, 4 + c] = snaps[c]
+    return code
+
+
+# ------------------------------------------------------------------ the single env: a batch of one
+@njit(**ENV_JIT_OPTIONS)
+def _working_dist(settings, dof):
+    """The (2 n + 1, dof, 1) working array of one env's elastic step."""
+    return np.empty((2 * int(settings[C_N_SUBSTEPS]) + 1, dof, 1))
+
+
+@njit(**ENV_JIT_OPTIONS)
+def env_reset_kernel(state, ref, mass, p, actuated, settings, obs, obs_low, obs_high, info_row, log_state, record,
+                     rope=None):
+    """:func:`env_reset_one` of one env: ``state`` (2, W), ``ref`` (K + 1, .), ``obs`` (n_obs,) float32,
+    ``info_row`` (info record,), ``log_state`` (1, K + 1, .).  Returns the plant's status."""
+    return env_reset_one(
+        0, state.reshape((2, state.shape[1], 1)), ref.reshape((1, ref.shape[0], ref.shape[1])), 0, mass, actuated,
+        settings, obs.reshape((1, obs.shape[0])), obs_low, obs_high, info_row.reshape((1, info_row.shape[0])),
+        record, log_state, plant_constants(p), rope,
+    )
+
+
+@njit(**ENV_JIT_OPTIONS)
+def env_step_kernel(state, action, k, dist, ref, mass, p, actuated, settings, action_limit, obs_low, obs_high, obs,
+                    info_row, max_load_error_before, log_state, log64, log32, record, rope=None):
+    """:func:`env_step_one` of one env from its step ``k``.  Returns the code.
+
+    ``state`` (2, W), ``action`` (dof,) float64, ``dist`` (2 n K + 1, dof),
+    ``ref`` (K + 1, .), ``obs`` (n_obs,) float32, ``info_row`` (info record,),
+    the logs (1, K + 1, .), (1, K, .).
+    """
+    dof = 9 if actuated else 6
+    return env_step_one(
+        0, action.reshape((1, action.shape[0])), state.reshape((2, state.shape[1], 1)), k,
+        dist.reshape((1, dist.shape[0], dist.shape[1])), 0, ref.reshape((1, ref.shape[0], ref.shape[1])), 0, mass,
+        plant_constants(p), actuated, settings, action_limit, obs_low, obs_high, obs.reshape((1, obs.shape[0])),
+        info_row.reshape((1, info_row.shape[0])), max_load_error_before, record, log_state, log64, log32,
+        _working_dist(settings, dof), rope,
+    )
+
+
+# ------------------------------------------------------------------ the vector env
 @njit(**ENV_JIT_OPTIONS)
 def _thread_copy(a):
-    """A copy of a small shared read-only array for one thread (its views then touch no shared refcount)."""
+    """A copy of a small shared read-only array for one thread (typed like the single env's writable arrays)."""
     return a.copy()
 
 
@@ -252,54 +323,27 @@ def _copy_row(table, r, out):
         out[j] = table[r, j]
 
 
-@njit(**ENV_JIT_OPTIONS)
-def _write_back(i, x, obs_i, row, state, obs, info):
-    """Env i's results, computed in its thread's working copies, written to the shared outputs element by element."""
-    for j in range(x.shape[1]):
-        state[0, j, i] = x[0, j]
-        state[1, j, i] = x[1, j]
-    for j in range(obs_i.shape[0]):
-        obs[i, j] = obs_i[j]
-    for j in range(row.shape[0]):
-        info[i, j] = row[j]
-
-
 @njit(parallel=True, **ENV_JIT_OPTIONS)
-def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, p_index, actuated, settings, obs, info, record,
-                        log_state, rope=None):
-    """Start the next trial of the envs with ``mask[i]``: :func:`env_reset_kernel` per env, trial + 1, k = 0.
+def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, p_index, actuated, settings, obs_low,
+                        obs_high, obs, info, record, log_state, rope=None):
+    """Start the next trial of the envs with ``mask[i]``: :func:`env_reset_one` per env, trial + 1, k = 0.
 
-    ``state`` (2, W, N) structure of arrays; ``obs`` (N, n_obs) float32,
-    ``info`` (N, info record), ``log_state`` (N, K + 1, .); env i's plant
-    parameters are ``p[p_index[i]]`` ((R, n_params)).  Returns the
-    number of envs whose initial state is not valid (0 for every reference
-    :class:`~cpmmc_gym.envs.trial.TrialSetup` accepts).
+    Env i's plant parameters are ``p[p_index[i]]`` ((R, n_params)).  Returns
+    the number of envs whose initial state is not valid (0 for every
+    reference :class:`~cpmmc_gym.envs.trial.TrialSetup` accepts).
     """
-    dof = 9 if actuated else 6
-    w_state = state.shape[1]
     n = state.shape[2]
-    n_obs = obs.shape[1]
-    w_info = info.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
     bad = 0
     for c in prange(n_chunks):
-        scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, n_obs)))
-        x = np.empty((2, w_state))
-        ref_rows = np.empty((1, ref.shape[2]))
-        obs_i = np.empty(n_obs, dtype=np.float32)
-        row = np.empty(w_info)
         p_c = _thread_copy(p[0])
         settings_c = _thread_copy(settings)
         for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
             if mask[i]:
                 _copy_row(p, p_index[i], p_c)
-                r = ref_index[i]
-                for j in range(ref.shape[2]):
-                    ref_rows[0, j] = ref[r, 0, j]
-                code = env_reset_kernel(x, ref_rows, mass[i], p_c, actuated, settings_c, scratch, obs_i, row,
-                                        log_state, i, record, rope)
+                code = env_reset_one(i, state, ref, ref_index[i], mass[i], actuated, settings_c, obs, obs_low,
+                                     obs_high, info, record, log_state, plant_constants(p_c), rope)
                 bad += code != OK
-                _write_back(i, x, obs_i, row, state, obs, info)
                 trial[i] += 1
                 k[i] = 0
     return bad
@@ -314,69 +358,50 @@ def vector_step_kernel(
     """One step of N envs with Gymnasium's NEXT_STEP autoreset: the whole vector env's step in one call.
 
     Env i with ``pending[i]`` (it ended on the previous step) starts its next
-    trial (:func:`env_reset_kernel`; trial + 1, k = 0, reward 0, flags False)
-    and ignores its action; every other env takes :func:`env_step_kernel`
-    with ``actions[i]`` from its step ``k[i]``, is ``terminated`` on a nonzero
+    trial (:func:`env_reset_one`; trial + 1, k = 0, reward 0, flags False)
+    and ignores its action; every other env takes :func:`env_step_one` with
+    ``actions[i]`` from its step ``k[i]``, is ``terminated`` on a nonzero
     code and ``truncated`` at ``episode_steps[i]``; ``pending`` then marks the
     envs that ended.  Per env ``i``: the disturbance table
     ``dist[dist_index[i]]``, the reference table ``ref[ref_index[i]]``, the
-    payload mass ``mass[i]``, the plant parameters ``p[p_index[i]]`` (``p`` (R, n_params): one row shared, or
-    one per env with tasks).  ``state`` is (2, W, N), structure of arrays;
-    ``obs`` (N, n_obs) float32, ``info`` (N, info record) (its running max
-    load error is read and updated), ``rewards`` (N,), the flags (N,) bool,
-    ``codes`` (N,) int64; the logs (N, K + 1, .), (N, K, .).
+    payload mass ``mass[i]``, the plant parameters ``p[p_index[i]]`` (``p``
+    (R, n_params): one row shared, or one per env with tasks).  ``info``'s
+    running max load error is read and updated; ``rewards`` (N,), the flags
+    (N,) bool, ``codes`` (N,) int64.
 
     Returns the number of envs that ended, or -1 (and nothing is changed)
     if an action is not finite.  Threads run over chunks of :data:`CHUNK`
-    envs.  Each chunk allocates its working arrays once and copies into them
-    what a step reads of the shared tables (the step's disturbance and
-    reference rows, the parameters and settings), then writes its results
-    back element by element: no view of a shared array is taken per env, so
-    the threads never contend for one array's reference count.
+    envs; each chunk makes its plant constants once (once per env when the
+    envs' parameters differ).
     """
-    dof = action_limit.shape[0]
-    w_state = state.shape[1]
+    dof = 9 if actuated else 6
     n = state.shape[2]
-    n_obs = obs.shape[1]
-    w_info = info.shape[1]
-    w_ref = ref.shape[2]
     n_bad = 0
     for i in prange(n):
-        for j in range(dof):
-            n_bad += not math.isfinite(actions[i, j])
+        n_bad += not action_is_finite(actions, i, dof)
     if n_bad > 0:
         return -1
-    rows = 2 * int(settings[C_N_SUBSTEPS])
-    iw = info_record_widths(dof)
-    i_max_err = iw[0] + iw[1] + iw[2] + I_EPISODE_MAX_LOAD_ERROR  # the running max load error of the info record
+    i_max_err = info_offsets(dof)[3] + I_EPISODE_MAX_LOAD_ERROR
     n_chunks = (n + CHUNK - 1) // CHUNK
     n_ended = 0
     for c in prange(n_chunks):
-        scratch = np.empty((SCRATCH_ROWS, max(9, 2 * dof, n_obs)))
-        x = np.empty((2, w_state))
-        a = np.empty(dof)
-        d_k = np.empty((rows + 1, dof))
-        ref_rows = np.empty((2, w_ref))
-        obs_i = np.empty(n_obs, dtype=np.float32)
-        row = np.empty(w_info)
-        # a typed int64 zero, not the literal 0: a literal would compile a second specialization of the whole
-        # env step tree (the single env passes a runtime k)
-        first_row = np.int64(0)
         p_c = _thread_copy(p[0])
         settings_c = _thread_copy(settings)
         limit_c = _thread_copy(action_limit)
         low_c = _thread_copy(obs_low)
         high_c = _thread_copy(obs_high)
+        dist_k = _working_dist(settings_c, dof)
+        kc = plant_constants(p_c)
+        shared = p.shape[0] == 1
         ended_here = 0
         for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-            r = ref_index[i]
-            if p.shape[0] > 1:
+            if not shared:
                 _copy_row(p, p_index[i], p_c)
+                kc = plant_constants(p_c)
+            r = ref_index[i]
             if pending[i]:
-                for j in range(w_ref):
-                    ref_rows[0, j] = ref[r, 0, j]
-                env_reset_kernel(x, ref_rows, mass[i], p_c, actuated, settings_c, scratch, obs_i, row, log_state, i,
-                                 record, rope)
+                env_reset_one(i, state, ref, r, mass[i], actuated, settings_c, obs, low_c, high_c, info, record,
+                              log_state, kc, rope)
                 trial[i] += 1
                 k[i] = 0
                 rewards[i] = 0.0
@@ -388,35 +413,25 @@ def vector_step_kernel(
                 pending[i] = False
             else:
                 ki = k[i]
-                t = dist_index[i]
-                for j in range(w_state):
-                    x[0, j] = state[0, j, i]
-                    x[1, j] = state[1, j, i]
-                for j in range(dof):
-                    a[j] = actions[i, j]
-                for s_ in range(rows + 1):
-                    for j in range(dof):
-                        d_k[s_, j] = dist[t, rows * ki + s_, j]
-                for j in range(w_ref):
-                    ref_rows[0, j] = ref[r, ki, j]
-                    ref_rows[1, j] = ref[r, ki + 1, j]
-                code = env_step_kernel(
-                    x, a, ki, first_row, d_k, ref_rows, mass[i], p_c, actuated, settings_c, limit_c, low_c, high_c,
-                    scratch, obs_i, row, info[i, i_max_err], log_state,
-                    log64, log32, i, record, rope,
+                code = env_step_one(
+                    i, actions, state, ki, dist, dist_index[i], ref, r, mass[i], kc, actuated, settings_c, limit_c,
+                    low_c, high_c, obs, info, info[i, i_max_err], record, log_state, log64, log32, dist_k, rope,
                 )
                 k[i] = ki + 1
-                sc = step_record_views(info_record_views(row, dof)[1], dof)[5]  # views of the chunk's own row
-                rewards[i] = sc[S_REWARD]
+                o_sc = info_offsets(dof)[1] + 3 * dof + 6
+                rewards[i] = info[i, o_sc + S_REWARD]
                 codes[i] = code
                 term = code != OK
                 trunc = (not term) & (ki + 1 >= episode_steps[i])
                 terminated[i] = term
                 truncated[i] = trunc
-                slack[i] = sc[S_SLACK] > 0.0
-                clipped[i] = sc[S_CLIPPED] > 0.0
+                slack[i] = info[i, o_sc + S_SLACK] > 0.0
+                clipped[i] = info[i, o_sc + S_CLIPPED] > 0.0
                 pending[i] = term | trunc
                 ended_here += term | trunc
-            _write_back(i, x, obs_i, row, state, obs, info)
         n_ended += ended_here
     return n_ended
+
+
+__all__ = ["CHUNK", "N_SCALARS", "env_reset_kernel", "env_step_kernel", "env_reset_one", "env_step_one",
+           "info_offsets", "vector_reset_kernel", "vector_step_kernel"]

@@ -386,7 +386,7 @@ class TrialSetup:
         obs0 = np.empty(n_obs, dtype=np.float32)
         info0 = np.empty(lay.width(self.info_layout))
         st = tr.env_reset_kernel(state0, np.array(self.ref_table), self.params.payload_mass, np.array(self.params.vector()), dof == 9,
-                                 self.settings, tr.make_scratch(dof), obs0, info0, np.empty((1, 1, 1)), 0, False,
+                                 self.settings, obs0, self.obs_low, self.obs_high, info0, np.empty((1, 1, 1)), False,
                                  self.rope)
         if st != 0 or not (np.all(obs0 >= self.obs_low_f32) and np.all(obs0 <= self.obs_high_f32)):
             raise ValueError(f"the reference's initial state is not a valid configuration (status {st})")

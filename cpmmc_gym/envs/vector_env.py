@@ -398,7 +398,7 @@ class CPMMCVectorEnv(VectorEnv):
         tr.vector_reset_kernel(
             mask, self._state, self._k, self._trial, self._ref, self._ref_index, self._mass, self._p_table,
             self._p_index, self._actuated,
-            self.setup.settings, self._obs, self._info, self.record_log, self._log_state, self.setup.rope,
+            self.setup.settings, self.setup.obs_low, self.setup.obs_high, self._obs, self._info, self.record_log, self._log_state, self.setup.rope,
         )
         self._rewards[idx] = 0.0
         self._terminated[idx] = False
