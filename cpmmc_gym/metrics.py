@@ -1,13 +1,137 @@
-"""Summary metrics of one trial, the quantities the paper's figures plot (docs/model.md s. 6, 8)."""
+"""Summary metrics of one trial, the quantities the paper's figures plot (docs/model.md s. 6, 8).
+
+One implementation, compiled and batched (:mod:`cpmmc_gym.metrics_kernel`): the envs summarise the trials
+that end in their log buffers with :func:`batch_metrics`; :func:`trial_metrics` lays a dict log out as
+such buffers (a batch of one) and calls the same core.
+"""
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+
 import numpy as np
 
-__all__ = ["trial_metrics", "rope_metrics", "headline"]
+from .metrics_kernel import COLUMNS, FLOAT_METRICS, INT_METRIC_WIDTHS, INT_METRICS, batch_trial_metrics, float_metric_widths
+
+__all__ = ["trial_metrics", "rope_metrics", "headline", "batch_metrics", "log_columns", "LogColumns"]
+
+#: the keys of a trial's metrics, in order (on the elastic plant followed by the rope keys)
+_KEYS = ("steps", "max_joint_error", "max_joint_velocity_error", "max_load_error", "rms_load_error",
+         "max_lateral_force", "max_cable_tension", "min_cable_tension", "max_power", "energy_used", "slack_steps")
+_ROPE_KEYS = ("slack_duration", "snap_events", "total_snap_events", "peak_dynamic_tension",
+              "max_peak_dynamic_tension", "quasi_static_tension", "dynamic_amplification",
+              "max_dynamic_amplification")
+#: the metrics that are (3,) or (dof,) lists; the others are scalars
+_LIST_KEYS = frozenset({"max_joint_error", "max_joint_velocity_error", "max_lateral_force", "max_cable_tension",
+                        "min_cable_tension", "max_power", "slack_duration", "snap_events", "peak_dynamic_tension",
+                        "quasi_static_tension", "dynamic_amplification"})
 
 
-def trial_metrics(log: dict, dt: float) -> dict:
+@dataclass(frozen=True)
+class LogColumns:
+    """Where :func:`batch_metrics` finds its inputs in a set of log buffers (:func:`log_columns`)."""
+
+    #: the first column of each of :data:`cpmmc_gym.metrics_kernel.COLUMNS` (-1: absent)
+    cols: np.ndarray
+    dof: int
+    #: whether the buffers hold the elastic plant's rope records (and the metrics get the rope keys)
+    elastic: bool
+
+
+def log_columns(state: Mapping[str, slice], step64: Mapping[str, slice], step32: Mapping[str, slice],
+                ref: Mapping[str, slice]) -> LogColumns:
+    """The :class:`LogColumns` of log buffers with these layouts (named column slices).
+
+    Parameters
+    ----------
+    state, step64, step32, ref : mapping of str to slice
+        The columns of the state block (``q``, ``qdot``, ``load_position``), of the float64 step block
+        (``cable_tensions``, ``actuator_powers``; elastic: ``rope_stretch``, ``rope_peak_tension``), of the
+        float32 step block (``lateral_forces``, ``slack``; elastic: ``rope_snaps``) and of the reference
+        table (``q``, ``qdot``, ``P``, ``tension_per_kg``): :mod:`cpmmc_gym.envs.layouts`.
+    """
+    blocks = {"state": state, "step64": step64, "step32": step32, "ref": ref}
+    cols = np.array([blocks[b][name].start if name in blocks[b] else -1 for b, name in COLUMNS], dtype=np.int64)
+    q = state["q"]
+    return LogColumns(cols, q.stop - q.start, "rope_snaps" in step32)
+
+
+def batch_metrics(columns: LogColumns, dt: float, envs: np.ndarray, n_state: np.ndarray, n_step: np.ndarray,
+                  log_state: np.ndarray, log64: np.ndarray, log32: np.ndarray, ref: np.ndarray,
+                  ref_index: np.ndarray, qs_scale: np.ndarray) -> list[dict]:
+    """The :func:`trial_metrics` of the trials in rows ``envs`` of a batch of log buffers, in one compiled call.
+
+    Parameters
+    ----------
+    columns : LogColumns
+        The buffers' columns (:func:`log_columns`).
+    dt : float
+        Control step [s].
+    envs : (M,) int
+        The buffer rows (envs) to summarise.
+    n_state, n_step : (M,) int
+        Each trial's instants (k + 1, >= 1) and steps (k).
+    log_state : (N, >= k + 1, .) float64
+    log64 : (N, >= k, .) float64
+    log32 : (N, >= k, .) float32 or float64
+        The envs' log buffers (:mod:`cpmmc_gym.envs.layouts`).
+    ref : (R, >= k + 1, .) float64
+        The reference tables; env ``i`` reads ``ref[ref_index[i]]``.
+    ref_index : (N,) int
+    qs_scale : (M,) float
+        Each trial's plant load [kg]: the quasi-static tensions are the reference's ``tension_per_kg`` times
+        it (elastic plant).
+
+    Returns
+    -------
+    list of dict
+        One :func:`trial_metrics` dict per trial of ``envs``.
+    """
+    envs = np.asarray(envs, dtype=np.int64)
+    m, dof = envs.size, columns.dof
+    out_f = np.empty((m, sum(float_metric_widths(dof))))
+    out_i = np.empty((m, sum(INT_METRIC_WIDTHS)), dtype=np.int64)
+    batch_trial_metrics(envs, np.asarray(n_state, dtype=np.int64), np.asarray(n_step, dtype=np.int64), log_state,
+                        log64, log32, ref, np.asarray(ref_index, dtype=np.int64),
+                        np.asarray(qs_scale, dtype=np.float64), columns.cols, dof, columns.elastic, float(dt),
+                        out_f, out_i)
+    return _metric_dicts(out_f, out_i, dof, columns.elastic)
+
+
+@lru_cache(maxsize=None)
+def _plan(dof: int, rope: bool) -> tuple:
+    """(key, from the int outputs, start, stop or None for a scalar) of each metric, in the dict's order."""
+    spans = {}
+    for names, widths, is_int in ((FLOAT_METRICS, float_metric_widths(dof), False),
+                                  (INT_METRICS, INT_METRIC_WIDTHS, True)):
+        start = 0
+        for name, w in zip(names, widths):
+            spans[name] = (is_int, start, start + w)
+            start += w
+    return tuple((key,) + spans[key][:2] + (spans[key][2] if key in _LIST_KEYS else None,)
+                 for key in _KEYS + (_ROPE_KEYS if rope else ()))
+
+
+_VALID = sum(INT_METRIC_WIDTHS[: INT_METRICS.index("valid_load_errors")])
+
+
+def _metric_dicts(out_f: np.ndarray, out_i: np.ndarray, dof: int, rope: bool) -> list[dict]:
+    """The metric dicts (lists, floats and ints) of the core's output rows."""
+    plan = _plan(dof, rope)
+    out = []
+    for rf, ri in zip(out_f.tolist(), out_i.tolist()):
+        if ri[_VALID] == 0:  # numpy's nanmax and nanmean warn about an all-NaN load error
+            warnings.warn("All-NaN slice encountered", RuntimeWarning, stacklevel=3)
+            warnings.warn("Mean of empty slice", RuntimeWarning, stacklevel=3)
+        out.append({key: (ri if is_int else rf)[a] if b is None else (ri if is_int else rf)[a:b]
+                    for key, is_int, a, b in plan})
+    return out
+
+
+def trial_metrics(log: Mapping, dt: float) -> dict:
     """Summarise a trial log (as produced by :class:`cpmmc_gym.envs.CPMMCEnv`).
 
     Parameters
@@ -44,52 +168,79 @@ def trial_metrics(log: dict, dt: float) -> dict:
         the scalars ``total_snap_events``, ``max_peak_dynamic_tension`` [N] and
         ``max_dynamic_amplification``.
     """
-    e = np.abs(log["q_desired"] - log["q"])
-    ed = np.abs(log["qdot_desired"] - log["qdot"])
-    load_err = np.linalg.norm(log["load_reference"] - log["load_position"], axis=1)
-    power = np.abs(log["actuator_powers"])
-    steps = int(log["tau"].shape[0])
-    has_steps = steps > 0
-    out = {
-        "steps": steps,
-        "max_joint_error": e.max(axis=0).tolist(),
-        "max_joint_velocity_error": ed.max(axis=0).tolist(),
-        "max_load_error": float(np.nanmax(load_err)),
-        "rms_load_error": float(np.sqrt(np.nanmean(load_err**2))),
-        "max_lateral_force": (np.abs(log["lateral_forces"]).max(axis=0) if has_steps else np.zeros(3)).tolist(),
-        "max_cable_tension": (log["cable_tensions"].max(axis=0) if has_steps else np.zeros(3)).tolist(),
-        "min_cable_tension": (log["cable_tensions"].min(axis=0) if has_steps else np.zeros(3)).tolist(),
-        "max_power": (power.max(axis=0) if has_steps else np.zeros(e.shape[1])).tolist(),
-        "energy_used": float(power.sum() * dt),
-        "slack_steps": int(np.count_nonzero(log["slack"])),
-    }
-    if "rope_snaps" in log:
-        out.update(rope_metrics(log, dt))
-    return out
+    packed = _LoggedTrial(log)
+    return batch_metrics(packed.columns, dt, _ROW0, packed.n_state, packed.n_step, packed.state, packed.step64,
+                         packed.step32, packed.ref, _ROW0, _UNIT)[0]
 
 
-def rope_metrics(log: dict, dt: float) -> dict:
-    """The elastic plant's per-trial rope metrics (see :func:`trial_metrics`)."""
-    stretch = np.asarray(log["rope_stretch"], dtype=float)
-    snaps = np.asarray(log["rope_snaps"]).astype(np.int64)
-    peak = np.asarray(log["rope_peak_tension"], dtype=float)
-    qs = np.asarray(log["quasi_static_tensions"], dtype=float)
-    has_steps = stretch.shape[0] > 0
-    peak_max = peak.max(axis=0) if has_steps else np.zeros(3)
-    qs_max = qs.max(axis=0) if has_steps else np.zeros(3)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        daf = np.where(qs_max > 0.0, peak_max / np.where(qs_max > 0.0, qs_max, 1.0), np.nan)
-    snap_events = snaps.sum(axis=0)
-    return {
-        "slack_duration": (np.count_nonzero(stretch <= 0.0, axis=0) * dt).tolist(),
-        "snap_events": snap_events.tolist(),
-        "total_snap_events": int(snap_events.sum()),
-        "peak_dynamic_tension": peak_max.tolist(),
-        "max_peak_dynamic_tension": float(peak_max.max()),
-        "quasi_static_tension": qs_max.tolist(),
-        "dynamic_amplification": daf.tolist(),
-        "max_dynamic_amplification": float(np.nanmax(daf)) if np.isfinite(daf).any() else float("nan"),
-    }
+def rope_metrics(log: Mapping, dt: float) -> dict:
+    """The elastic plant's per-trial rope metrics (see :func:`trial_metrics`) of a log's rope keys
+    (``rope_stretch``, ``rope_snaps``, ``rope_peak_tension``, ``quasi_static_tensions``)."""
+    n = np.shape(log["rope_stretch"])[0]
+    stub = {"q": np.zeros((1, 1)), "qdot": np.zeros((1, 1)), "q_desired": np.zeros((1, 1)),
+            "qdot_desired": np.zeros((1, 1)), "load_position": np.zeros((1, 3)), "load_reference": np.zeros((1, 3)),
+            "tau": np.zeros((n, 1)), "cable_tensions": np.zeros((n, 3)), "lateral_forces": np.zeros((n, 3)),
+            "actuator_powers": np.zeros((n, 1)), "slack": np.zeros(n, dtype=bool)}
+    stub.update({key: log[key] for key in _ROPE_LOG_KEYS})
+    out = trial_metrics(stub, dt)
+    return {key: out[key] for key in _ROPE_KEYS}
+
+
+_ROW0 = np.zeros(1, dtype=np.int64)  # a batch of one: buffer row 0, reference table 0, load factor 1
+_UNIT = np.ones(1)
+_ROPE_LOG_KEYS = ("rope_stretch", "rope_snaps", "rope_peak_tension", "quasi_static_tensions")
+
+
+class _LoggedTrial:
+    """A dict log laid out as a batch of one env's log buffers, every block float64 (exact for the
+    float32 columns of the envs' logs)."""
+
+    def __init__(self, log: Mapping):
+        q = np.asarray(log["q"])
+        if q.ndim != 2 or q.shape[0] == 0:
+            raise ValueError(f"log['q'] must be a (K + 1, dof) array with K + 1 >= 1, got shape {q.shape}")
+        (n0, dof), n1 = q.shape, np.shape(log["tau"])[0]
+        self.n_state, self.n_step = np.array([n0], dtype=np.int64), np.array([n1], dtype=np.int64)
+        rope = "rope_snaps" in log
+        state = {"q": q, "qdot": _checked(log, "qdot", n0, dof), "load_position": _checked(log, "load_position", n0, 3)}
+        step64 = {"cable_tensions": _checked(log, "cable_tensions", n1, 3),
+                  "actuator_powers": _checked(log, "actuator_powers", n1, dof)}
+        # the slack flag as 1/0 (count_nonzero's truth); the snap counts cast to int64 as numpy casts them
+        step32 = {"lateral_forces": _checked(log, "lateral_forces", n1, 3),
+                  "slack": (_checked(log, "slack", n1) != 0)[:, None]}
+        # the quasi-static tensions of steps 0..K-1 sit in reference rows 1..K (the envs' tension_per_kg)
+        ref = {"q": _checked(log, "q_desired", n0, dof), "qdot": _checked(log, "qdot_desired", n0, dof),
+               "P": _checked(log, "load_reference", n0, 3)}
+        if rope:
+            step64["rope_stretch"] = _checked(log, "rope_stretch", n1, 3)
+            step64["rope_peak_tension"] = _checked(log, "rope_peak_tension", n1, 3)
+            step32["rope_snaps"] = _checked(log, "rope_snaps", n1, 3).astype(np.int64)
+            ref["tension_per_kg"] = np.vstack([np.zeros((1, 3)), _checked(log, "quasi_static_tensions", n1, 3)])
+        self.state, state_cols = _block(n0, state)
+        self.step64, step64_cols = _block(n1, step64)
+        self.step32, step32_cols = _block(n1, step32)
+        self.ref, ref_cols = _block(max(n0, n1 + 1), ref)
+        self.columns = log_columns(state_cols, step64_cols, step32_cols, ref_cols)
+
+
+def _checked(log: Mapping, key: str, rows: int, width: int | None = None) -> np.ndarray:
+    """``log[key]`` as an array of shape (rows, width) ((rows,) if ``width`` is None); ValueError otherwise."""
+    a = np.asarray(log[key])
+    shape = (rows,) if width is None else (rows, width)
+    if a.shape != shape:
+        raise ValueError(f"log[{key!r}] must have shape {shape}, got {a.shape}")
+    return a
+
+
+def _block(rows: int, arrays: dict) -> tuple[np.ndarray, dict]:
+    """A (1, rows, .) float64 block of the 2-D ``arrays`` side by side (each from row 0), and their columns."""
+    out = np.zeros((1, rows, sum(a.shape[1] for a in arrays.values())))
+    cols, start = {}, 0
+    for name, a in arrays.items():
+        out[0, : a.shape[0], start : start + a.shape[1]] = a
+        cols[name] = slice(start, start + a.shape[1])
+        start += a.shape[1]
+    return out, cols
 
 
 def headline(metrics: dict) -> dict:
