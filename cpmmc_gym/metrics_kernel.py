@@ -45,150 +45,178 @@ def float_metric_widths(dof: int) -> tuple[int, ...]:
 
 
 @njit(**JIT_OPTIONS)
-def _pairwise_sum(a, lo, n):
-    """numpy's pairwise summation of ``a[lo:lo + n]`` (``pairwise_sum_DOUBLE``: blocks of 128, 8 accumulators)."""
+def _block_sum(a, lo, n):
+    """numpy's sum of a block of ``n <= 128`` values ``a[lo:lo + n]`` (8 accumulators from 8 values on)."""
     if n < 8:
         res = 0.0
         for i in range(n):
             res += a[lo + i]
         return res
-    if n <= 128:
-        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-        i = 8
-        while i < n - n % 8:
-            r0 += a[lo + i]
-            r1 += a[lo + i + 1]
-            r2 += a[lo + i + 2]
-            r3 += a[lo + i + 3]
-            r4 += a[lo + i + 4]
-            r5 += a[lo + i + 5]
-            r6 += a[lo + i + 6]
-            r7 += a[lo + i + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res += a[lo + i]
-            i += 1
-        return res
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
 
 
 @njit(**JIT_OPTIONS)
-def _max_nan(m, x):
-    """``max`` that propagates NaN (``np.maximum``)."""
-    return x if (x > m or x != x) else m
+def _pairwise_sum(a):
+    """numpy's pairwise summation of the 1-D ``a`` (``pairwise_sum_DOUBLE``): blocks of at most 128 values,
+    larger ranges split in two at a multiple of 8 below the half, left + right.  Walked with an explicit
+    stack, not recursively: numba's cache cannot reload a self-recursive function."""
+    lo_ = np.empty(64, dtype=np.int64)  # the pending ranges (depth <= log2 of the size)
+    n_ = np.empty(64, dtype=np.int64)
+    stage = np.zeros(64, dtype=np.int64)  # 0: split, 1: left done, 2: both done
+    vals = np.empty(64)
+    lo_[0], n_[0] = 0, a.size
+    top, nv = 0, 0
+    while top >= 0:
+        lo, n = lo_[top], n_[top]
+        if n <= 128:
+            vals[nv] = _block_sum(a, lo, n)
+            nv += 1
+            top -= 1
+            continue
+        n2 = n // 2
+        n2 -= n2 % 8
+        if stage[top] == 2:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+            top -= 1
+            continue
+        stage[top] += 1
+        top += 1
+        stage[top] = 0
+        lo_[top], n_[top] = (lo, n2) if stage[top - 1] == 1 else (lo + n2, n - n2)
+    return vals[0]
+
+
+# Column by column, with scalar accumulators and a NaN flag beside each maximum (branch-free selects): a
+# NaN-faithful maximum cannot be vectorised over rows without fastmath, but this way it runs at about a
+# cycle a value.
 
 
 @njit(**JIT_OPTIONS)
-def _min_nan(m, x):
-    """``min`` that propagates NaN (``np.minimum``)."""
-    return x if (x < m or x != x) else m
+def _abs_diff_max(a, ca, b, cb, rows):
+    """``np.abs(a[:rows, ca] - b[:rows, cb]).max()`` (NaN propagates), ``rows >= 1``."""
+    m = -np.inf
+    nan = False
+    for r in range(rows):
+        e = abs(a[r, ca] - b[r, cb])
+        m = e if e > m else m
+        nan |= e != e
+    return np.nan if nan else m
 
 
 @njit(**JIT_OPTIONS)
-def _abs_diff_max(a, ca, b, cb, rows, width, out, o):
-    """``out[o:o + width] = |a[:rows, ca:] - b[:rows, cb:]|.max(axis=0)``."""
-    for c in range(width):
-        m = abs(a[0, ca + c] - b[0, cb + c])
-        for r in range(1, rows):
-            m = _max_nan(m, abs(a[r, ca + c] - b[r, cb + c]))
-        out[o + c] = m
+def _extrema(a, col, rows, absolute, scale):
+    """(max, min) of the column ``a[:rows, col]`` (of its absolute values if ``absolute``) times ``scale``,
+    NaN propagating as in ``ndarray.max``; (0, 0) if ``rows == 0`` (the metrics' value for a trial without
+    steps)."""
+    if rows == 0:
+        return 0.0, 0.0
+    hi, lo = -np.inf, np.inf
+    nan = False
+    for r in range(rows):
+        x = np.float64(a[r, col])
+        x = (abs(x) if absolute else x) * scale
+        hi = x if x > hi else hi
+        lo = x if x < lo else lo
+        nan |= x != x
+    return (np.nan, np.nan) if nan else (hi, lo)
 
 
 @njit(**JIT_OPTIONS)
-def _col_max(a, ca, rows, width, absolute, scale, out, o):
-    """``out[o:o + width]``: the column maxima of ``a[:rows, ca:]`` (of ``|a|`` if ``absolute``) times
-    ``scale``; zeros if ``rows == 0``."""
-    for c in range(width):
-        m = 0.0
-        for r in range(rows):
-            x = np.float64(a[r, ca + c])
-            x = (abs(x) if absolute else x) * scale
-            m = x if r == 0 else _max_nan(m, x)
-        out[o + c] = m
-
-
-@njit(**JIT_OPTIONS)
-def _col_min(a, ca, rows, width, out, o):
-    """``out[o:o + width]``: the column minima of ``a[:rows, ca:]``; zeros if ``rows == 0``."""
-    for c in range(width):
-        m = 0.0
-        for r in range(rows):
-            x = np.float64(a[r, ca + c])
-            m = x if r == 0 else _min_nan(m, x)
-        out[o + c] = m
-
-
-@njit(**JIT_OPTIONS)
-def _load_errors(state, cp, ref, crp, rows, out_f, out_i, o, oi):
-    """``max_load_error`` (nanmax) and ``rms_load_error`` (sqrt of nanmean of the squares) of
-    |P_d - P| over ``rows`` instants into ``out_f[o:o + 2]``; the count of non-NaN errors into ``out_i[oi]``."""
+def _load_errors(st, cp, ref, crp, rows):
+    """(nanmax, sqrt(nanmean(square)), count of non-NaN) of the load errors |P_d - P| of ``rows`` instants."""
     sq = np.empty(rows)
-    m = np.nan
+    m = -np.inf
     n = 0
     for r in range(rows):
-        d0 = ref[r, crp] - state[r, cp]
-        d1 = ref[r, crp + 1] - state[r, cp + 1]
-        d2 = ref[r, crp + 2] - state[r, cp + 2]
-        e = np.sqrt((d0 * d0 + d1 * d1) + d2 * d2)
-        if e == e:
-            m = e if n == 0 else max(m, e)
-            n += 1
-            sq[r] = e * e
-        else:
-            sq[r] = 0.0
-    out_f[o] = m
-    out_f[o + 1] = np.sqrt(_pairwise_sum(sq, 0, rows) / n)
-    out_i[oi] = n
+        d0 = ref[r, crp] - st[r, cp]
+        d1 = ref[r, crp + 1] - st[r, cp + 1]
+        d2 = ref[r, crp + 2] - st[r, cp + 2]
+        e = np.sqrt((d0 * d0 + d1 * d1) + d2 * d2)  # np.linalg.norm's order
+        valid = e == e  # nanmax and nanmean skip NaN (nanmean counts them as 0 in its sum)
+        m = e if (valid and e > m) else m
+        n += valid
+        sq[r] = e * e if valid else 0.0
+    return (m if n > 0 else np.nan), np.sqrt(_pairwise_sum(sq) / n), n
 
 
 @njit(**JIT_OPTIONS)
-def _energy(log64, cpow, rows, dof, dt):
-    """The integral of sum_j |p_j|: numpy's ``np.abs(powers).sum() * dt`` over the (rows, dof) block."""
-    flat = np.empty(rows * dof)
-    for r in range(rows):
+def _energy(p64, cpow, steps, dof, dt):
+    """``np.abs(powers).sum() * dt`` of the (steps, dof) powers, summed in numpy's row-major order."""
+    flat = np.empty(steps * dof)
+    for r in range(steps):
         for c in range(dof):
-            flat[r * dof + c] = abs(log64[r, cpow + c])
-    return _pairwise_sum(flat, 0, rows * dof) * dt
+            flat[r * dof + c] = abs(p64[r, cpow + c])
+    return _pairwise_sum(flat) * dt
 
 
 @njit(**JIT_OPTIONS)
-def _rope_metrics(log64, log32, ref, cols, rows, qs_scale, dt, out_f, out_i, o, oi):
-    """The elastic plant's rope metrics into ``out_f[o:o + 14]`` and ``out_i[oi:oi + 4]`` (from
-    ``slack_duration``, ``snap_events``), :func:`cpmmc_gym.metrics.rope_metrics`."""
-    cs, cpk, csn, crt = cols[_STRETCH], cols[_PEAK], cols[_SNAPS], cols[_RT]
-    total = 0
+def _trial_metrics(st, p64, p32, ref, cols, rows, steps, dof, dt, of, oi):
+    """The metrics of one trial (no rope ones) into the output rows ``of`` and ``oi``."""
+    for c in range(dof):
+        of[c] = _abs_diff_max(ref, cols[_RQ] + c, st, cols[_Q] + c, rows)
+        of[dof + c] = _abs_diff_max(ref, cols[_RQD] + c, st, cols[_QD] + c, rows)
+    o = 2 * dof
+    of[o], of[o + 1], oi[6] = _load_errors(st, cols[_P], ref, cols[_RP], rows)
+    for c in range(3):
+        of[o + 2 + c] = _extrema(p32, cols[_LAT] + c, steps, True, 1.0)[0]
+        of[o + 5 + c], of[o + 8 + c] = _extrema(p64, cols[_T] + c, steps, False, 1.0)
+    for c in range(dof):
+        of[o + 11 + c] = _extrema(p64, cols[_POW] + c, steps, True, 1.0)[0]
+    of[3 * dof + 11] = _energy(p64, cols[_POW], steps, dof, dt)
+    n_slack = 0
+    for r in range(steps):
+        n_slack += p32[r, cols[_SLACK]] > 0.0
+    oi[0] = steps
+    oi[1] = n_slack
+
+
+@njit(**JIT_OPTIONS)
+def _rope_metrics(p64, p32, ref, cols, steps, qs_scale, dt, of, oi, o):
+    """The elastic plant's rope metrics into ``of[o:o + 14]`` (from ``slack_duration``) and ``oi[2:6]``
+    (``snap_events``, ``total_snap_events``), :func:`cpmmc_gym.metrics.rope_metrics`."""
     for c in range(3):
         n_slack = 0
         snaps = 0
-        for r in range(rows):
-            if log64[r, cs + c] <= 0.0:
-                n_slack += 1
-            snaps += np.int64(log32[r, csn + c])
-        out_f[o + c] = n_slack * dt
-        out_i[oi + c] = snaps
-        total += snaps
-    out_i[oi + 3] = total
-    _col_max(log64, cpk, rows, 3, False, 1.0, out_f, o + 3)
-    # the quasi-static tensions of steps 0..rows-1 are those of the reference rows 1..rows
-    _col_max(ref[1:], crt, rows, 3, False, qs_scale, out_f, o + 7)
-    peak_max = out_f[o + 3]
-    daf_max = np.nan
+        for r in range(steps):
+            n_slack += p64[r, cols[_STRETCH] + c] <= 0.0
+            snaps += np.int64(p32[r, cols[_SNAPS] + c])
+        of[o + c] = n_slack * dt
+        oi[2 + c] = snaps
+        of[o + 3 + c] = _extrema(p64, cols[_PEAK] + c, steps, False, 1.0)[0]
+        # step r's quasi-static tension is reference row r + 1's tension per kg times the load
+        of[o + 7 + c] = _extrema(ref[1:], cols[_RT] + c, steps, False, qs_scale)[0]
+    oi[5] = oi[2] + oi[3] + oi[4]
+    peak_max = of[o + 3]
+    daf_max = -np.inf
     any_finite = False
     for c in range(3):
-        peak_max = _max_nan(peak_max, out_f[o + 3 + c])
-        qs = out_f[o + 7 + c]
-        daf = out_f[o + 3 + c] / qs if qs > 0.0 else np.nan
-        out_f[o + 10 + c] = daf
-        if np.isfinite(daf):
-            any_finite = True
-        if daf == daf:
-            daf_max = daf if daf_max != daf_max else max(daf_max, daf)
-    out_f[o + 6] = peak_max
-    out_f[o + 13] = daf_max if any_finite else np.nan
+        peak = of[o + 3 + c]
+        peak_max = peak if (peak > peak_max or peak != peak) else peak_max
+        qs = of[o + 7 + c]
+        daf = peak / qs if qs > 0.0 else np.nan
+        of[o + 10 + c] = daf
+        any_finite |= np.isfinite(daf)
+        daf_max = daf if daf > daf_max else daf_max  # nanmax
+    of[o + 6] = peak_max
+    of[o + 13] = daf_max if any_finite else np.nan
 
 
 @njit(**JIT_OPTIONS)
@@ -223,26 +251,14 @@ def batch_trial_metrics(envs, n_state, n_step, log_state, log64, log32, ref, ref
     out_f : (M, sum(float_metric_widths(dof))) float64
         Filled with the :data:`FLOAT_METRICS`.
     out_i : (M, sum(INT_METRIC_WIDTHS)) int64
-        Filled with the :data:`INT_METRICS`.
+        Filled with the :data:`INT_METRICS` (zeros off the elastic plant for the rope counts).
     """
     for j in range(envs.size):
         i = envs[j]
-        rows, steps = n_state[j], n_step[j]
-        st, p64, p32, rt = log_state[i], log64[i], log32[i], ref[ref_index[i]]
+        rt = ref[ref_index[i]]
         of, oi = out_f[j], out_i[j]
-        _abs_diff_max(rt, cols[_RQ], st, cols[_Q], rows, dof, of, 0)
-        _abs_diff_max(rt, cols[_RQD], st, cols[_QD], rows, dof, of, dof)
-        _load_errors(st, cols[_P], rt, cols[_RP], rows, of, oi, 2 * dof, 6)
-        _col_max(p32, cols[_LAT], steps, 3, True, 1.0, of, 2 * dof + 2)
-        _col_max(p64, cols[_T], steps, 3, False, 1.0, of, 2 * dof + 5)
-        _col_min(p64, cols[_T], steps, 3, of, 2 * dof + 8)
-        _col_max(p64, cols[_POW], steps, dof, True, 1.0, of, 2 * dof + 11)
-        of[3 * dof + 11] = _energy(p64, cols[_POW], steps, dof, dt)
-        n_slack = 0
-        for r in range(steps):
-            if p32[r, cols[_SLACK]] > 0.0:
-                n_slack += 1
-        oi[0] = steps
-        oi[1] = n_slack
+        of[:] = 0.0
+        oi[:] = 0
+        _trial_metrics(log_state[i], log64[i], log32[i], rt, cols, n_state[j], n_step[j], dof, dt, of, oi)
         if elastic:
-            _rope_metrics(p64, p32, rt, cols, steps, qs_scale[j], dt, of, oi, 3 * dof + 12, 2)
+            _rope_metrics(log64[i], log32[i], rt, cols, n_step[j], qs_scale[j], dt, of, oi, 3 * dof + 12)

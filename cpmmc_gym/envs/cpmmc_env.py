@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium import logger
 
-from ..metrics import trial_metrics
+from ..metrics import batch_metrics
 from ..params import CPMMCParams
 from ..trajectory import CartesianPath, JointReference
 from . import transition as tr
@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 from .task_observation import TaskObservation
 from .task_source import TaskSource, check_task_arguments, max_steps_of, task_tables
 from .trial import (
-    TrialLog, TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, requested_trial,
+    ONE_ENV, TrialLog, TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, requested_trial,
     trial_setup_arguments,
 )
 
@@ -491,8 +491,8 @@ class CPMMCEnv(gym.Env):
             info["termination_reason"] = self._termination_reason
         # the trial's last step: its end, or the step a wrapping TimeLimit truncates
         if (terminated or truncated or kk == self._log_limit) and self.record_log:
-            info["trial_log"] = log = self.trial_log()
-            info["trial_metrics"] = trial_metrics(log, self.dt)
+            info["trial_log"] = self.trial_log()
+            info["trial_metrics"] = self._trial_metrics()
         if self.render_mode == "human":
             self.render()
         return obs, sc[S_REWARD], terminated, truncated, info
@@ -522,6 +522,14 @@ class CPMMCEnv(gym.Env):
             times=self._times, extra=None if tables is None else {"task": tables.task.to_dict(),
                                                                  "task_index": tables.index},
         )
+
+    def _trial_metrics(self) -> dict:
+        """The current trial's :func:`cpmmc_gym.metrics.trial_metrics`, by the metrics core on the env's own
+        buffers (a batch of one, as the vector env's)."""
+        k = np.array([self._k])
+        ref = self._kernel_constants[0]  # the trial's writable table: one compiled specialization with the vector env's
+        return batch_metrics(self.setup.log_columns, self.dt, ONE_ENV, k + 1, k, self._log_state, self._log64,
+                             self._log32, ref[None], ONE_ENV, np.array([self._mass], dtype=float))[0]
 
     @property
     def true_params(self) -> CPMMCParams:

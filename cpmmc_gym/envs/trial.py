@@ -19,6 +19,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..metrics import log_columns
 from ..disturbances import NoDisturbance, PaperDisturbance, SmoothNoise, sample_on_grid
 from ..model import CPMMCModel
 from ..params import CABLE_MODELS, ELASTIC_DEFAULTS, CPMMCParams
@@ -377,6 +378,9 @@ class TrialSetup:
         self.info_layout = lay.info_record_layout(dof)
         self.log_step64_layout = lay.log_step64_layout(dof, self.cable)
         self.log_step32_layout = lay.log_step32_layout(dof, self.cable)
+        #: where the trial metrics find their inputs in the envs' log buffers and reference tables
+        self.log_columns = log_columns(self.state_layout, self.log_step64_layout, self.log_step32_layout,
+                                       self.ref_layout)
         self.obs_low, self.obs_high = self._observation_bounds(dof)
         self.obs_low_f32 = self.obs_low.astype(np.float32)
         self.obs_high_f32 = self.obs_high.astype(np.float32)
@@ -470,64 +474,137 @@ def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarra
 
     ``log_state`` (K + 1, state record), ``log64`` (K, float64 step record)
     and ``log32`` (K, float32 step record) are the env's preallocated buffers
-    (:mod:`cpmmc_gym.envs.layouts`); their first rows are copied once each,
-    and every array of the log is a read-only view of those copies (so later
-    trials never change it).  The desired path comes from ``ref_table``
-    (default: the setup's), read-only itself.  One implementation for the
-    single and the vector env.
-
-    On the elastic plant the log also holds, per step (K, 3):
-    ``rope_stretch`` [m] and ``rope_slack`` (bool, stretch <= 0) at the
-    step's end, ``rope_peak_tension`` [N] over the step's sub-step grid,
-    ``rope_snaps`` (int, slack -> taut events in the step), and
-    ``quasi_static_tensions`` [N], the rigid plant's tensions that carry the
-    load along the reference at the step's end (the reference table's
-    ``tension_per_kg`` times the plant's load ``plant_mass``, default the
-    setup's).
+    (:mod:`cpmmc_gym.envs.layouts`).  :func:`build_trial_logs` for one env:
+    see there.
     """
-    ls = log_state[: k + 1].copy()
-    lp = log64[:k].copy()
-    l32 = log32[:k].copy()
-    for a in (ls, lp, l32):
-        a.flags.writeable = False
-    ref = setup.ref_table if ref_table is None else ref_table
-    rl = setup.ref_layout
-    sl = setup.state_layout
-    st = setup.log_step64_layout
-    s32 = setup.log_step32_layout
-    data = {
-        "t": (setup.times_ro if times is None else times)[: k + 1],
-        "q": ls[:, sl["q"]],
-        "qdot": ls[:, sl["qdot"]],
-        "q_desired": ref[: k + 1, rl["q"]],
-        "qdot_desired": ref[: k + 1, rl["qdot"]],
-        "load_position": ls[:, sl["load_position"]],
-        "load_reference": ref[: k + 1, rl["P"]],
-        "tau": lp[:, st["tau"]],
-        "tau_disturbance": lp[:, st["tau_disturbance"]],
-        "cable_tensions": lp[:, st["cable_tensions"]],
-        "lateral_forces": l32[:, s32["lateral_forces"]],
-        "actuator_powers": lp[:, st["actuator_powers"]],
-        "slack": l32[:, s32["slack"].start] > 0.0,
-        "reward": lp[:, st["reward"].start],
-        "termination_reason": termination_reason,
-        "trial": int(trial),
-        "payload_mass": float(payload_mass),
+    return build_trial_logs(
+        setup, log_state[None], log64[None], log32[None], ONE_ENV, np.array([k]), [termination_reason], [trial],
+        [payload_mass], ref_tables=None if ref_table is None else [ref_table],
+        plant_masses=None if plant_mass is None else [plant_mass], times=times,
+        extras=None if extra is None else [extra],
+    )[0]
+
+
+#: the envs of a batch of one, (0,), for the single env's calls of the batched log and metrics builders (writable:
+#: typed as the vector env's env indices, one compiled specialization)
+ONE_ENV = np.zeros(1, dtype=np.int64)
+
+
+def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarray, log32: np.ndarray,
+                     envs: np.ndarray, k: np.ndarray, termination_reasons, trials, payload_masses,
+                     ref_tables=None, plant_masses=None, times: np.ndarray | None = None,
+                     extras=None) -> list[TrialLog]:
+    """The :class:`TrialLog` of the trials of the envs ``envs`` from their log buffers, env ``envs[j]`` up to
+    step ``k[j]``.  One implementation for the single and the vector env.
+
+    Parameters
+    ----------
+    setup : TrialSetup
+    log_state : (N, K + 1, state record) float64
+    log64 : (N, K, float64 step record) float64
+    log32 : (N, K, float32 step record) float32
+        The envs' preallocated buffers (:mod:`cpmmc_gym.envs.layouts`).
+    envs, k : (M,) int
+        The envs, and the step each one's trial ended at.
+    termination_reasons, trials, payload_masses : sequences of length M
+        Each log's ``termination_reason``, ``trial`` and ``payload_mass`` (the nominal load).
+    ref_tables : sequence of M (K + 1, .) arrays, optional
+        Each env's reference table (default: the setup's for all).
+    plant_masses : sequence of M floats, optional
+        Each env's plant load [kg] (default: the setup's), the factor of the quasi-static tensions.
+    times : (K + 1,) array, optional
+        The control instants (default: the setup's).
+    extras : sequence of M dicts, optional
+        More entries for each log.
+
+    Returns
+    -------
+    list of TrialLog
+        Every array of a log is a read-only view: of one copy of the rows of the envs that ended at the
+        same step (taken at once, so later trials never change it) or of the reference table.
+
+    Notes
+    -----
+    On the elastic plant the log also holds, per step (K, 3): ``rope_stretch`` [m] and ``rope_slack``
+    (bool, stretch <= 0) at the step's end, ``rope_peak_tension`` [N] over the step's sub-step grid,
+    ``rope_snaps`` (int, slack -> taut events in the step), and ``quasi_static_tensions`` [N], the rigid
+    plant's tensions that carry the load along the reference at the step's end (the reference table's
+    ``tension_per_kg`` times the plant's load).
+    """
+    envs, k = np.asarray(envs, dtype=np.int64), np.asarray(k, dtype=np.int64)
+    times = setup.times_ro if times is None else times
+    masses = np.full(envs.size, setup.params.payload_mass) if plant_masses is None else np.asarray(
+        plant_masses, dtype=float)
+    keys = LOG_KEYS + (ROPE_LOG_KEYS if setup.elastic else ())
+    logs = [None] * envs.size
+    for kk in np.unique(k).tolist():
+        group = np.flatnonzero(k == kk)
+        rows = _buffer_rows(setup, log_state, log64, log32, envs[group], kk)
+        shared = {"t": times[: kk + 1]}
+        if ref_tables is None:  # one table for all: its views shared, the quasi-static tensions per env
+            shared.update(_ref_views(setup, setup.ref_table, kk))
+            if setup.elastic:
+                per_kg = shared.pop("quasi_static_tensions")
+                rows["quasi_static_tensions"] = _read_only(per_kg[None] * masses[group, None, None])
+        for n, j in enumerate(group.tolist()):
+            src = dict(shared)
+            src.update({key: v[n] for key, v in rows.items()})
+            if ref_tables is not None:
+                src.update(_ref_views(setup, ref_tables[j], kk))
+                if setup.elastic:
+                    src["quasi_static_tensions"] = _read_only(src["quasi_static_tensions"] * float(masses[j]))
+            src.update(termination_reason=termination_reasons[j], trial=int(trials[j]),
+                       payload_mass=float(payload_masses[j]))
+            data = {key: src[key] for key in keys}
+            if extras is not None and extras[j]:
+                data.update(extras[j])
+            logs[j] = TrialLog(data)
+    return logs
+
+
+#: the keys of a trial log, in order (elastic: then :data:`ROPE_LOG_KEYS`), before any extra entries
+LOG_KEYS = ("t", "q", "qdot", "q_desired", "qdot_desired", "load_position", "load_reference", "tau",
+            "tau_disturbance", "cable_tensions", "lateral_forces", "actuator_powers", "slack", "reward",
+            "termination_reason", "trial", "payload_mass")
+ROPE_LOG_KEYS = ("rope_stretch", "rope_slack", "rope_peak_tension", "rope_snaps", "quasi_static_tensions")
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+def _buffer_rows(setup: TrialSetup, log_state, log64, log32, rows: np.ndarray, k: int) -> dict:
+    """The log arrays of the envs ``rows``, all ended at step ``k``: name -> (m, ...) read-only arrays, views
+    of one copy of those rows of each buffer."""
+    ls = _read_only(log_state[rows, : k + 1])  # fancy indexing copies
+    lp = _read_only(log64[rows, :k])
+    l32 = _read_only(log32[rows, :k])
+    sl, st, s32 = setup.state_layout, setup.log_step64_layout, setup.log_step32_layout
+    out = {
+        "q": ls[:, :, sl["q"]], "qdot": ls[:, :, sl["qdot"]], "load_position": ls[:, :, sl["load_position"]],
+        "tau": lp[:, :, st["tau"]], "tau_disturbance": lp[:, :, st["tau_disturbance"]],
+        "cable_tensions": lp[:, :, st["cable_tensions"]], "lateral_forces": l32[:, :, s32["lateral_forces"]],
+        "actuator_powers": lp[:, :, st["actuator_powers"]], "slack": _read_only(l32[:, :, s32["slack"].start] > 0.0),
+        "reward": lp[:, :, st["reward"].start],
     }
     if setup.elastic:
-        m = setup.params.payload_mass if plant_mass is None else plant_mass
-        stretch = lp[:, st["rope_stretch"]]
-        slack = stretch <= 0.0
-        slack.flags.writeable = False
-        qs = ref[1 : k + 1, rl["tension_per_kg"]] * float(m)
-        qs.flags.writeable = False
-        snaps = l32[:, s32["rope_snaps"]].astype(np.int64)
-        snaps.flags.writeable = False
-        data.update({"rope_stretch": stretch, "rope_slack": slack, "rope_peak_tension": lp[:, st["rope_peak_tension"]],
-                     "rope_snaps": snaps, "quasi_static_tensions": qs})
-    if extra:
-        data.update(extra)
-    return TrialLog(data)
+        stretch = lp[:, :, st["rope_stretch"]]
+        out.update(rope_stretch=stretch, rope_slack=_read_only(stretch <= 0.0),
+                   rope_peak_tension=lp[:, :, st["rope_peak_tension"]],
+                   rope_snaps=_read_only(l32[:, :, s32["rope_snaps"]].astype(np.int64)))
+    return out
+
+
+def _ref_views(setup: TrialSetup, table: np.ndarray, k: int) -> dict:
+    """Read-only views of ``table``'s desired path up to step ``k``; on the elastic plant also its tensions
+    per kg of steps 0..k-1 (rows 1..k) under ``quasi_static_tensions``."""
+    rl = setup.ref_layout
+    out = {"q_desired": _read_only(table[: k + 1, rl["q"]]), "qdot_desired": _read_only(table[: k + 1, rl["qdot"]]),
+           "load_reference": _read_only(table[: k + 1, rl["P"]])}
+    if setup.elastic:
+        out["quasi_static_tensions"] = table[1 : k + 1, rl["tension_per_kg"]]
+    return out
 
 
 def _deprecated_reference(env) -> JointReference:

@@ -9,7 +9,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..metrics import trial_metrics
+from ..metrics import batch_metrics
 from ..params import CPMMCParams
 from ..status import termination_reason
 from ..trajectory import CartesianPath, JointReference
@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from ..tasks import Task, TaskDistribution, TaskSuite
 from .task_source import TaskSource, check_task_arguments, max_steps_of, task_tables
 from .trial import (
-    TrialSetup, as_action_array, build_trial_log, check_flag, deprecated_reference_property, is_integer,
+    TrialSetup, as_action_array, build_trial_logs, check_flag, deprecated_reference_property, is_integer,
     requested_trial, trial_setup_arguments,
 )
 
@@ -450,19 +450,24 @@ class CPMMCVectorEnv(VectorEnv):
 
     def _trial_logs(self, ended: np.ndarray) -> dict:
         """``trial_log`` and ``trial_metrics`` object arrays (with masks) for the envs that just ended."""
-        N = self.num_envs
-        log_arr = np.full(N, None, dtype=object)
-        met_arr = np.full(N, None, dtype=object)
-        for i in np.flatnonzero(ended):
-            t = self._task_tables[i]
-            log = build_trial_log(
-                self.setup, self._log_state[i], self._log64[i], self._log32[i], int(self._k[i]), self._reasons[i],
-                int(self._trial[i]), float(self._nominal_mass[i]),
-                ref_table=self._ref[self._ref_index[i]], plant_mass=float(self._mass[i]), times=self._times,
-                extra=None if t is None else {"task": t.task.to_dict(), "task_index": t.index},
-            )
+        s = self.setup
+        idx = np.flatnonzero(ended)
+        k = self._k[idx]
+        tasks = None if self.task_source is None else [self._task_tables[i] for i in idx]
+        # the task envs' logs view each trial's own table: the next trial overwrites the env's rows of self._ref
+        logs = build_trial_logs(
+            s, self._log_state, self._log64, self._log32, idx, k, self._reasons[idx], self._trial[idx],
+            self._nominal_mass[idx], ref_tables=None if tasks is None else [t.ref_table for t in tasks],
+            plant_masses=self._mass[idx], times=self._times,
+            extras=None if tasks is None else [{"task": t.task.to_dict(), "task_index": t.index} for t in tasks],
+        )
+        metrics = batch_metrics(s.log_columns, self.dt, idx, k + 1, k, self._log_state, self._log64, self._log32,
+                                self._ref, self._ref_index, self._mass[idx])
+        log_arr = np.full(self.num_envs, None, dtype=object)
+        met_arr = np.full(self.num_envs, None, dtype=object)
+        for i, log, met in zip(idx.tolist(), logs, metrics):
             log_arr[i] = log
-            met_arr[i] = trial_metrics(log, self.dt)
+            met_arr[i] = met
         return {"trial_log": log_arr, "_trial_log": ended.copy(), "trial_metrics": met_arr,
                 "_trial_metrics": ended.copy()}
 
