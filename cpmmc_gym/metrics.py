@@ -11,6 +11,8 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
+from operator import itemgetter
+from typing import Callable
 
 import numpy as np
 
@@ -102,32 +104,27 @@ def batch_metrics(columns: LogColumns, dt: float, envs: np.ndarray, n_state: np.
 
 
 @lru_cache(maxsize=None)
-def _plan(dof: int, rope: bool) -> tuple:
-    """(key, from the int outputs, start, stop or None for a scalar) of each metric, in the dict's order."""
-    spans = {}
-    for names, widths, is_int in ((FLOAT_METRICS, float_metric_widths(dof), False),
-                                  (INT_METRICS, INT_METRIC_WIDTHS, True)):
-        start = 0
+def _plan(dof: int, rope: bool) -> tuple[tuple[str, ...], Callable, int]:
+    """The metric keys in the dict's order, a getter of their values from a row of float outputs followed
+    by its int outputs (lists: slices), and the index of ``valid_load_errors`` in that row."""
+    spans, start = {}, 0
+    for names, widths in ((FLOAT_METRICS, float_metric_widths(dof)), (INT_METRICS, INT_METRIC_WIDTHS)):
         for name, w in zip(names, widths):
-            spans[name] = (is_int, start, start + w)
+            spans[name] = slice(start, start + w) if name in _LIST_KEYS else start
             start += w
-    return tuple((key,) + spans[key][:2] + (spans[key][2] if key in _LIST_KEYS else None,)
-                 for key in _KEYS + (_ROPE_KEYS if rope else ()))
-
-
-_VALID = sum(INT_METRIC_WIDTHS[: INT_METRICS.index("valid_load_errors")])
+    keys = _KEYS + (_ROPE_KEYS if rope else ())
+    return keys, itemgetter(*(spans[key] for key in keys)), spans["valid_load_errors"]
 
 
 def _metric_dicts(out_f: np.ndarray, out_i: np.ndarray, dof: int, rope: bool) -> list[dict]:
     """The metric dicts (lists, floats and ints) of the core's output rows."""
-    plan = _plan(dof, rope)
+    keys, values, valid = _plan(dof, rope)
     out = []
-    for rf, ri in zip(out_f.tolist(), out_i.tolist()):
-        if ri[_VALID] == 0:  # numpy's nanmax and nanmean warn about an all-NaN load error
+    for row in map(list.__add__, out_f.tolist(), out_i.tolist()):
+        if row[valid] == 0:  # numpy's nanmax and nanmean warn about an all-NaN load error
             warnings.warn("All-NaN slice encountered", RuntimeWarning, stacklevel=3)
             warnings.warn("Mean of empty slice", RuntimeWarning, stacklevel=3)
-        out.append({key: (ri if is_int else rf)[a] if b is None else (ri if is_int else rf)[a:b]
-                    for key, is_int, a, b in plan})
+        out.append(dict(zip(keys, values(row))))
     return out
 
 

@@ -531,42 +531,50 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
     plant's tensions that carry the load along the reference at the step's end (the reference table's
     ``tension_per_kg`` times the plant's load).
     """
-    envs, k = np.asarray(envs, dtype=np.int64), np.asarray(k, dtype=np.int64)
+    envs = np.asarray(envs, dtype=np.int64)
     times = setup.times_ro if times is None else times
-    masses = np.full(envs.size, setup.params.payload_mass) if plant_masses is None else np.asarray(
-        plant_masses, dtype=float)
-    keys = LOG_KEYS + (ROPE_LOG_KEYS if setup.elastic else ())
+    masses = [setup.params.payload_mass] * envs.size if plant_masses is None else list(plant_masses)
+    groups = {}  # the envs that ended at the same step share one copy of their rows
+    for j, kk in enumerate(np.asarray(k).tolist()):
+        groups.setdefault(kk, []).append(j)
+    sl, st, s32 = setup.state_layout, setup.log_step64_layout, setup.log_step32_layout
+    q, qdot, pos = sl["q"], sl["qdot"], sl["load_position"]
+    tau, dist, tension, power, reward = (st[key] for key in ("tau", "tau_disturbance", "cable_tensions",
+                                                              "actuator_powers", "reward"))
+    lateral, slack = s32["lateral_forces"], s32["slack"].start
     logs = [None] * envs.size
-    for kk in np.unique(k).tolist():
-        group = np.flatnonzero(k == kk)
-        rows = _buffer_rows(setup, log_state, log64, log32, envs[group], kk)
-        shared = {"t": times[: kk + 1]}
-        if ref_tables is None:  # one table for all: its views shared, the quasi-static tensions per env
-            shared.update(_ref_views(setup, setup.ref_table, kk))
-            if setup.elastic:
-                per_kg = shared.pop("quasi_static_tensions")
-                rows["quasi_static_tensions"] = _read_only(per_kg[None] * masses[group, None, None])
-        for n, j in enumerate(group.tolist()):
-            src = dict(shared)
-            src.update({key: v[n] for key, v in rows.items()})
+    for kk, group in groups.items():
+        rows = envs[group]
+        ls = _read_only(log_state[rows, : kk + 1])  # fancy indexing copies
+        lp = _read_only(log64[rows, :kk])
+        l32 = _read_only(log32[rows, :kk])
+        slack_flags = _read_only(l32[:, :, slack] > 0.0)
+        ref = None if ref_tables is not None else _ref_views(setup, setup.ref_table, kk)
+        if setup.elastic:
+            ropes = _rope_rows(setup, lp, l32)
+            if ref is not None:  # one table for all: the quasi-static tensions of the whole group at once
+                ropes["quasi_static_tensions"] = _read_only(
+                    ref["quasi_static_tensions"][None] * np.array([masses[j] for j in group])[:, None, None])
+        for n, j in enumerate(group):
             if ref_tables is not None:
-                src.update(_ref_views(setup, ref_tables[j], kk))
-                if setup.elastic:
-                    src["quasi_static_tensions"] = _read_only(src["quasi_static_tensions"] * float(masses[j]))
-            src.update(termination_reason=termination_reasons[j], trial=int(trials[j]),
-                       payload_mass=float(payload_masses[j]))
-            data = {key: src[key] for key in keys}
+                ref = _ref_views(setup, ref_tables[j], kk)
+            data = {
+                "t": times[: kk + 1], "q": ls[n, :, q], "qdot": ls[n, :, qdot], "q_desired": ref["q_desired"],
+                "qdot_desired": ref["qdot_desired"], "load_position": ls[n, :, pos],
+                "load_reference": ref["load_reference"], "tau": lp[n, :, tau], "tau_disturbance": lp[n, :, dist],
+                "cable_tensions": lp[n, :, tension], "lateral_forces": l32[n, :, lateral],
+                "actuator_powers": lp[n, :, power], "slack": slack_flags[n], "reward": lp[n, :, reward.start],
+                "termination_reason": termination_reasons[j], "trial": int(trials[j]),
+                "payload_mass": float(payload_masses[j]),
+            }
+            if setup.elastic:
+                data.update({key: v[n] for key, v in ropes.items()})
+                if ref_tables is not None:
+                    data["quasi_static_tensions"] = _read_only(ref["quasi_static_tensions"] * float(masses[j]))
             if extras is not None and extras[j]:
                 data.update(extras[j])
             logs[j] = TrialLog(data)
     return logs
-
-
-#: the keys of a trial log, in order (elastic: then :data:`ROPE_LOG_KEYS`), before any extra entries
-LOG_KEYS = ("t", "q", "qdot", "q_desired", "qdot_desired", "load_position", "load_reference", "tau",
-            "tau_disturbance", "cable_tensions", "lateral_forces", "actuator_powers", "slack", "reward",
-            "termination_reason", "trial", "payload_mass")
-ROPE_LOG_KEYS = ("rope_stretch", "rope_slack", "rope_peak_tension", "rope_snaps", "quasi_static_tensions")
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -574,26 +582,14 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _buffer_rows(setup: TrialSetup, log_state, log64, log32, rows: np.ndarray, k: int) -> dict:
-    """The log arrays of the envs ``rows``, all ended at step ``k``: name -> (m, ...) read-only arrays, views
-    of one copy of those rows of each buffer."""
-    ls = _read_only(log_state[rows, : k + 1])  # fancy indexing copies
-    lp = _read_only(log64[rows, :k])
-    l32 = _read_only(log32[rows, :k])
-    sl, st, s32 = setup.state_layout, setup.log_step64_layout, setup.log_step32_layout
-    out = {
-        "q": ls[:, :, sl["q"]], "qdot": ls[:, :, sl["qdot"]], "load_position": ls[:, :, sl["load_position"]],
-        "tau": lp[:, :, st["tau"]], "tau_disturbance": lp[:, :, st["tau_disturbance"]],
-        "cable_tensions": lp[:, :, st["cable_tensions"]], "lateral_forces": l32[:, :, s32["lateral_forces"]],
-        "actuator_powers": lp[:, :, st["actuator_powers"]], "slack": _read_only(l32[:, :, s32["slack"].start] > 0.0),
-        "reward": lp[:, :, st["reward"].start],
-    }
-    if setup.elastic:
-        stretch = lp[:, :, st["rope_stretch"]]
-        out.update(rope_stretch=stretch, rope_slack=_read_only(stretch <= 0.0),
-                   rope_peak_tension=lp[:, :, st["rope_peak_tension"]],
-                   rope_snaps=_read_only(l32[:, :, s32["rope_snaps"]].astype(np.int64)))
-    return out
+def _rope_rows(setup: TrialSetup, lp: np.ndarray, l32: np.ndarray) -> dict:
+    """The rope arrays of a group's copied step rows (m, k, 3), read-only, in the log's order (the
+    quasi-static tensions come last, from the reference)."""
+    st, s32 = setup.log_step64_layout, setup.log_step32_layout
+    stretch = lp[:, :, st["rope_stretch"]]
+    return {"rope_stretch": stretch, "rope_slack": _read_only(stretch <= 0.0),
+            "rope_peak_tension": lp[:, :, st["rope_peak_tension"]],
+            "rope_snaps": _read_only(l32[:, :, s32["rope_snaps"]].astype(np.int64))}
 
 
 def _ref_views(setup: TrialSetup, table: np.ndarray, k: int) -> dict:

@@ -463,8 +463,8 @@ class CPMMCVectorEnv(VectorEnv):
         )
         metrics = batch_metrics(s.log_columns, self.dt, idx, k + 1, k, self._log_state, self._log64, self._log32,
                                 self._ref, self._ref_index, self._mass[idx])
-        log_arr = np.full(self.num_envs, None, dtype=object)
-        met_arr = np.full(self.num_envs, None, dtype=object)
+        log_arr = np.empty(self.num_envs, dtype=object)  # all None (np.full is slower)
+        met_arr = np.empty(self.num_envs, dtype=object)
         for i, log, met in zip(idx.tolist(), logs, metrics):
             log_arr[i] = log
             met_arr[i] = met
