@@ -545,9 +545,7 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
     logs = [None] * envs.size
     for kk, group in groups.items():
         rows = envs[group]
-        ls = _read_only(log_state[rows, : kk + 1])  # fancy indexing copies
-        lp = _read_only(log64[rows, :kk])
-        l32 = _read_only(log32[rows, :kk])
+        ls, lp, l32 = (_rows_copy(buf, rows, n) for buf, n in ((log_state, kk + 1), (log64, kk), (log32, kk)))
         slack_flags = _read_only(l32[:, :, slack] > 0.0)
         ref = None if ref_tables is not None else _ref_views(setup, setup.ref_table, kk)
         if setup.elastic:
@@ -582,6 +580,14 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _rows_copy(buffer: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
+    """A read-only copy of ``buffer[rows, :n]``, (m, n, .) (one env: a slice's copy, cheaper than fancy indexing)."""
+    if rows.size == 1:
+        i = int(rows[0])
+        return _read_only(buffer[i : i + 1, :n].copy())
+    return _read_only(buffer[rows, :n])
+
+
 def _rope_rows(setup: TrialSetup, lp: np.ndarray, l32: np.ndarray) -> dict:
     """The rope arrays of a group's copied step rows (m, k, 3), read-only, in the log's order (the
     quasi-static tensions come last, from the reference)."""
@@ -596,8 +602,11 @@ def _ref_views(setup: TrialSetup, table: np.ndarray, k: int) -> dict:
     """Read-only views of ``table``'s desired path up to step ``k``; on the elastic plant also its tensions
     per kg of steps 0..k-1 (rows 1..k) under ``quasi_static_tensions``."""
     rl = setup.ref_layout
-    out = {"q_desired": _read_only(table[: k + 1, rl["q"]]), "qdot_desired": _read_only(table[: k + 1, rl["qdot"]]),
-           "load_reference": _read_only(table[: k + 1, rl["P"]])}
+    out = {"q_desired": table[: k + 1, rl["q"]], "qdot_desired": table[: k + 1, rl["qdot"]],
+           "load_reference": table[: k + 1, rl["P"]]}
+    if table.flags.writeable:  # views of a read-only table (the setup's) are read-only already
+        for a in out.values():
+            a.flags.writeable = False
     if setup.elastic:
         out["quasi_static_tensions"] = table[1 : k + 1, rl["tension_per_kg"]]
     return out
