@@ -16,7 +16,9 @@ from typing import Callable
 
 import numpy as np
 
-from .metrics_kernel import COLUMNS, FLOAT_METRICS, INT_METRIC_WIDTHS, INT_METRICS, batch_trial_metrics, float_metric_widths
+from .metrics_kernel import (
+    COLUMNS, FLOAT_METRICS, INT_METRIC_WIDTHS, INT_METRICS, batch_trial_metrics, float_metric_widths,
+)
 
 __all__ = ["trial_metrics", "rope_metrics", "headline", "batch_metrics", "log_columns", "LogColumns"]
 

@@ -15,7 +15,7 @@ from numba import njit
 
 from ._jit import JIT_OPTIONS
 
-__all__ = ["FLOAT_METRICS", "INT_METRICS", "COLUMNS", "float_metric_widths", "batch_trial_metrics"]
+__all__ = ["FLOAT_METRICS", "INT_METRICS", "INT_METRIC_WIDTHS", "COLUMNS", "float_metric_widths", "batch_trial_metrics"]
 
 #: The float64 outputs of one trial, in order (a row of ``out_f``); the rope ones stay 0 off the elastic plant.
 FLOAT_METRICS = (
