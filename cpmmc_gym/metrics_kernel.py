@@ -1,0 +1,264 @@
+"""The compiled core of :func:`cpmmc_gym.metrics.trial_metrics`: the metrics of many trials in one call.
+
+It reads trial logs laid out as the envs' log buffers (:mod:`cpmmc_gym.envs.layouts`): per trial a state
+block (q, q_dot, P; one row per instant), a float64 and a float32 step block (one row per step) and a
+reference table (q_d, q_d_dot, P_d, tension per kg).  Every reduction reproduces numpy's rounding: maxima
+and minima propagate NaN as ``ndarray.max`` does (``nanmax`` ignores it), norms add left to right as
+``np.linalg.norm`` does on three columns, and sums are numpy's pairwise summation over the row-major
+values, so the results equal the plain numpy formulas bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ._jit import JIT_OPTIONS
+
+__all__ = ["FLOAT_METRICS", "INT_METRICS", "INT_METRIC_WIDTHS", "COLUMNS", "float_metric_widths", "batch_trial_metrics"]
+
+#: The float64 outputs of one trial, in order (a row of ``out_f``); the rope ones stay 0 off the elastic plant.
+FLOAT_METRICS = (
+    "max_joint_error", "max_joint_velocity_error", "max_load_error", "rms_load_error", "max_lateral_force",
+    "max_cable_tension", "min_cable_tension", "max_power", "energy_used", "slack_duration",
+    "peak_dynamic_tension", "max_peak_dynamic_tension", "quasi_static_tension", "dynamic_amplification",
+    "max_dynamic_amplification",
+)
+#: The int64 outputs (a row of ``out_i``): ``valid_load_errors`` counts the non-NaN load errors.
+INT_METRICS = ("steps", "slack_steps", "snap_events", "total_snap_events", "valid_load_errors")
+INT_METRIC_WIDTHS = (1, 1, 3, 1, 1)
+
+#: The first columns the core reads, (block, field) in the order of the ``cols`` argument; -1: absent.
+COLUMNS = (
+    ("state", "q"), ("state", "qdot"), ("state", "load_position"),
+    ("step64", "cable_tensions"), ("step64", "actuator_powers"),
+    ("step64", "rope_stretch"), ("step64", "rope_peak_tension"),
+    ("step32", "lateral_forces"), ("step32", "slack"), ("step32", "rope_snaps"),
+    ("ref", "q"), ("ref", "qdot"), ("ref", "P"), ("ref", "tension_per_kg"),
+)
+_Q, _QD, _P, _T, _POW, _STRETCH, _PEAK, _LAT, _SLACK, _SNAPS, _RQ, _RQD, _RP, _RT = range(len(COLUMNS))
+
+
+def float_metric_widths(dof: int) -> tuple[int, ...]:
+    """Widths of the :data:`FLOAT_METRICS`, in order."""
+    return (dof, dof, 1, 1, 3, 3, 3, dof, 1, 3, 3, 1, 3, 3, 1)
+
+
+@njit(**JIT_OPTIONS)
+def _block_sum(a, lo, n):
+    """numpy's sum of a block of ``n <= 128`` values ``a[lo:lo + n]`` (8 accumulators from 8 values on)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(**JIT_OPTIONS)
+def _pairwise_sum(a):
+    """numpy's pairwise summation of the 1-D ``a`` (``pairwise_sum_DOUBLE``): blocks of at most 128 values,
+    larger ranges split in two at a multiple of 8 below the half, left + right.  Walked with an explicit
+    stack, not recursively: numba's cache cannot reload a self-recursive function."""
+    lo_ = np.empty(64, dtype=np.int64)  # the pending ranges (depth <= log2 of the size)
+    n_ = np.empty(64, dtype=np.int64)
+    stage = np.zeros(64, dtype=np.int64)  # 0: split, 1: left done, 2: both done
+    vals = np.empty(64)
+    lo_[0], n_[0] = 0, a.size
+    top, nv = 0, 0
+    while top >= 0:
+        lo, n = lo_[top], n_[top]
+        if n <= 128:
+            vals[nv] = _block_sum(a, lo, n)
+            nv += 1
+            top -= 1
+            continue
+        n2 = n // 2
+        n2 -= n2 % 8
+        if stage[top] == 2:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+            top -= 1
+            continue
+        stage[top] += 1
+        top += 1
+        stage[top] = 0
+        lo_[top], n_[top] = (lo, n2) if stage[top - 1] == 1 else (lo + n2, n - n2)
+    return vals[0]
+
+
+# Column by column, with scalar accumulators and a NaN flag beside each maximum (branch-free selects): a
+# NaN-faithful maximum cannot be vectorised over rows without fastmath, but this way it runs at about a
+# cycle a value.
+
+
+@njit(**JIT_OPTIONS)
+def _abs_diff_max(a, ca, b, cb, rows):
+    """``np.abs(a[:rows, ca] - b[:rows, cb]).max()`` (NaN propagates), ``rows >= 1``."""
+    m = -np.inf
+    nan = False
+    for r in range(rows):
+        e = abs(a[r, ca] - b[r, cb])
+        m = e if e > m else m
+        nan |= e != e
+    return np.nan if nan else m
+
+
+@njit(**JIT_OPTIONS)
+def _extrema(a, col, rows, absolute, scale):
+    """(max, min) of the column ``a[:rows, col]`` (of its absolute values if ``absolute``) times ``scale``,
+    NaN propagating as in ``ndarray.max``; (0, 0) if ``rows == 0`` (the metrics' value for a trial without
+    steps)."""
+    if rows == 0:
+        return 0.0, 0.0
+    hi, lo = -np.inf, np.inf
+    nan = False
+    for r in range(rows):
+        x = np.float64(a[r, col])
+        x = (abs(x) if absolute else x) * scale
+        hi = x if x > hi else hi
+        lo = x if x < lo else lo
+        nan |= x != x
+    return (np.nan, np.nan) if nan else (hi, lo)
+
+
+@njit(**JIT_OPTIONS)
+def _load_errors(st, cp, ref, crp, rows):
+    """(nanmax, sqrt(nanmean(square)), count of non-NaN) of the load errors |P_d - P| of ``rows`` instants."""
+    sq = np.empty(rows)
+    m = -np.inf
+    n = 0
+    for r in range(rows):
+        d0 = ref[r, crp] - st[r, cp]
+        d1 = ref[r, crp + 1] - st[r, cp + 1]
+        d2 = ref[r, crp + 2] - st[r, cp + 2]
+        e = np.sqrt((d0 * d0 + d1 * d1) + d2 * d2)  # np.linalg.norm's order
+        valid = e == e  # nanmax and nanmean skip NaN (nanmean counts them as 0 in its sum)
+        m = e if (valid and e > m) else m
+        n += valid
+        sq[r] = e * e if valid else 0.0
+    return (m if n > 0 else np.nan), np.sqrt(_pairwise_sum(sq) / n), n
+
+
+@njit(**JIT_OPTIONS)
+def _energy(p64, cpow, steps, dof, dt):
+    """``np.abs(powers).sum() * dt`` of the (steps, dof) powers, summed in numpy's row-major order."""
+    flat = np.empty(steps * dof)
+    for r in range(steps):
+        for c in range(dof):
+            flat[r * dof + c] = abs(p64[r, cpow + c])
+    return _pairwise_sum(flat) * dt
+
+
+@njit(**JIT_OPTIONS)
+def _trial_metrics(st, p64, p32, ref, cols, rows, steps, dof, dt, of, oi):
+    """The metrics of one trial (no rope ones) into the output rows ``of`` and ``oi``."""
+    for c in range(dof):
+        of[c] = _abs_diff_max(ref, cols[_RQ] + c, st, cols[_Q] + c, rows)
+        of[dof + c] = _abs_diff_max(ref, cols[_RQD] + c, st, cols[_QD] + c, rows)
+    o = 2 * dof
+    of[o], of[o + 1], oi[6] = _load_errors(st, cols[_P], ref, cols[_RP], rows)
+    for c in range(3):
+        of[o + 2 + c] = _extrema(p32, cols[_LAT] + c, steps, True, 1.0)[0]
+        of[o + 5 + c], of[o + 8 + c] = _extrema(p64, cols[_T] + c, steps, False, 1.0)
+    for c in range(dof):
+        of[o + 11 + c] = _extrema(p64, cols[_POW] + c, steps, True, 1.0)[0]
+    of[3 * dof + 11] = _energy(p64, cols[_POW], steps, dof, dt)
+    n_slack = 0
+    for r in range(steps):
+        n_slack += p32[r, cols[_SLACK]] > 0.0
+    oi[0] = steps
+    oi[1] = n_slack
+
+
+@njit(**JIT_OPTIONS)
+def _rope_metrics(p64, p32, ref, cols, steps, qs_scale, dt, of, oi, o):
+    """The elastic plant's rope metrics into ``of[o:o + 14]`` (from ``slack_duration``) and ``oi[2:6]``
+    (``snap_events``, ``total_snap_events``), :func:`cpmmc_gym.metrics.rope_metrics`."""
+    for c in range(3):
+        n_slack = 0
+        snaps = 0
+        for r in range(steps):
+            n_slack += p64[r, cols[_STRETCH] + c] <= 0.0
+            snaps += np.int64(p32[r, cols[_SNAPS] + c])
+        of[o + c] = n_slack * dt
+        oi[2 + c] = snaps
+        of[o + 3 + c] = _extrema(p64, cols[_PEAK] + c, steps, False, 1.0)[0]
+        # step r's quasi-static tension is reference row r + 1's tension per kg times the load
+        of[o + 7 + c] = _extrema(ref[1:], cols[_RT] + c, steps, False, qs_scale)[0]
+    oi[5] = oi[2] + oi[3] + oi[4]
+    peak_max = of[o + 3]
+    daf_max = -np.inf
+    any_finite = False
+    for c in range(3):
+        peak = of[o + 3 + c]
+        peak_max = peak if (peak > peak_max or peak != peak) else peak_max
+        qs = of[o + 7 + c]
+        daf = peak / qs if qs > 0.0 else np.nan
+        of[o + 10 + c] = daf
+        any_finite |= np.isfinite(daf)
+        daf_max = daf if daf > daf_max else daf_max  # nanmax
+    of[o + 6] = peak_max
+    of[o + 13] = daf_max if any_finite else np.nan
+
+
+@njit(**JIT_OPTIONS)
+def batch_trial_metrics(envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof,
+                        elastic, dt, out_f, out_i):
+    """The trial metrics of the trials ``envs`` of a batch of log buffers, one row of outputs each.
+
+    Parameters
+    ----------
+    envs : (M,) int64
+        The rows of the buffers to summarise.
+    n_state, n_step : (M,) int64
+        Each trial's number of state rows (instants, >= 1) and of step rows (steps).
+    log_state : (N, >= n_state, .) float64
+        State blocks (q, q_dot, P at the :data:`COLUMNS` of ``cols``).
+    log64 : (N, >= n_step, .) float64
+        Step blocks: cable tensions, actuator powers (elastic: rope stretch, peak tension).
+    log32 : (N, >= n_step, .) float32 or float64
+        Step blocks: lateral forces, slack flag (> 0: slack) (elastic: rope snaps).
+    ref : (R, >= max(n_state, n_step + 1), .) float64
+        Reference tables; trial ``envs[j]`` reads ``ref[ref_index[envs[j]]]``.
+    ref_index : (N,) int64
+    qs_scale : (M,) float64
+        The factor of the reference's tension column that gives the quasi-static tensions (the plant's load).
+    cols : (len(COLUMNS),) int64
+        The first column of each of :data:`COLUMNS`.
+    dof : int
+    elastic : bool
+        Whether to compute the rope metrics.
+    dt : float
+        Control step [s].
+    out_f : (M, sum(float_metric_widths(dof))) float64
+        Filled with the :data:`FLOAT_METRICS`.
+    out_i : (M, sum(INT_METRIC_WIDTHS)) int64
+        Filled with the :data:`INT_METRICS` (zeros off the elastic plant for the rope counts).
+    """
+    for j in range(envs.size):
+        i = envs[j]
+        rt = ref[ref_index[i]]
+        of, oi = out_f[j], out_i[j]
+        of[:] = 0.0
+        oi[:] = 0
+        _trial_metrics(log_state[i], log64[i], log32[i], rt, cols, n_state[j], n_step[j], dof, dt, of, oi)
+        if elastic:
+            _rope_metrics(log64[i], log32[i], rt, cols, n_step[j], qs_scale[j], dt, of, oi, 3 * dof + 12)
