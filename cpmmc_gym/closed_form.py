@@ -607,3 +607,15 @@ def load_motion(q, v, k, actuated):
     tips = (g0[7], g0[8], g0[9], g1[7], g1[8], g1[9], g2[7], g2[8], g2[9])
     headings = (g0[0], g0[1], g1[0], g1[1], g2[0], g2[1])
     return (px, py, pz), (pdx, pdy, pdz), tips, headings, code
+
+
+N_CONST = len(PlantConstants._fields)
+
+
+@njit(**FAST_JIT_OPTIONS)
+def plant_constants_from_column(kc, c):
+    return PlantConstants(
+        kc[0, c], kc[1, c], kc[2, c], kc[3, c], kc[4, c], kc[5, c], kc[6, c], kc[7, c], kc[8, c], kc[9, c],
+        kc[10, c], kc[11, c], kc[12, c], kc[13, c], kc[14, c], kc[15, c], kc[16, c], kc[17, c], kc[18, c],
+        kc[19, c], kc[20, c], kc[21, c], kc[22, c], kc[23, c],
+    )

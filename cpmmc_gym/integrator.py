@@ -131,3 +131,37 @@ def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, q
             store_column(q_out, i, x, actuated)
             store_column(qdot_out, i, v, actuated)
             status[i] = code
+
+
+# placeholder of the chunk API (replaced by the vectorised kernel)
+from .closed_form import N_CONST, plant_constants_from_column  # noqa: E402
+
+
+@njit(**FAST_JIT_OPTIONS)
+def fill_constants(p, kc, col):
+    k = plant_constants(p)
+    for j in range(N_CONST):
+        kc[j, col] = k[j]
+
+
+@njit(**FAST_JIT_OPTIONS)
+def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps):
+    for c in range(x.shape[1]):
+        k = plant_constants_from_column(kc, c)
+        xs = load_column(x, c, True)
+        vs = load_column(v, c, True)
+        f = load_column(tau, c, True)
+        code = status[c]
+        for s in range(n_substeps):
+            if dist is None:
+                d0 = ZERO9
+                dm = ZERO9
+                d1 = ZERO9
+            else:
+                d0 = load_column(dist[2 * s], c, True)
+                dm = load_column(dist[2 * s + 1], c, True)
+                d1 = load_column(dist[2 * s + 2], c, True)
+            xs, vs, code = rk4_substep(xs, vs, code, f, d0, dm, d1, h, mass[c], k, actuated)
+        store_column(x, c, xs, True)
+        store_column(v, c, vs, True)
+        status[c] = code

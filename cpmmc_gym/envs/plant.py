@@ -5,8 +5,9 @@ observations.  Every function here works on **one** state held in scalars
 and tuples (no arrays, no scratch, no views), so the single env and the
 vector env run the same code with no per-state allocation.  Its contract
 with the task half (:mod:`cpmmc_gym.envs.task`), the seam where a second
-plant (elastic cables) plugs in, is the :data:`PlantStep` tuple that
-:func:`rigid_plant_step` and :func:`elastic_plant_step` return:
+plant (elastic cables) plugs in, is the :func:`rigid_plant_report` tuple that
+the rigid plant (integrated by :func:`rigid_integrate`, or by the vector
+env's chunk kernel) and :func:`elastic_plant_step` return:
 
 * the state after the step (x, v: 9-tuples; their last three entries are
   zero on the 6-input model) and the load's position and velocity after it
@@ -77,8 +78,27 @@ def _lateral_forces(x, P, tips, headings, tension):
 
 
 @njit(**ENV_JIT_OPTIONS)
-def rigid_plant_step(x, v, tau, dist, t, row0, n_substeps, h, mass, k, actuated):
-    """Advance the rigid-cable plant by one control step of ``n_substeps`` RK4 steps.
+def rigid_integrate(x, v, tau, dist, t, row0, n_substeps, h, mass, k, actuated):
+    """``n_substeps`` RK4 steps of one rigid-plant state (:func:`cpmmc_gym.closed_form.rk4_substep`).
+
+    The per-state form of :func:`cpmmc_gym.integrator.rk4_chunk`, which the
+    vector env runs on a chunk of envs instead.  ``dist``, ``t``, ``row0``:
+    the step's disturbance is rows row0 .. row0 + 2 n_substeps of table t of
+    the (T, rows, dof) array.  Returns (x, v, code).
+    """
+    code = OK
+    for s in range(n_substeps):
+        r = row0 + 2 * s
+        x, v, code = rk4_substep(
+            x, v, code, tau, dist_sample(dist, t, r, actuated), dist_sample(dist, t, r + 1, actuated),
+            dist_sample(dist, t, r + 2, actuated), h, mass, k, actuated,
+        )
+    return x, v, code
+
+
+@njit(**ENV_JIT_OPTIONS)
+def rigid_plant_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, k, actuated):
+    """What the rigid plant reports of a step from (x, v) that integration took to (x1, v1) with ``code``.
 
     Parameters
     ----------
@@ -86,24 +106,24 @@ def rigid_plant_step(x, v, tau, dist, t, row0, n_substeps, h, mass, k, actuated)
         q, q_dot at the step's start and the applied generalized force, held over the step.
     dist, t, row0 : (T, rows, dof) array, int, int
         The step's disturbance is rows row0 .. row0 + 2 n_substeps of table t (its RK4 stage times).
-    h : float
-        Sub-step length [s].
-    mass : float
-        Payload mass m [kg].
+    x1, v1, code : 9-tuples, int
+        The integrator's result (:func:`rigid_integrate`, or a column of
+        :func:`cpmmc_gym.integrator.rk4_chunk`).
     k : PlantConstants
 
     Returns
     -------
     (x, v, P, P_dot, code, d_start, tensions, lateral, min_tension, max_lateral, rope_slack,
     stretch, peak_tension, snaps)
-        The state after the step (restored to its start if the step left the
-        model's validity; P is NaN only if the start itself is invalid), the
-        validity code, the disturbance at the start (9-tuple), the tensions
-        and lateral forces at the start, the smallest tension over every
-        stage time, the largest |F_lat| and the rope fields (zero).
+        The state after the step (restored to its start if the start or the
+        step left the model's validity; P is NaN only if the start itself
+        is invalid), the validity code (the start's failure first), the
+        disturbance at the start (9-tuple), the tensions and lateral forces
+        at the start, the smallest tension over every stage time, the
+        largest |F_lat| and the rope fields (zero).
     """
     d0 = dist_sample(dist, t, row0, actuated)
-    P0, _, tips, headings, code = load_motion(x, v, k, actuated)
+    P0, _, tips, headings, code0 = load_motion(x, v, k, actuated)
     tmin = math.inf
     for s in range(2 * n_substeps + 1):
         for i in range(3):
@@ -111,15 +131,7 @@ def rigid_plant_step(x, v, tau, dist, t, row0, n_substeps, h, mass, k, actuated)
     tension = (-(tau[3] + d0[3]), -(tau[4] + d0[4]), -(tau[5] + d0[5]))
     lateral = _lateral_forces(x, P0, tips, headings, tension)
     lat_max = max(abs(lateral[0]), max(abs(lateral[1]), abs(lateral[2])))
-    x1 = x
-    v1 = v
-    if code == OK:
-        for s in range(n_substeps):
-            r = row0 + 2 * s
-            x1, v1, code = rk4_substep(
-                x1, v1, code, tau, dist_sample(dist, t, r, actuated), dist_sample(dist, t, r + 1, actuated),
-                dist_sample(dist, t, r + 2, actuated), h, mass, k, actuated,
-            )
+    code = code if code0 == OK else code0
     if code == OK:
         P1, Pd1, code = rigid_load_state(x1, v1, k, actuated)
     if code != OK:  # invalid state: back to the last valid one, the start of the step
@@ -138,7 +150,7 @@ def elastic_plant_step(x, v, P, Pd, tau, dist_k, mass, h, n_substeps, k, e, actu
 
     ``x, v, tau`` 9-tuples, ``P, Pd`` 3-tuples, ``dist_k`` the step's
     disturbance at its stage times as a (2 n_substeps + 1, dof, 1) array;
-    ``e`` the rope constants.  Returns the :func:`rigid_plant_step` tuple.
+    ``e`` the rope constants.  Returns the :func:`rigid_plant_report` tuple.
 
     Choices: the tensions, stretches and lateral forces are those of the
     state at the step's *end* (a rope's tension is a function of the state,
@@ -197,5 +209,5 @@ def elastic_initial_stretch(l, ld, tension_per_kg, mass, ea):
     return l * f, ld * f
 
 
-__all__ = ["ZERO9", "dist_sample", "rigid_load_state", "rigid_plant_step", "elastic_plant_step",
+__all__ = ["ZERO9", "dist_sample", "rigid_load_state", "rigid_integrate", "rigid_plant_report", "elastic_plant_step",
            "elastic_load_state", "elastic_initial_stretch"]

@@ -48,8 +48,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..closed_form import plant_constants
+from ..closed_form import N_CONST, plant_constants
 from ..elastic import rope_constants
+from ..integrator import fill_constants, rk4_chunk
 from ..params import IDX_ROPE_EA
 from ..finite import is_finite
 from ..status import INVALID_ACTION, OK
@@ -59,12 +60,13 @@ from .layouts import (
     S_R_LATERAL, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK, info_record_widths, reference_widths,
 )
 from .plant import (
-    elastic_initial_stretch, elastic_load_state, elastic_plant_step, rigid_load_state, rigid_plant_step,
+    elastic_initial_stretch, elastic_load_state, elastic_plant_step, rigid_integrate, rigid_load_state,
+    rigid_plant_report,
 )
 from .task import action_is_finite, apply_action, observe, terminate_and_reward
 
-#: envs per chunk of the vector kernels: one thread's unit of work
-CHUNK = 32
+#: envs per chunk of the vector kernels: one thread's unit of work, integrated together by the chunk kernel
+CHUNK = 64
 
 
 # ------------------------------------------------------------------ state and record access
@@ -183,36 +185,53 @@ def env_step_one(i, actions, state, ki, dist, t, ref, r, mass, k, actuated, sett
     ``actions`` (N, dof) raw (float32 or float64): row i is clipped to
     ``action_limit`` and held over the step (zero-order hold); a non-finite
     row returns :data:`~cpmmc_gym.status.INVALID_ACTION` and changes nothing.
-    The observation and the tracking error are taken at the step's end,
-    against reference row k + 1.  If the step leaves the model's validity
-    (codes 1-6) the plant restores the state to the start of the step, the
-    last valid one, and everything reported describes that state, so that
-    nothing reported is NaN.  ``k`` are the plant constants and ``dist_k`` a (2 n + 1, dof, 1) working array (the elastic
-    plant; unused on the rigid one).  Fills env i's info record (state
-    record, step record, the desired state at k + 1, t_{k+1}, the payload
-    mass, the episode's running max load error from ``max_load_error_before``,
-    the tension margin) and, with ``record``, its trial log's rows: state
-    k + 1, step k.
+    The plant integrates the step per env (:func:`plant.rigid_integrate`,
+    :func:`plant.elastic_plant_step`); :func:`env_report_one` reports on it.
+    ``k`` are the plant constants and ``dist_k`` a (2 n + 1, dof, 1) working
+    array (the elastic plant; unused on the rigid one).
     """
     dof = 9 if actuated else 6
     if not action_is_finite(actions, i, dof):
         return INVALID_ACTION
     tau, clipped = apply_action(actions, i, action_limit, actuated)
     n_sub = int(settings[C_N_SUBSTEPS])
-    h = settings[C_DT] / n_sub
     rows = 2 * n_sub
     x = _state_column(state, 0, i, actuated)
     v = _state_column(state, 1, i, actuated)
     if rope is None:
-        res = rigid_plant_step(x, v, tau, dist, t, rows * ki, n_sub, h, mass, k, actuated)
+        x1, v1, code = rigid_integrate(x, v, tau, dist, t, rows * ki, n_sub, settings[C_DT] / n_sub, mass, k, actuated)
+        res = rigid_plant_report(x, v, tau, dist, t, rows * ki, n_sub, x1, v1, code, k, actuated)
     else:
         for s_ in range(rows + 1):
             for j in range(dof):
                 dist_k[s_, j, 0] = dist[t, rows * ki + s_, j]
         res = elastic_plant_step(x, v, _load_column(state, 0, i, dof), _load_column(state, 1, i, dof), tau, dist_k,
-                                 mass, h, n_sub, k, rope_constants(rope), actuated)
+                                 mass, settings[C_DT] / n_sub, n_sub, k, rope_constants(rope), actuated)
+    return env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, settings, action_limit,
+                          obs_low, obs_high, obs, info, max_load_error_before, record, log_state, log64, log32,
+                          rope is not None)
+
+
+@njit(**ENV_JIT_OPTIONS)
+def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, settings, action_limit, obs_low,
+                   obs_high, obs, info, max_load_error_before, record, log_state, log64, log32, elastic):
+    """Everything env i reports of its step k -> k + 1 once its plant has stepped.  Returns the code.
+
+    ``res`` is the plant's report (:func:`plant.rigid_plant_report`), ``v``
+    the rates at the step's start (the actuator powers), ``tau`` the applied
+    force and ``clipped`` whether it was clipped.  Stores the new state; the
+    observation and the tracking error are taken at the step's end, against
+    reference row k + 1.  If the step left the model's validity (codes 1-6)
+    the plant has restored the state to the start of the step, the last
+    valid one, and everything reported describes that state, so that nothing
+    reported is NaN.  Fills env i's info record (state record, step record,
+    the desired state at k + 1, t_{k+1}, the payload mass, the episode's
+    running max load error from ``max_load_error_before``, the tension
+    margin) and, with ``record``, its trial log's rows: state k + 1, step k.
+    """
+    dof = 9 if actuated else 6
     x1, v1, P1, Pd1, code, d0, tension, lateral, tmin, lat_max, rope_slack, stretch, peak, snaps = res
-    _store_state(state, i, x1, v1, P1, Pd1, dof, rope is not None)
+    _store_state(state, i, x1, v1, P1, Pd1, dof, elastic)
     kk = ki + 1
     err, oob = observe(x1, v1, P1, Pd1, ref, r, kk, obs, i, obs_low, obs_high, actuated, True)
     code, slack, reward, r_track, r_effort, r_lat = terminate_and_reward(
@@ -263,7 +282,7 @@ def env_step_one(i, actions, state, ki, dist, t, ref, r, mass, k, actuated, sett
             log32[i, ki, c] = lateral[c]
         log64[i, ki, 3 * dof + 3] = reward
         log32[i, ki, 3] = 1.0 if slack else 0.0
-        if rope is not None:
+        if elastic:
             for c in range(3):
                 log64[i, ki, 3 * dof + 4 + c] = stretch[c]
                 log64[i, ki, 3 * dof + 7 + c] = peak[c]
@@ -381,56 +400,135 @@ def vector_step_kernel(
         n_bad += not action_is_finite(actions, i, dof)
     if n_bad > 0:
         return -1
-    i_max_err = info_offsets(dof)[3] + I_EPISODE_MAX_LOAD_ERROR
     n_chunks = (n + CHUNK - 1) // CHUNK
     n_ended = 0
     for c in prange(n_chunks):
-        p_c = _thread_copy(p[0])
+        # the small shared arrays, copied per thread: typed like the single env's (one specialization)
         settings_c = _thread_copy(settings)
         limit_c = _thread_copy(action_limit)
         low_c = _thread_copy(obs_low)
         high_c = _thread_copy(obs_high)
-        dist_k = _working_dist(settings_c, dof)
-        kc = plant_constants(p_c)
-        shared = p.shape[0] == 1
-        ended_here = 0
-        for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+        n_ended += _step_chunk(
+            c * CHUNK, min(n, (c + 1) * CHUNK), actions, state, k, trial, pending, dist, dist_index, ref, ref_index,
+            mass, episode_steps, p, p_index, actuated, settings_c, limit_c, low_c, high_c, obs, info, rewards,
+            terminated, truncated, slack, clipped, codes, record, log_state, log64, log32, rope,
+        )
+    return n_ended
+
+
+@njit(**ENV_JIT_OPTIONS)
+def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p,
+                p_index, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
+                truncated, slack, clipped, codes, record, log_state, log64, log32, rope):
+    """Envs c0 .. c1 - 1 of :func:`vector_step_kernel` (one thread's chunk).  Returns how many ended.
+
+    Envs that ended on the previous step restart (:func:`env_reset_one`).
+    The rigid plant integrates the others together, vectorised over the
+    chunk (:func:`cpmmc_gym.integrator.rk4_chunk`), between the per-env
+    action and the per-env report (:func:`plant.rigid_plant_report`,
+    :func:`env_report_one`); the elastic plant steps each env
+    (:func:`env_step_one`).  Each env's plant constants come from its row of
+    ``p`` (once per chunk when the envs share one).
+    """
+    dof = 9 if actuated else 6
+    m = c1 - c0
+    n_sub = int(settings[C_N_SUBSTEPS])
+    rows = 2 * n_sub
+    h = settings[C_DT] / n_sub
+    i_max_err = info_offsets(dof)[3] + I_EPISODE_MAX_LOAD_ERROR
+    p_c = _thread_copy(p[0])
+    kc = plant_constants(p_c)
+    shared = p.shape[0] == 1
+    # --- the envs that restart
+    for i in range(c0, c1):
+        if pending[i]:
             if not shared:
                 _copy_row(p, p_index[i], p_c)
                 kc = plant_constants(p_c)
-            r = ref_index[i]
+            env_reset_one(i, state, ref, ref_index[i], mass[i], actuated, settings, obs, obs_low, obs_high, info,
+                          record, log_state, kc, rope)
+            trial[i] += 1
+            k[i] = 0
+            rewards[i] = 0.0
+            codes[i] = OK
+            terminated[i] = False
+            truncated[i] = False
+            slack[i] = False
+            clipped[i] = False
+    if rope is None:
+        # --- rigid plant: the chunk's states as structure of arrays, integrated together
+        xs = np.zeros((9, m))
+        vs = np.zeros((9, m))
+        taus = np.zeros((9, m))
+        ds = np.zeros((rows + 1, 9, m))
+        ms = np.empty(m)
+        kcs = np.empty((N_CONST, m))
+        status = np.empty(m, dtype=np.int64)
+        for i in range(c0, c1):
+            col = i - c0
+            status[col] = -1  # not stepped: carried unchanged
             if pending[i]:
-                env_reset_one(i, state, ref, r, mass[i], actuated, settings_c, obs, low_c, high_c, info, record,
-                              log_state, kc, rope)
-                trial[i] += 1
-                k[i] = 0
-                rewards[i] = 0.0
-                codes[i] = OK
-                terminated[i] = False
-                truncated[i] = False
-                slack[i] = False
-                clipped[i] = False
-                pending[i] = False
-            else:
-                ki = k[i]
-                code = env_step_one(
-                    i, actions, state, ki, dist, dist_index[i], ref, r, mass[i], kc, actuated, settings_c, limit_c,
-                    low_c, high_c, obs, info, info[i, i_max_err], record, log_state, log64, log32, dist_k, rope,
-                )
-                k[i] = ki + 1
-                o_sc = info_offsets(dof)[1] + 3 * dof + 6
-                rewards[i] = info[i, o_sc + S_REWARD]
-                codes[i] = code
-                term = code != OK
-                trunc = (not term) & (ki + 1 >= episode_steps[i])
-                terminated[i] = term
-                truncated[i] = trunc
-                slack[i] = info[i, o_sc + S_SLACK] > 0.0
-                clipped[i] = info[i, o_sc + S_CLIPPED] > 0.0
-                pending[i] = term | trunc
-                ended_here += term | trunc
-        n_ended += ended_here
+                continue
+            tau, _ = apply_action(actions, i, action_limit, actuated)
+            for j in range(dof):
+                xs[j, col] = state[0, j, i]
+                vs[j, col] = state[1, j, i]
+                taus[j, col] = tau[j]
+                for s_ in range(rows + 1):
+                    ds[s_, j, col] = dist[dist_index[i], rows * k[i] + s_, j]
+            ms[col] = mass[i]
+            if not shared:
+                _copy_row(p, p_index[i], p_c)
+            fill_constants(p_c, kcs, col)
+            status[col] = OK
+        rk4_chunk(xs, vs, taus, ds, ms, kcs, status, actuated, h, n_sub)
+    else:
+        dist_k = _working_dist(settings, dof)
+    # --- per env: the report (rigid), or the whole step (elastic)
+    n_ended = 0
+    for i in range(c0, c1):
+        if pending[i]:
+            pending[i] = False
+            continue
+        if not shared:
+            _copy_row(p, p_index[i], p_c)
+            kc = plant_constants(p_c)
+        ki = k[i]
+        if rope is None:
+            col = i - c0
+            x = _state_column(state, 0, i, actuated)
+            v = _state_column(state, 1, i, actuated)
+            tau, clip = apply_action(actions, i, action_limit, actuated)
+            res = rigid_plant_report(x, v, tau, dist, dist_index[i], rows * ki, n_sub, _column9(xs, col),
+                                     _column9(vs, col), status[col], kc, actuated)
+            code = env_report_one(i, res, v, tau, clip, state, ki, ref, ref_index[i], mass[i], actuated, settings,
+                                  action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state,
+                                  log64, log32, False)
+        else:
+            code = env_step_one(
+                i, actions, state, ki, dist, dist_index[i], ref, ref_index[i], mass[i], kc, actuated, settings,
+                action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state, log64, log32,
+                dist_k, rope,
+            )
+        k[i] = ki + 1
+        o_sc = info_offsets(dof)[1] + 3 * dof + 6
+        rewards[i] = info[i, o_sc + S_REWARD]
+        codes[i] = code
+        term = code != OK
+        trunc = (not term) & (ki + 1 >= episode_steps[i])
+        terminated[i] = term
+        truncated[i] = trunc
+        slack[i] = info[i, o_sc + S_SLACK] > 0.0
+        clipped[i] = info[i, o_sc + S_CLIPPED] > 0.0
+        pending[i] = term | trunc
+        n_ended += term | trunc
     return n_ended
+
+
+@njit(**ENV_JIT_OPTIONS)
+def _column9(a, col):
+    """9-tuple of column ``col`` of a (9, C) array."""
+    return (a[0, col], a[1, col], a[2, col], a[3, col], a[4, col], a[5, col], a[6, col], a[7, col], a[8, col])
 
 
 __all__ = ["CHUNK", "N_SCALARS", "env_reset_kernel", "env_step_kernel", "env_reset_one", "env_step_one",
