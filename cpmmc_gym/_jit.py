@@ -25,5 +25,8 @@ FAST_MATH_FLAGS = frozenset({"contract", "reassoc", "arcp", "nsz"})
 
 FAST_JIT_OPTIONS = dict(cache=True, nogil=True, fastmath=set(FAST_MATH_FLAGS), error_model="numpy")
 
+#: :data:`FAST_JIT_OPTIONS` for a ``numba.cfunc`` (C callables hold no GIL anyway)
+FAST_CFUNC_OPTIONS = {k: v for k, v in FAST_JIT_OPTIONS.items() if k != "nogil"}
+
 #: the Cody-Waite range reduction of :mod:`cpmmc_gym.fast_trig` must not be regrouped
 TRIG_JIT_OPTIONS = dict(cache=True, nogil=True, fastmath={"contract"}, error_model="numpy")

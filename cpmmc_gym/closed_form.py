@@ -60,7 +60,7 @@ from numba import njit, prange
 
 from ._jit import FAST_JIT_OPTIONS
 from .status import SINGULAR_MASS_MATRIX
-from .fast_trig import sincos
+from .fast_trig import sincos, sqrt
 from .kinematics import (
     COLLINEAR_TIPS,
     LOAD_IN_TIP_PLANE,
@@ -92,6 +92,7 @@ from .params import (
 # compile time grows steeply with inlined code (inlining the four RK4 stages
 # as well took 110 s to compile one kernel, against a few seconds now).
 _INLINE = dict(inline="always", **FAST_JIT_OPTIONS)
+_LLVM_INLINE = dict(forceinline=True, **FAST_JIT_OPTIONS)
 
 #: states per chunk of the batch kernels: one thread's unit of work (the
 #: parfor body then sets up the plant constants once per chunk, not per state)
@@ -152,7 +153,7 @@ def _first_failure(earlier, later):
 
 
 # ------------------------------------------------------------------ one crane
-@njit(**_INLINE)
+@njit(**_LLVM_INLINE)
 def _crane_kinematics(phi, lc, phid, lcd, psi, ox, oy, k, actuated):
     """Trigonometry, tip A_i and tip velocity of one crane (docs/model.md s. 1, 4).
 
@@ -168,7 +169,7 @@ def _crane_kinematics(phi, lc, phid, lcd, psi, ox, oy, k, actuated):
     if actuated:
         cb = (k.cyl_sum - lc * lc) * k.inv_2ls_r
         in_range = (cb > -1.0) & (cb < 1.0)
-        sb = math.sqrt((1.0 - cb) * (1.0 + cb))
+        sb = sqrt((1.0 - cb) * (1.0 + cb))
         cth = cb * k.cos_alpha + sb * k.sin_alpha
         sth = sb * k.cos_alpha - cb * k.sin_alpha
         d1 = lc * k.inv_ls_r / sb
@@ -192,7 +193,7 @@ def _crane_kinematics(phi, lc, phid, lcd, psi, ox, oy, k, actuated):
     )
 
 
-@njit(**_INLINE)
+@njit(**_LLVM_INLINE)
 def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
     """Hanging root P of |P - A_i| = l_i (eqs. 15-31), the same steps and checks as
     :func:`cpmmc_gym.kinematics.trilaterate`, with selects for the status.
@@ -202,7 +203,7 @@ def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
     ax = b0 - a0
     ay = b1 - a1
     az = b2 - a2
-    d = math.sqrt(ax * ax + ay * ay + az * az)
+    d = sqrt(ax * ax + ay * ay + az * az)
     ex0 = ax / d
     ex1 = ay / d
     ex2 = az / d
@@ -213,7 +214,7 @@ def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
     cx = bx - i_ * ex0
     cy = by - i_ * ex1
     cz = bz - i_ * ex2
-    j_ = math.sqrt(cx * cx + cy * cy + cz * cz)
+    j_ = sqrt(cx * cx + cy * cy + cz * cz)
     ey0 = cx / j_
     ey1 = cy / j_
     ey2 = cz / j_
@@ -223,7 +224,7 @@ def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
     x = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d)
     y = (l1 * l1 - l3 * l3 + i_ * i_ + j_ * j_) / (2.0 * j_) - i_ * x / j_
     z2 = l1 * l1 - x * x - y * y
-    zabs = math.sqrt(z2)
+    zabs = sqrt(z2)
     z = _where(ez2 > 0.0, -zabs, zabs)  # the root whose offset along the plane normal points down
     lmin = min(l1, min(l2, l3))
     # the first failing check wins, as in the sequential kernel: assign in reverse order
@@ -235,7 +236,7 @@ def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
     return a0 + x * ex0 + y * ey0 + z * ez0, a1 + x * ex1 + y * ey1 + z * ez1, a2 + x * ex2 + y * ey2 + z * ez2, code
 
 
-@njit(**_INLINE)
+@njit(**_LLVM_INLINE)
 def boom_accelerations(rx, ry, rz, geo, phid, lcd, w, f_phi, f_lc, k, actuated):
     """Slewing and luffing accelerations of one crane under a cable force at its tip (s. 9.1, 10.3).
 
@@ -283,7 +284,7 @@ def boom_accelerations(rx, ry, rz, geo, phid, lcd, w, f_phi, f_lc, k, actuated):
     return phidd, lcdd, thd, thdd, rhod, rhodd, inertias_ok
 
 
-@njit(**_INLINE)
+@njit(**_LLVM_INLINE)
 def _crane_dynamics(px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, geo, phid, l, ld, lcd, w, f_phi, f_lc, k, actuated):
     """Slewing, luffing and cable accelerations of one crane, given the load's motion.
 
@@ -313,7 +314,7 @@ def _crane_dynamics(px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, geo, phid, l, l
 
 
 # ------------------------------------------------------------------ one state
-@njit(**FAST_JIT_OPTIONS)
+@njit(**_LLVM_INLINE)
 def accelerations(q, v, f, mass, k, actuated):
     """q_ddot of one state by the closed form (module docstring).
 
@@ -401,6 +402,19 @@ def accelerations(q, v, f, mass, k, actuated):
     return acc, code
 
 
+@njit(**FAST_JIT_OPTIONS)
+def accelerations_call(q, v, f, mass, k, actuated):
+    """:func:`accelerations` as one out-of-line compiled function, for the scalar kernels.
+
+    :func:`accelerations` itself is inlined by LLVM wherever it is called
+    (``forceinline``: that is how its body gets into the vectorised loop of
+    :func:`block_accelerations`); the scalar RK4 step calls it four times and
+    would otherwise hold, and compile, four copies.  The same function, one
+    copy.
+    """
+    return accelerations(q, v, f, mass, k, actuated)
+
+
 @njit(**_INLINE)
 def _all_finite9(x) -> bool:
     return (
@@ -478,17 +492,17 @@ def rk4_substep(x, v, status, tau, d_start, d_mid, d_end, h, mass, k, actuated):
     fails: the result keeps the last valid state and the first failure's
     code.  x, v, tau, d_*: 9-tuples.  Returns (x, v, status).
     """
-    a1, s1 = accelerations(x, v, _axpy9(tau, 1.0, d_start), mass, k, actuated)
+    a1, s1 = accelerations_call(x, v, _axpy9(tau, 1.0, d_start), mass, k, actuated)
     f_mid = _axpy9(tau, 1.0, d_mid)
     xs = _axpy9(x, 0.5 * h, v)
     v2 = _axpy9(v, 0.5 * h, a1)
-    a2, s2 = accelerations(xs, v2, f_mid, mass, k, actuated)
+    a2, s2 = accelerations_call(xs, v2, f_mid, mass, k, actuated)
     xs = _axpy9(x, 0.5 * h, v2)
     v3 = _axpy9(v, 0.5 * h, a2)
-    a3, s3 = accelerations(xs, v3, f_mid, mass, k, actuated)
+    a3, s3 = accelerations_call(xs, v3, f_mid, mass, k, actuated)
     xs = _axpy9(x, h, v3)
     v4 = _axpy9(v, h, a3)
-    a4, s4 = accelerations(xs, v4, _axpy9(tau, 1.0, d_end), mass, k, actuated)
+    a4, s4 = accelerations_call(xs, v4, _axpy9(tau, 1.0, d_end), mass, k, actuated)
     h6 = h / 6.0
     x_new = _rk4_combine9(x, h6, v, v2, v3, v4)
     v_new = _rk4_combine9(v, h6, a1, a2, a3, a4)
@@ -500,6 +514,112 @@ def rk4_substep(x, v, status, tau, d_start, d_mid, d_end, h, mass, k, actuated):
     code = _first_failure(status, code)
     ok = code == OK
     return _select9(ok, x_new, x), _select9(ok, v_new, v), code
+
+
+# ------------------------------------------------------- SIMD block of states
+# The batch kernels run the loop over states on one flat float64 scratch per
+# block of SIMD_WIDTH states: rows of SIMD_WIDTH entries at compile-time
+# constant offsets.  With every access at a constant distance from every
+# other, LLVM proves the rows independent and vectorises the loop over states
+# with no runtime alias checks (the caller's arrays, a pointer per row with
+# runtime strides, would need hundreds and the loop would stay scalar).
+
+#: states per SIMD block: the width of every row of the block scratch
+SIMD_WIDTH = 64
+
+#: number of :class:`PlantConstants` fields, the rows of a per-state constants array
+N_CONST = len(PlantConstants._fields)
+
+# rows of the block scratch: groups of 9 rows (one per coordinate), the
+# constants, the mass and the status code
+B_X = 0  # state x at the start of the RK4 step
+B_V = 9  # state v at the start of the RK4 step
+B_TAU = 18  # control tau (zero-order hold)
+B_D0 = 27  # disturbance at t, t + h/2, t + h
+B_DM = 36
+B_D1 = 45
+B_XS = 54  # stage position, input of block_accelerations
+B_VS = 63  # stage velocity, input
+B_FS = 72  # stage force tau + disturbance, input
+B_A = 81  # stage acceleration, output
+B_KX = 90  # RK4 weighted sums of the stage velocities
+B_KV = 99  # RK4 weighted sums of the stage accelerations
+B_K = 108  # N_CONST rows: the plant constants per state
+B_MASS = B_K + N_CONST  # payload mass per state
+B_CODE = B_MASS + 1  # status code per state as a float (exact): the one array, so no alias check
+BLOCK_ROWS = B_CODE + 1
+
+
+@njit(**_LLVM_INLINE)
+def _block_loop(b, actuated):
+    """The loop of :func:`block_accelerations`: one :func:`accelerations` body per state, inlined by LLVM.
+
+    All SIMD_WIDTH columns, used or not: a constant trip count, a multiple of
+    any vector width, leaves LLVM no scalar remainder loop (a second copy of
+    the body); an unused column holds finite values or garbage that nobody
+    reads.  Rows 6-8 of the 9-row groups are read in the 6-input model too:
+    they hold zeros there.  The loads are written out: numba's IR inliner
+    costs seconds of compile time on helper functions here.
+    """
+    w = SIMD_WIDTH
+    for i in range(w):
+        q = (
+            b[B_XS * w + i], b[(B_XS + 1) * w + i], b[(B_XS + 2) * w + i], b[(B_XS + 3) * w + i],
+            b[(B_XS + 4) * w + i], b[(B_XS + 5) * w + i], b[(B_XS + 6) * w + i], b[(B_XS + 7) * w + i],
+            b[(B_XS + 8) * w + i],
+        )
+        v = (
+            b[B_VS * w + i], b[(B_VS + 1) * w + i], b[(B_VS + 2) * w + i], b[(B_VS + 3) * w + i],
+            b[(B_VS + 4) * w + i], b[(B_VS + 5) * w + i], b[(B_VS + 6) * w + i], b[(B_VS + 7) * w + i],
+            b[(B_VS + 8) * w + i],
+        )
+        f = (
+            b[B_FS * w + i], b[(B_FS + 1) * w + i], b[(B_FS + 2) * w + i], b[(B_FS + 3) * w + i],
+            b[(B_FS + 4) * w + i], b[(B_FS + 5) * w + i], b[(B_FS + 6) * w + i], b[(B_FS + 7) * w + i],
+            b[(B_FS + 8) * w + i],
+        )
+        k = PlantConstants(
+            b[B_K * w + i], b[(B_K + 1) * w + i], b[(B_K + 2) * w + i], b[(B_K + 3) * w + i], b[(B_K + 4) * w + i],
+            b[(B_K + 5) * w + i], b[(B_K + 6) * w + i], b[(B_K + 7) * w + i], b[(B_K + 8) * w + i],
+            b[(B_K + 9) * w + i], b[(B_K + 10) * w + i], b[(B_K + 11) * w + i], b[(B_K + 12) * w + i],
+            b[(B_K + 13) * w + i], b[(B_K + 14) * w + i], b[(B_K + 15) * w + i], b[(B_K + 16) * w + i],
+            b[(B_K + 17) * w + i], b[(B_K + 18) * w + i], b[(B_K + 19) * w + i], b[(B_K + 20) * w + i],
+            b[(B_K + 21) * w + i], b[(B_K + 22) * w + i], b[(B_K + 23) * w + i],
+        )
+        acc, c = accelerations(q, v, f, b[B_MASS * w + i], k, actuated)
+        b[B_A * w + i] = acc[0]
+        b[(B_A + 1) * w + i] = acc[1]
+        b[(B_A + 2) * w + i] = acc[2]
+        b[(B_A + 3) * w + i] = acc[3]
+        b[(B_A + 4) * w + i] = acc[4]
+        b[(B_A + 5) * w + i] = acc[5]
+        b[(B_A + 6) * w + i] = acc[6]
+        b[(B_A + 7) * w + i] = acc[7]
+        b[(B_A + 8) * w + i] = acc[8]
+        old = b[B_CODE * w + i]
+        b[B_CODE * w + i] = _where(old == 0.0, float(c), old)
+
+
+@njit(**_INLINE)
+def block_accelerations(b, actuated):
+    """:func:`accelerations` of the SIMD_WIDTH states of the block scratch ``b``, vectorised over the states.
+
+    ``b`` is the flat (BLOCK_ROWS * SIMD_WIDTH,) float64 scratch.  Reads its
+    rows B_XS, B_VS, B_FS (9 rows each), B_K (N_CONST rows) and B_MASS,
+    writes the accelerations into the rows B_A (all 9; zeros in the l_c rows
+    of the 6-input model) and folds each state's status into row B_CODE: a
+    state keeps an earlier failure, else gets this evaluation's code.  One
+    loop per variant, each holding one inlined :func:`accelerations` body and
+    no branch on per-state data.  Inlined where it is called, so call it in
+    one place per kernel (a loop over the RK4 stages, not four calls).
+    """
+    # bool(1), bool(0): values that numba types as plain bool (a literal True
+    # or False would make it compile accelerations once more per value) and
+    # that LLVM folds into the inlined body
+    if actuated:
+        _block_loop(b, bool(1))
+    else:
+        _block_loop(b, bool(0))
 
 
 # ------------------------------------------------------------ array <-> tuple
@@ -526,7 +646,7 @@ def store_state(a, x, actuated):
 @njit(**FAST_JIT_OPTIONS)
 def forward_dynamics_kernel(q, qdot, tau, mass, p, actuated, qddot):
     """q_ddot of one state, (dof,) arrays, into ``qddot``.  Returns a status code."""
-    acc, code = accelerations(
+    acc, code = accelerations_call(
         load_state(q, actuated), load_state(qdot, actuated), load_state(tau, actuated),
         mass, plant_constants(p), actuated,
     )
@@ -542,7 +662,7 @@ def forward_dynamics_soa(q, qdot, tau, mass, p, actuated, qddot, status):
     for c in prange(n_chunks):
         k = plant_constants(p)  # per chunk: parfor bodies cannot receive the namedtuple
         for i in range(c * SOA_CHUNK, min(n, (c + 1) * SOA_CHUNK)):
-            acc, code = accelerations(
+            acc, code = accelerations_call(
                 load_column(q, i, actuated), load_column(qdot, i, actuated), load_column(tau, i, actuated),
                 mass[i], k, actuated,
             )

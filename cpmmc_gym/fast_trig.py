@@ -1,4 +1,4 @@
-"""Branch-free sine and cosine that LLVM can vectorise (used by the physics kernels).
+"""Branch-free sine, cosine and square root that LLVM can vectorise (used by the physics kernels).
 
 libm's ``sin``/``cos`` are opaque calls, so a loop over states that contains
 them stays scalar.  :func:`sincos` is straight-line arithmetic instead:
@@ -26,16 +26,25 @@ most: 'reassoc' could in principle regroup the Cody-Waite subtraction, so
 the reduction is written so that regrouping keeps it exact (each k * part is
 exact and the parts are subtracted from the largest down); the test checks
 the compiled result, not the source.
+
+:func:`sqrt` is the ``llvm.sqrt`` intrinsic (one ``vsqrtpd`` when
+vectorised).  numba lowers ``math.sqrt`` to a call of libm's ``sqrt``, which
+may set ``errno`` for a negative argument; LLVM turns that call into the
+intrinsic only where it can prove the argument non-negative (a sum of
+squares), and a remaining call keeps the whole loop scalar.  The results are
+the same: both are the correctly rounded IEEE square root, NaN for x < 0.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from ._jit import TRIG_JIT_OPTIONS
 
-__all__ = ["sincos", "SINCOS_ABS_ERROR", "SINCOS_ACCURATE_RANGE"]
+__all__ = ["sincos", "sqrt", "SINCOS_ABS_ERROR", "SINCOS_ACCURATE_RANGE"]
 
 #: documented absolute error bound of :func:`sincos` on |x| <= SINCOS_ACCURATE_RANGE
 SINCOS_ABS_ERROR = 4e-16
@@ -81,3 +90,23 @@ def sincos(x: float) -> tuple[float, float]:
     sin_x = (c if odd else s) * sin_sign
     cos_x = (s if odd else c) * cos_sign
     return sin_x, cos_x
+
+
+@intrinsic
+def _llvm_sqrt(typingctx, x):
+    """``llvm.sqrt.f64``: IEEE square root without errno (NaN for x < 0)."""
+    if not isinstance(x, types.Float):
+        return None
+    sig = types.float64(types.float64)
+
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.sqrt", [ir.DoubleType()])
+        return builder.call(fn, [context.cast(builder, args[0], signature.args[0], types.float64)])
+
+    return sig, codegen
+
+
+@njit(inline="always", **TRIG_JIT_OPTIONS)
+def sqrt(x: float) -> float:
+    """Square root as the ``llvm.sqrt`` intrinsic: vectorisable, NaN for x < 0 (see the module docstring)."""
+    return _llvm_sqrt(x)

@@ -29,24 +29,43 @@ sub-step's state and the first failure's code.
 
 from __future__ import annotations
 
-import numpy as np
-from numba import njit, prange
+import math
 
-from ._jit import FAST_JIT_OPTIONS
+import numpy as np
+from llvmlite.binding import add_symbol
+from numba import carray, cfunc, njit, prange, types
+
+from ._jit import FAST_CFUNC_OPTIONS, FAST_JIT_OPTIONS
+
 from .closed_form import SINGULAR_MASS_MATRIX  # noqa: F401  (re-exported status code)
 from .closed_form import (
-    SOA_CHUNK,
-    ZERO9,
-    load_column,
+    B_A,
+    B_CODE,
+    B_D0,
+    B_D1,
+    B_DM,
+    B_FS,
+    B_K,
+    B_KV,
+    B_KX,
+    B_MASS,
+    B_TAU,
+    B_V,
+    B_VS,
+    B_X,
+    B_XS,
+    BLOCK_ROWS,
+    N_CONST,
+    SIMD_WIDTH,
+    block_accelerations,
     load_state,
     plant_constants,
     rk4_substep,
-    store_column,
     store_state,
 )
 from .kinematics import NON_FINITE, OK  # noqa: F401  (re-exported status codes)
 
-__all__ = ["rk4_step_kernel", "rk4_step_soa"]
+__all__ = ["rk4_step_kernel", "rk4_step_soa", "rk4_chunk", "fill_constants", "N_CONST", "SOA_CHUNK"]
 
 
 # ------------------------------------------------------------- one state
@@ -90,10 +109,212 @@ def rk4_step_kernel(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out
     return code
 
 
+# ------------------------------------------------------- chunk of states
+#: states per chunk of :func:`rk4_step_soa`: one thread's unit of work
+SOA_CHUNK = SIMD_WIDTH
+
+
+@njit(**FAST_JIT_OPTIONS)
+def fill_constants(p: np.ndarray, kc: np.ndarray, col: int) -> None:
+    """Write the plant constants of parameter vector ``p`` into column ``col`` of ``kc`` (N_CONST, C).
+
+    ``p`` is :meth:`CPMMCParams.vector`; the rows are the fields of
+    :class:`cpmmc_gym.closed_form.PlantConstants`.  Callable from numba
+    kernels: a batch whose states have different plants (model error per
+    env) fills one column per state, from each state's parameter vector.
+    """
+    k = plant_constants(p)
+    for j in range(N_CONST):
+        kc[j, col] = k[j]
+
+
+def _block_rk4_step(ptr, h, actuated, width):
+    """One RK4 step of length h of the SIMD_WIDTH states of a block scratch: the formulas of
+    :func:`cpmmc_gym.closed_form.rk4_substep`, row by row.
+
+    ``ptr`` points to the flat (BLOCK_ROWS * SIMD_WIDTH,) scratch of
+    :mod:`cpmmc_gym.closed_form` (rows B_*): in, the state (B_X, B_V), the
+    force (B_TAU), the disturbance at t, t + h/2, t + h (B_D0, B_DM, B_D1),
+    the constants, masses and codes; out, the state and codes.  A state whose
+    code is not 0, before or after the step, keeps (B_X, B_V).  ``width`` is
+    SIMD_WIDTH, passed at run time: with a constant trip count LLVM would
+    unroll the short loops below completely (much code, much compile time).
+
+    The four stages are one loop so that the inlined evaluation
+    (:func:`block_accelerations`) appears once per variant.
+    """
+    b = carray(ptr, (BLOCK_ROWS * SIMD_WIDTH,))
+    w = SIMD_WIDTH
+    m = 9 * width  # one flat loop covers a 9-row group (its rows are contiguous)
+    hh = 0.5 * h
+    for i in range(m):
+        b[B_XS * w + i] = b[B_X * w + i]
+        b[B_VS * w + i] = b[B_V * w + i]
+        b[B_FS * w + i] = b[B_TAU * w + i] + b[B_D0 * w + i]
+        b[B_KX * w + i] = 0.0
+        b[B_KV * w + i] = 0.0
+    for stage in range(4):
+        block_accelerations(b, actuated)
+        # weights 1, 2, 2, 1 of the stages; next stage at x + c v_s, v + c a_s with c = h/2, h/2, h
+        weight = 2.0 if (stage == 1) | (stage == 2) else 1.0
+        c = h if stage == 2 else hh
+        for i in range(m):
+            b[B_KX * w + i] += weight * b[B_VS * w + i]
+            b[B_KV * w + i] += weight * b[B_A * w + i]
+        if stage < 3:
+            for i in range(m):
+                b[B_XS * w + i] = b[B_X * w + i] + c * b[B_VS * w + i]
+                b[B_VS * w + i] = b[B_V * w + i] + c * b[B_A * w + i]
+        if stage == 0:  # stages 2 and 3 at t + h/2, stage 4 at t + h
+            for i in range(m):
+                b[B_FS * w + i] = b[B_TAU * w + i] + b[B_DM * w + i]
+        elif stage == 2:
+            for i in range(m):
+                b[B_FS * w + i] = b[B_TAU * w + i] + b[B_D1 * w + i]
+    # x + h/6 (v + 2 v2 + 2 v3 + v4), v + h/6 (a1 + 2 a2 + 2 a3 + a4), into XS, VS
+    h6 = h / 6.0
+    for i in range(m):
+        b[B_XS * w + i] = b[B_X * w + i] + h6 * b[B_KX * w + i]
+        b[B_VS * w + i] = b[B_V * w + i] + h6 * b[B_KV * w + i]
+    # a state whose step failed (or had failed before) keeps (x, v) and its first failure's code
+    for i in range(width):
+        finite = True
+        for j in range(9):
+            finite = finite & math.isfinite(b[(B_XS + j) * w + i]) & math.isfinite(b[(B_VS + j) * w + i])
+        old = b[B_CODE * w + i]
+        b[B_CODE * w + i] = old if old != 0.0 else (0.0 if finite else float(NON_FINITE))
+    for j in range(9):
+        for i in range(width):
+            ok = b[B_CODE * w + i] == 0.0
+            b[(B_X + j) * w + i] = b[(B_XS + j) * w + i] if ok else b[(B_X + j) * w + i]
+            b[(B_V + j) * w + i] = b[(B_VS + j) * w + i] if ok else b[(B_V + j) * w + i]
+
+
+# The block step is compiled once, as a C callable registered under a symbol
+# name, and the numba kernels call it by that name (``block_rk4_step``):
+# numba links the code of every njit callee into each caller and optimises
+# and compiles it again there, seconds per caller for the vectorised loop;
+# a call by symbol links nothing, and cached callers stay valid.
+_BLOCK_STEP_SIGNATURE = types.void(types.CPointer(types.float64), types.float64, types.boolean, types.intp)
+_block_rk4_step_c = cfunc(_BLOCK_STEP_SIGNATURE, **FAST_CFUNC_OPTIONS)(_block_rk4_step)
+_BLOCK_STEP_SYMBOL = "cpmmc_gym_integrator_block_rk4_step_v1"
+add_symbol(_BLOCK_STEP_SYMBOL, _block_rk4_step_c.address)
+
+#: ``block_rk4_step(b.ctypes, h, actuated, SIMD_WIDTH)`` in numba code: :func:`_block_rk4_step` on the scratch ``b``
+block_rk4_step = types.ExternalFunction(_BLOCK_STEP_SYMBOL, _BLOCK_STEP_SIGNATURE)
+
+
+@njit(**FAST_JIT_OPTIONS)
+def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> None:
+    """``n_substeps`` RK4 steps of length ``h`` of a chunk of states, vectorised over the states.
+
+    The batch form of :func:`rk4_step_kernel`, callable from numba kernels
+    (a thread of the vector env runs one chunk).  The states are processed in
+    blocks of SIMD_WIDTH (:func:`_block_rk4_step`); the physics is the one
+    per-state :func:`cpmmc_gym.closed_form.accelerations`, inlined into the
+    loop over the states of a block
+    (:func:`cpmmc_gym.closed_form.block_accelerations`).
+
+    Parameters
+    ----------
+    x, v : (9, C) float64 arrays
+        Coordinates and velocities of C states (rows 0-5 in the 6-input
+        model, rows 6-8 unused there), updated in place.
+    tau : (9, C) float64 array
+        Generalized force per state, held over the step.
+    dist : (2 * n_substeps + 1, 9, C) float64 array or None
+        Disturbance per state at the stage times t0 + k h / 2; None for none.
+    mass : (C,) float64 array
+        Payload mass per state [kg].
+    kc : (N_CONST, C) float64 array
+        Plant constants per state, one column per state, filled by the
+        caller with :func:`fill_constants` (so states may have different plants).
+    status : (C,) int64 array
+        In: a state with status != 0 is carried unchanged.  Out: 0, or the
+        first failure's code; a state whose step fails keeps its last valid
+        sub-step's state (as :func:`rk4_step_kernel`).
+    actuated : bool
+        9-input model.
+    h : float
+        RK4 step [s].
+    n_substeps : int
+        Number of RK4 steps.
+    """
+    w = SIMD_WIDTH
+    n_cols = x.shape[1]
+    dof = 9 if actuated else 6
+    # zeros: the l_c rows stay 0 in the 6-input model, so does an absent disturbance
+    b = np.zeros(BLOCK_ROWS * w)
+    for c0 in range(0, n_cols, w):
+        n = min(w, n_cols - c0)
+        for j in range(dof):
+            for i in range(n):
+                b[(B_X + j) * w + i] = x[j, c0 + i]
+                b[(B_V + j) * w + i] = v[j, c0 + i]
+                b[(B_TAU + j) * w + i] = tau[j, c0 + i]
+        for j in range(N_CONST):
+            for i in range(n):
+                b[(B_K + j) * w + i] = kc[j, c0 + i]
+        for i in range(n):
+            b[B_MASS * w + i] = mass[c0 + i]
+            b[B_CODE * w + i] = float(status[c0 + i])
+        for s in range(n_substeps):
+            if dist is not None:
+                for j in range(dof):
+                    for i in range(n):
+                        b[(B_D0 + j) * w + i] = dist[2 * s, j, c0 + i]
+                        b[(B_DM + j) * w + i] = dist[2 * s + 1, j, c0 + i]
+                        b[(B_D1 + j) * w + i] = dist[2 * s + 2, j, c0 + i]
+            block_rk4_step(b.ctypes, h, actuated, w)
+        for j in range(dof):
+            for i in range(n):
+                x[j, c0 + i] = b[(B_X + j) * w + i]
+                v[j, c0 + i] = b[(B_V + j) * w + i]
+        for i in range(n):
+            status[c0 + i] = int(b[B_CODE * w + i])
+
+
 # ---------------------------------------------------------------- batch
+@njit(**FAST_JIT_OPTIONS)
+def _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out, qdot_out, status, c0, m):
+    """States c0 .. c0+m of :func:`rk4_step_soa`: copied into (9, m) chunk arrays, :func:`rk4_chunk`, copied back."""
+    dof = q.shape[0]
+    x = np.zeros((9, m))
+    v = np.zeros((9, m))
+    t = np.zeros((9, m))
+    kc = np.empty((N_CONST, m))
+    st = np.zeros(m, dtype=np.int64)
+    ms = np.empty(m)
+    for j in range(dof):
+        for i in range(m):
+            x[j, i] = q[j, c0 + i]
+            v[j, i] = qdot[j, c0 + i]
+            t[j, i] = tau[j, c0 + i]
+    fill_constants(p, kc, 0)  # one plant for the whole batch
+    for i in range(m):
+        ms[i] = mass[c0 + i]
+        for j in range(N_CONST):
+            kc[j, i] = kc[j, 0]
+    if dist is None:
+        rk4_chunk(x, v, t, None, ms, kc, st, actuated, h, n_substeps)
+    else:
+        d = np.zeros((dist.shape[0], 9, m))
+        for r in range(dist.shape[0]):
+            for j in range(dof):
+                for i in range(m):
+                    d[r, j, i] = dist[r, j, c0 + i]
+        rk4_chunk(x, v, t, d, ms, kc, st, actuated, h, n_substeps)
+    for j in range(dof):
+        for i in range(m):
+            q_out[j, c0 + i] = x[j, i]
+            qdot_out[j, c0 + i] = v[j, i]
+    for i in range(m):
+        status[c0 + i] = st[i]
+
+
 @njit(parallel=True, **FAST_JIT_OPTIONS)
 def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, qdot_out, status):
-    """:func:`rk4_step_kernel` on a batch in structure-of-arrays layout, threads over states.
+    """:func:`rk4_step_kernel` on a batch in structure-of-arrays layout: threads over chunks, :func:`rk4_chunk` each.
 
     Parameters
     ----------
@@ -103,6 +324,8 @@ def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, q
         Per-state disturbance at the stage times; None for no disturbance.
     mass : (N,) array
         Payload mass per state [kg].
+    p : (N_PARAMS,) array
+        :meth:`CPMMCParams.vector`, the same plant for every state.
     q_out, qdot_out : (dof, N) arrays
         Receive the states at t0 + dt (may alias q, qdot).
     status : (N,) int64 array
@@ -112,22 +335,6 @@ def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, q
     n = q.shape[1]
     n_chunks = (n + SOA_CHUNK - 1) // SOA_CHUNK
     for c in prange(n_chunks):
-        k = plant_constants(p)  # per chunk: parfor bodies cannot receive the namedtuple
-        for i in range(c * SOA_CHUNK, min(n, (c + 1) * SOA_CHUNK)):
-            x = load_column(q, i, actuated)
-            v = load_column(qdot, i, actuated)
-            f = load_column(tau, i, actuated)
-            code = OK
-            for s in range(n_substeps):
-                if dist is None:
-                    d0 = ZERO9
-                    dm = ZERO9
-                    d1 = ZERO9
-                else:
-                    d0 = load_column(dist[2 * s], i, actuated)
-                    dm = load_column(dist[2 * s + 1], i, actuated)
-                    d1 = load_column(dist[2 * s + 2], i, actuated)
-                x, v, code = rk4_substep(x, v, code, f, d0, dm, d1, h, mass[i], k, actuated)
-            store_column(q_out, i, x, actuated)
-            store_column(qdot_out, i, v, actuated)
-            status[i] = code
+        c0 = c * SOA_CHUNK
+        _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out, qdot_out, status, c0,
+                        min(n, c0 + SOA_CHUNK) - c0)
