@@ -1,0 +1,177 @@
+"""The vectorised chunk kernel (cpmmc_gym.integrator.rk4_chunk) against the per-state
+kernel rk4_step_kernel, state by state, both variants:
+
+* with and without disturbance, one and several sub-steps;
+* per-state plant constants (boom mass, turret inertia) and payload masses;
+* states that fail (NaN/Inf inputs, cable length <= 0, cylinder outside its
+  range, a failure during the step) get the same status code and keep the
+  same last valid state; states failed on input are carried unchanged;
+* chunk widths that are not multiples of the SIMD block, and a (9, C) array
+  called from another numba kernel with fill_constants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from numba import njit
+
+from cpmmc_gym import CPMMCParams
+from cpmmc_gym.integrator import N_CONST, fill_constants, rk4_chunk, rk4_step_kernel
+from cpmmc_gym.kinematics import NON_FINITE, OK
+from conftest import random_qdot
+from test_closed_form import bad_states, random_states
+
+
+def _plants(model, n, rng):
+    """n parameter vectors: the model's plant with the boom mass and turret inertia changed per state."""
+    base = model.params
+    out = []
+    for _ in range(n):
+        pr = dataclasses.replace(base, boom_mass=base.boom_mass * rng.uniform(0.7, 1.3),
+                                 turret_inertia=base.turret_inertia * rng.uniform(0.5, 2.0))
+        out.append(pr.vector())
+    return np.array(out)
+
+
+def _soa9(a, dof):
+    """(N, dof) -> (9, N), rows dof..8 filled with garbage the 6-input kernel must not read."""
+    out = np.full((9, a.shape[0]), 123.0)
+    out[:dof] = a.T
+    return out
+
+
+def _reference(q, qd, tau, dist, mass, plants, act, h, n_substeps):
+    """rk4_step_kernel state by state: (q_out, v_out, codes)."""
+    n, dof = q.shape
+    qo, vo, codes = np.empty((n, dof)), np.empty((n, dof)), np.empty(n, dtype=np.int64)
+    for k in range(n):
+        d = np.zeros((2 * n_substeps + 1, dof)) if dist is None else dist[k]
+        codes[k] = rk4_step_kernel(q[k], qd[k], tau[k], d, mass[k], plants[k], act, h * n_substeps, n_substeps,
+                                   qo[k], vo[k])
+    return qo, vo, codes
+
+
+def _run_chunk(q, qd, tau, dist, mass, plants, act, h, n_substeps, status=None):
+    n, dof = q.shape
+    x, v, t = _soa9(q, dof), _soa9(qd, dof), _soa9(tau, dof)
+    kc = np.empty((N_CONST, n))
+    for k in range(n):
+        fill_constants(plants[k], kc, k)
+    d = None
+    if dist is not None:
+        d = np.zeros((dist.shape[1], 9, n))
+        d[:, :dof] = dist.transpose(1, 2, 0)
+    st = np.zeros(n, dtype=np.int64) if status is None else status.copy()
+    rk4_chunk(x, v, t, d, mass.copy(), kc, st, act, h, n_substeps)
+    return x[:dof].T, v[:dof].T, st
+
+
+def _assert_same(model, got, ref, rtol=1e-12):
+    """Same codes; states within rtol of the reference relative to each state's largest entry
+    (exactly equal where the reference is not finite: a state that failed on a NaN keeps it)."""
+    qg, vg, sg = got
+    qr, vr, sr = ref
+    np.testing.assert_array_equal(sg, sr)
+    for g, r in ((qg, qr), (vg, vr)):
+        finite = np.isfinite(r)
+        np.testing.assert_array_equal(g[~finite], r[~finite])
+        scale = np.where(finite, np.abs(r), 0.0).max(axis=1, keepdims=True) + 1e-300
+        with np.errstate(invalid="ignore"):
+            err = np.abs(np.where(finite, g - r, 0.0))
+        bad = np.argwhere(err > rtol * scale)
+        assert len(bad) == 0, (bad[:5], err[tuple(bad[0])], r[bad[0][0]], g[bad[0][0]], sr[bad[0][0]])
+
+
+@pytest.mark.parametrize("n_substeps", [1, 3])
+@pytest.mark.parametrize("disturbed", [False, True])
+def test_chunk_equals_single_state_kernel(model, configs, rng, n_substeps, disturbed):
+    q, qd, tau, mass = random_states(model, configs, rng)
+    n = len(q)  # not a multiple of the SIMD block
+    plants = _plants(model, n, rng)
+    act = model.params.luffing == "actuated"
+    dist = rng.standard_normal((n, 2 * n_substeps + 1, model.dof)) * 300.0 if disturbed else None
+    h = 0.01 / n_substeps
+    ref = _reference(q, qd, tau, dist, mass, plants, act, h, n_substeps)
+    assert (ref[2] == OK).all()
+    _assert_same(model, _run_chunk(q, qd, tau, dist, mass, plants, act, h, n_substeps), ref)
+    # the plant constants and masses really are per state: one plant for all gives other results
+    q1, _, _ = _run_chunk(q, qd, tau, dist, mass, np.repeat(plants[:1], n, axis=0), act, h, n_substeps)
+    assert np.abs(q1 - ref[0]).max() > 1e-9
+
+
+def test_chunk_failures_match_single_state_kernel(model, configs, rng):
+    act = model.params.luffing == "actuated"
+    cases = bad_states(model, configs[0])
+    n_bad = len(cases)
+    n = 3 * n_bad + 70  # spans two SIMD blocks
+    q = np.repeat(configs[:1], n, axis=0) + np.c_[rng.uniform(-0.02, 0.02, (n, 3)), np.zeros((n, model.dof - 3))]
+    qd = random_qdot(rng, model.dof, n)
+    idx = rng.choice(n, n_bad, replace=False)
+    for k, (qb, vb, _) in zip(idx, cases):
+        q[k], qd[k] = qb, vb
+    tau = np.tile(model.gravity_vector(configs[0]), (n, 1))
+    tau[-5:, 3:6] -= 3e6  # winches reeling in hard: these fail during the step (several sub-steps)
+    mass = rng.uniform(2000.0, 10000.0, n)
+    plants = _plants(model, n, rng)
+    for n_substeps, h in ((2, 0.005), (200, 0.005)):
+        dist = rng.standard_normal((n, 2 * n_substeps + 1, model.dof)) * 100.0
+        ref = _reference(q, qd, tau, dist, mass, plants, act, h, n_substeps)
+        for k, (_, _, code) in zip(idx, cases):
+            assert ref[2][k] == code
+        if n_substeps == 200:
+            assert (ref[2][-5:] != OK).all()
+        # 200 sub-steps of a violent motion: the rounding differences of the vectorised and
+        # the scalar code (fastmath regrouping) grow to ~1e-10 of the state by the end
+        _assert_same(model, _run_chunk(q, qd, tau, dist, mass, plants, act, h, n_substeps), ref,
+                     rtol=1e-12 if n_substeps == 2 else 1e-8)
+
+
+def test_chunk_carries_states_that_failed_before(model, configs, rng):
+    q, qd, tau, mass = random_states(model, configs, rng, n_copies=1)
+    n = len(q)
+    plants = np.repeat(model.params.vector()[None], n, axis=0)
+    act = model.params.luffing == "actuated"
+    status = np.zeros(n, dtype=np.int64)
+    status[::3] = NON_FINITE
+    qg, vg, sg = _run_chunk(q, qd, tau, None, mass, plants, act, 0.01, 2, status)
+    np.testing.assert_array_equal(sg, status)
+    np.testing.assert_array_equal(qg[::3], q[::3])
+    np.testing.assert_array_equal(vg[::3], qd[::3])
+    ref = _reference(q, qd, tau, None, mass, plants, act, 0.01, 2)
+    keep = status == OK
+    assert (np.abs(qg[keep] - ref[0][keep]) <= 1e-12 * np.abs(ref[0][keep]).max()).all()
+
+
+@njit(cache=True)
+def _chunk_from_numba(p_all, x, v, tau, mass, status, actuated, h, n_substeps):
+    """What an env kernel does: per-state constants from each state's parameter vector, then one chunk."""
+    n = x.shape[1]
+    kc = np.empty((N_CONST, n))
+    for i in range(n):
+        fill_constants(p_all[i], kc, i)
+    rk4_chunk(x, v, tau, None, mass, kc, status, actuated, h, n_substeps)
+
+
+def test_chunk_is_callable_from_numba(model, configs, rng):
+    q, qd, tau, mass = random_states(model, configs, rng, n_copies=1)
+    n = len(q)
+    plants = _plants(model, n, rng)
+    act = model.params.luffing == "actuated"
+    x, v, t = _soa9(q, model.dof), _soa9(qd, model.dof), _soa9(tau, model.dof)
+    st = np.zeros(n, dtype=np.int64)
+    _chunk_from_numba(plants, x, v, t, mass, st, act, 0.005, 2)
+    ref = _reference(q, qd, tau, None, mass, plants, act, 0.005, 2)
+    _assert_same(model, (x[: model.dof].T, v[: model.dof].T, st), ref)
+
+
+def test_fill_constants_are_the_plant_constants():
+    from cpmmc_gym.closed_form import plant_constants
+
+    p = CPMMCParams(luffing="actuated", boom_mass=2500.0).vector()
+    kc = np.zeros((N_CONST, 3))
+    fill_constants(p, kc, 1)
+    np.testing.assert_array_equal(kc[:, 1], np.array(plant_constants(p)))
+    assert (kc[:, [0, 2]] == 0.0).all()
