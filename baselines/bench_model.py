@@ -12,9 +12,12 @@ Measured side by side, interleaved repeat by repeat (medians reported):
     reported per state;
 (d) the physics kernel alone, per state per RK4 step (one sub-step of 10 ms,
     no disturbance), N = 1024 and 16384, with 1 and 2 numba threads: the
-    closed-form kernel :func:`cpmmc_gym.integrator.rk4_step_soa` against a copy
-    of the previous algorithm (M, C, G and a Cholesky solve per stage,
-    ``_old_rk4_step_batch`` below, kept only here for the ratio);
+    vectorised kernel :func:`cpmmc_gym.integrator.rk4_step_soa` (chunks of
+    :func:`cpmmc_gym.integrator.rk4_chunk`) against two previous algorithms,
+    kept only here for the ratios: the same closed form state by state
+    without SIMD (threads over states, the per-state
+    :func:`cpmmc_gym.closed_form.rk4_substep`, ``_scalar_rk4_step_soa``) and
+    M, C, G with a Cholesky solve per stage (``_old_rk4_step_batch``);
 (e) :meth:`CPMMCModel.forward_dynamics` on one state and on a (1024, 6)
     batch, per state.
 
@@ -41,6 +44,7 @@ import time
 import numpy as np
 from numba import njit, prange
 
+from cpmmc_gym.closed_form import load_column, plant_constants, rk4_substep, store_column
 from cpmmc_gym.dynamics import dynamics_terms_kernel
 from cpmmc_gym.envs.trial import TrialSetup
 from cpmmc_gym.kinematics import NON_FINITE, OK, WORK_ROWS
@@ -141,6 +145,22 @@ def _old_rk4_step_batch(q, qdot, tau, mass, p, actuated, dt, q_out, qdot_out, st
         status[i] = _old_rk4_step(q[i], qdot[i], tau[i], mass[i], p, actuated, dt, q_out[i], qdot_out[i])
 
 
+# The closed form state by state, threads over states, no SIMD: the batch kernel
+# before issue 11's vectorisation (same per-state function, another loop).
+@njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+def _scalar_rk4_step_soa(q, qdot, tau, mass, p, actuated, dt, q_out, qdot_out, status):
+    n = q.shape[1]
+    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for c in prange((n + 63) // 64):
+        k = plant_constants(p)
+        for i in range(c * 64, min(n, (c + 1) * 64)):
+            x, v, code = rk4_substep(load_column(q, i, actuated), load_column(qdot, i, actuated), OK,
+                                     load_column(tau, i, actuated), zero, zero, zero, dt, mass[i], k, actuated)
+            store_column(q_out, i, x, actuated)
+            store_column(qdot_out, i, v, actuated)
+            status[i] = code
+
+
 def _time_per_call(fn, n: int) -> float:
     """Seconds per call of ``fn`` over ``n`` calls (one timed block)."""
     t0 = time.perf_counter()
@@ -232,14 +252,23 @@ def build_benchmarks():
         def old_kernel(q_aos=q_aos, v_aos=v_aos, t_aos=t_aos, m_all=m_all, qo=qo_aos, vo=vo_aos, st=st):
             _old_rk4_step_batch(q_aos, v_aos, t_aos, m_all, p, False, DT, qo, vo, st)
 
+        qs_soa, vs_soa = np.empty_like(q_soa), np.empty_like(v_soa)
+
+        def scalar_kernel(q_soa=q_soa, v_soa=v_soa, t_soa=t_soa, m_all=m_all, qo=qs_soa, vo=vs_soa, st=st):
+            _scalar_rk4_step_soa(q_soa, v_soa, t_soa, m_all, p, False, DT, qo, vo, st)
+
         # the two algorithms agree (same RK4 step, two forms of the dynamics)
         new_kernel()
         assert (st == 0).all()
         old_kernel()
         assert (st == 0).all()
         assert np.abs(qo_soa.T - qo_aos).max() < 1e-9 and np.abs(vo_soa.T - vo_aos).max() < 1e-7
+        scalar_kernel()
+        assert (st == 0).all()
+        assert np.abs(qo_soa - qs_soa).max() < 1e-12 and np.abs(vo_soa - vs_soa).max() < 1e-10
         for th in thread_counts:
             kernel_benches[f"kernel_new_N{n_states}_t{th}"] = (new_kernel, n_states, th)
+            kernel_benches[f"kernel_scalar_N{n_states}_t{th}"] = (scalar_kernel, n_states, th)
             kernel_benches[f"kernel_old_N{n_states}_t{th}"] = (old_kernel, n_states, th)
 
     # ---- (e) CPMMCModel.forward_dynamics, one state and a batch
@@ -311,6 +340,8 @@ def run(repeats: int, block_s: float) -> dict:
         "fd_single_over_batch": med["fd_single"] / med["fd_batch"],
         **{f"old_over_new_N{n}_t{t}": med[f"kernel_old_N{n}_t{t}"] / med[f"kernel_new_N{n}_t{t}"]
            for n in KERNEL_BATCHES for t in info["thread_counts"]},
+        **{f"scalar_over_new_N{n}_t{t}": med[f"kernel_scalar_N{n}_t{t}"] / med[f"kernel_new_N{n}_t{t}"]
+           for n in KERNEL_BATCHES for t in info["thread_counts"]},
         "idp_over_kernel": med["idp_step"] / med["kernel_single"],
         "idp_over_public": med["idp_step"] / med["public_single"],
         "public_single_over_batch": med["public_single"] / med["public_batch"],
@@ -345,7 +376,9 @@ def report(res: dict) -> str:
         ("(b1) rk4_step_kernel, 1 state (env path)", "kernel_single"),
         ("(b2) CPMMCModel.step, 1 state (public)", "public_single"),
         (f"(c) CPMMCModel.step, batch {BATCH}, per state", "public_batch"),
-        *[(f"(d) rk4_step_soa (closed form), N {n}, {t} thr, per state", f"kernel_new_N{n}_t{t}")
+        *[(f"(d) rk4_step_soa (closed form, SIMD), N {n}, {t} thr", f"kernel_new_N{n}_t{t}")
+          for n in KERNEL_BATCHES for t in res["info"]["thread_counts"]],
+        *[(f"(d) closed form state by state (no SIMD), N {n}, {t} thr", f"kernel_scalar_N{n}_t{t}")
           for n in KERNEL_BATCHES for t in res["info"]["thread_counts"]],
         *[(f"(d) previous algorithm (M,C,G+Cholesky), N {n}, {t} thr", f"kernel_old_N{n}_t{t}")
           for n in KERNEL_BATCHES for t in res["info"]["thread_counts"]],
@@ -371,10 +404,12 @@ def report(res: dict) -> str:
     r = res["ratios"]
     t = res["targets_met"]
     yes = lambda ok: "MET" if ok else "NOT MET"  # noqa: E731
-    out += ["", "physics kernel (d), previous algorithm / closed form, same run:"]
+    out += ["", "physics kernel (d) per state per RK4 step, same run: previous algorithms / SIMD closed form:",
+            f"  {'':<22} {'SIMD [us]':>10} {'no SIMD / SIMD':>15} {'M,C,G / SIMD':>13}"]
     for n in KERNEL_BATCHES:
         for th in i["thread_counts"]:
-            out.append(f"  N {n:>6}, {th} thread(s): {r[f'old_over_new_N{n}_t{th}']:8.2f}x")
+            out.append(f"  N {n:>6}, {th} thread(s): {med[f'kernel_new_N{n}_t{th}'] * 1e6:>10.4f} "
+                       f"{r[f'scalar_over_new_N{n}_t{th}']:>14.2f}x {r[f'old_over_new_N{n}_t{th}']:>12.2f}x")
     out += ["", "targets (issue 11):"]
     for name, ok in t.items():
         if "physics kernel" in name or "forward_dynamics" in name:

@@ -176,16 +176,18 @@ def _block_rk4_step(ptr, h, actuated, width):
     for i in range(m):
         b[B_XS * w + i] = b[B_X * w + i] + h6 * b[B_KX * w + i]
         b[B_VS * w + i] = b[B_V * w + i] + h6 * b[B_KV * w + i]
-    # a state whose step failed (or had failed before) keeps (x, v) and its first failure's code
+    # a state whose step failed (or had failed before) keeps (x, v) and its first failure's code;
+    # the row loops (j) have constant trip counts, so LLVM proves every index non-negative
+    # and drops numba's negative-index wrap-around, which would keep the loops scalar
     for i in range(width):
         finite = True
         for j in range(9):
             finite = finite & math.isfinite(b[(B_XS + j) * w + i]) & math.isfinite(b[(B_VS + j) * w + i])
         old = b[B_CODE * w + i]
-        b[B_CODE * w + i] = old if old != 0.0 else (0.0 if finite else float(NON_FINITE))
-    for j in range(9):
-        for i in range(width):
-            ok = b[B_CODE * w + i] == 0.0
+        code = old if old != 0.0 else (0.0 if finite else float(NON_FINITE))
+        b[B_CODE * w + i] = code
+        ok = code == 0.0
+        for j in range(9):
             b[(B_X + j) * w + i] = b[(B_XS + j) * w + i] if ok else b[(B_X + j) * w + i]
             b[(B_V + j) * w + i] = b[(B_VS + j) * w + i] if ok else b[(B_V + j) * w + i]
 
@@ -242,35 +244,39 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
     """
     w = SIMD_WIDTH
     n_cols = x.shape[1]
-    dof = 9 if actuated else 6
-    # zeros: the l_c rows stay 0 in the 6-input model, so does an absent disturbance
+    # 0 for the l_c rows of the 6-input model (the caller's rows 6-8 may hold anything)
+    lc_rows = 1.0 if actuated else 0.0
+    # zeros: an absent disturbance, and finite values in unused columns
     b = np.zeros(BLOCK_ROWS * w)
+    # the row loops have constant trip counts (9, N_CONST): LLVM then proves the
+    # indices non-negative and drops numba's wrap-around selects from the loops
     for c0 in range(0, n_cols, w):
         n = min(w, n_cols - c0)
-        for j in range(dof):
-            for i in range(n):
-                b[(B_X + j) * w + i] = x[j, c0 + i]
-                b[(B_V + j) * w + i] = v[j, c0 + i]
-                b[(B_TAU + j) * w + i] = tau[j, c0 + i]
-        for j in range(N_CONST):
-            for i in range(n):
-                b[(B_K + j) * w + i] = kc[j, c0 + i]
         for i in range(n):
+            for j in range(9):
+                f = 1.0 if j < 6 else lc_rows
+                b[(B_X + j) * w + i] = f * x[j, c0 + i]
+                b[(B_V + j) * w + i] = f * v[j, c0 + i]
+                b[(B_TAU + j) * w + i] = f * tau[j, c0 + i]
+            for j in range(N_CONST):
+                b[(B_K + j) * w + i] = kc[j, c0 + i]
             b[B_MASS * w + i] = mass[c0 + i]
             b[B_CODE * w + i] = float(status[c0 + i])
         for s in range(n_substeps):
             if dist is not None:
-                for j in range(dof):
-                    for i in range(n):
-                        b[(B_D0 + j) * w + i] = dist[2 * s, j, c0 + i]
-                        b[(B_DM + j) * w + i] = dist[2 * s + 1, j, c0 + i]
-                        b[(B_D1 + j) * w + i] = dist[2 * s + 2, j, c0 + i]
+                for i in range(n):
+                    for j in range(9):
+                        f = 1.0 if j < 6 else lc_rows
+                        b[(B_D0 + j) * w + i] = f * dist[2 * s, j, c0 + i]
+                        b[(B_DM + j) * w + i] = f * dist[2 * s + 1, j, c0 + i]
+                        b[(B_D1 + j) * w + i] = f * dist[2 * s + 2, j, c0 + i]
             block_rk4_step(b.ctypes, h, actuated, w)
-        for j in range(dof):
-            for i in range(n):
-                x[j, c0 + i] = b[(B_X + j) * w + i]
-                v[j, c0 + i] = b[(B_V + j) * w + i]
+        dof = 9 if actuated else 6
         for i in range(n):
+            for j in range(9):
+                if j < dof:
+                    x[j, c0 + i] = b[(B_X + j) * w + i]
+                    v[j, c0 + i] = b[(B_V + j) * w + i]
             status[c0 + i] = int(b[B_CODE * w + i])
 
 
