@@ -28,25 +28,33 @@ done by Cramer's rule.  The result equals M^{-1}(tau - C q_dot - G) of the
 Lagrange form exactly (``tests/test_closed_form.py`` checks 1e-12).
 
 Implementation: every function works on scalars and tuples of scalars (no
-arrays, no scratch), so that the one per-state step :func:`rk4_substep` is
-shared by the single-state kernel (:func:`cpmmc_gym.integrator.rk4_step_kernel`)
-and the structure-of-arrays batch kernel (:func:`cpmmc_gym.integrator.rk4_step_soa`),
-and :func:`accelerations` by the forward-dynamics kernels below.  State
-tuples always have 9 entries; in the 6-input model the last three are zero
-and unused.  Status checks are selects, not branches, in the order of the
-kinematics kernels' checks, so a state gets the same code here as there.
+arrays, no scratch), so that the one per-state evaluation :func:`accelerations`
+serves every kernel.  State tuples always have 9 entries; in the 6-input
+model the last three are zero and unused.  Status checks are selects, not
+branches, in the order of the kinematics kernels' checks, so a state gets the
+same code here as there.
 
-Why the state loop is threaded but not SIMD-vectorised: LLVM vectorises a
-loop only when the whole state update is inlined into it.  numba's own
-inliner (``inline="always"``) is the only way to force that, and its compile
-time grows steeply with the inlined size: the four RK4 stages inlined into
-one loop took 110 s to compile for one variant (one forward-dynamics
-evaluation 8-10 s), against the issue's limit of +30 % on the package's
-whole cold compile (about 40 s).  So the helpers of one evaluation are
-inlined into :func:`accelerations`, which is compiled once; the RK4 step
-calls it four times.  The branch-free polynomial :func:`cpmmc_gym.fast_trig.sincos`
-and the select-based status checks are kept: they cost nothing in scalar
-code and are what a vectorised loop would need.
+Two ways of running it, one implementation:
+
+* **scalar**: :func:`accelerations_call`, one out-of-line compiled copy,
+  called four times per RK4 step by :func:`rk4_substep` (the single-state
+  kernels) and by the forward-dynamics kernels below;
+* **SIMD**: :func:`block_accelerations`, a loop over a block of SIMD_WIDTH
+  states whose body is one inlined :func:`accelerations`, which LLVM
+  vectorises (the batch RK4 of :func:`cpmmc_gym.integrator.rk4_chunk` calls
+  it once per stage).
+
+What makes that loop vectorisable: no call and no branch on per-state data
+inside it.  The helpers and :func:`accelerations` are inlined by LLVM
+(numba's ``forceinline``), not by numba's IR inliner, whose compile time
+grows steeply with the inlined size; the sine and cosine are the branch-free
+polynomial :func:`cpmmc_gym.fast_trig.sincos` and the square root the
+``llvm.sqrt`` intrinsic (:func:`cpmmc_gym.fast_trig.sqrt`; libm's ``sqrt``
+is an opaque call); the status codes are selects; and the loop reads and
+writes one flat scratch array at compile-time constant offsets, so LLVM needs
+no runtime alias checks (see "SIMD block of states" below).  The fastmath
+flags are ``contract, reassoc, arcp, nsz``, never ``nnan``/``ninf``
+(:mod:`cpmmc_gym._jit`), so NaN and Inf still reach the status checks.
 """
 
 from __future__ import annotations
@@ -87,10 +95,10 @@ from .params import (
     IDX_TURRET_INERTIA,
 )
 
-# The helpers of one state are inlined by numba into :func:`accelerations`,
-# which is compiled once and called (not inlined) by the RK4 step: numba's
-# compile time grows steeply with inlined code (inlining the four RK4 stages
-# as well took 110 s to compile one kernel, against a few seconds now).
+# Tiny helpers (selects, tuple arithmetic) are inlined by numba's IR inliner;
+# the physics helpers and accelerations are compiled once each and inlined by
+# LLVM (``forceinline``): numba's IR inliner copies and re-types the callee at
+# every call site, and its compile time grows steeply with the inlined size.
 _INLINE = dict(inline="always", **FAST_JIT_OPTIONS)
 _LLVM_INLINE = dict(forceinline=True, **FAST_JIT_OPTIONS)
 

@@ -13,14 +13,25 @@ disturbance and the closed loop), so the env's default is one RK4 step per
 10 ms control step: over a 4 s trial it stays within nanometres of a run with
 16 sub-steps (``tests/test_env_accuracy.py``).
 
-The accelerations are the closed form of :mod:`cpmmc_gym.closed_form`; every
-kernel here runs the one per-state step :func:`cpmmc_gym.closed_form.rk4_substep`:
+The accelerations are the closed form of :mod:`cpmmc_gym.closed_form`, one
+per-state function (:func:`cpmmc_gym.closed_form.accelerations`), run two ways:
 
 * :func:`rk4_step_kernel`, one state on (dof,) arrays (the single env, the
-  controllers, :meth:`CPMMCModel.step` on one state);
-* :func:`rk4_step_soa`, a batch in structure-of-arrays layout ((dof, N)
-  arrays, states along the contiguous axis), threads over chunks of states
-  (the vector env, :meth:`CPMMCModel.step` on a batch).
+  controllers, :meth:`CPMMCModel.step` on one state), through the per-state
+  step :func:`cpmmc_gym.closed_form.rk4_substep`;
+* :func:`rk4_chunk`, a chunk of states in structure-of-arrays layout ((9, C)
+  arrays, states along the contiguous axis, per-state plant constants from
+  :func:`fill_constants`), vectorised over the states: blocks of SIMD_WIDTH
+  states in one flat scratch, an RK4 step per block (:func:`_block_rk4_step`:
+  the four stages as a loop around one inlined evaluation, the stage
+  combinations as flat loops over the scratch rows).  Callable from numba
+  kernels; :func:`rk4_step_soa` (the vector path of :meth:`CPMMCModel.step`)
+  threads over chunks of SOA_CHUNK states and runs it on each.
+
+The block step is compiled once, as a C callable registered under a symbol
+name, and the numba kernels call it by that name: numba links the code of
+every njit callee into each of its callers and optimises and compiles it
+again there, which for the vectorised loop costs seconds per caller.
 
 Status codes: those of :mod:`cpmmc_gym.kinematics` plus
 :data:`SINGULAR_MASS_MATRIX`; a state that fails keeps the last valid
