@@ -324,27 +324,18 @@ def _crane_dynamics(px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, geo, phid, l, l
 
 # ------------------------------------------------------------------ one state
 @njit(**_LLVM_INLINE)
-def accelerations(q, v, f, mass, k, actuated):
-    """q_ddot of one state by the closed form (module docstring).
+def _load_kinematics(q, v, k, actuated):
+    """The boom tips, the load's position and velocity of one state, and the geometry's status.
 
-    Parameters
-    ----------
-    q, v, f : 9-tuples of float
-        Coordinates, velocities and the total generalized force
-        (control plus disturbance); entries 6-8 are ignored (zero) in the
-        6-input model.
-    mass : float
-        Payload mass m [kg].
-    k : PlantConstants
-        From :func:`plant_constants`.
-    actuated : bool
-        9-input (actuated luffing) model.
-
-    Returns
-    -------
-    (qddot, status) : (9-tuple, int)
-        ``status`` as the kinematics kernels' codes, plus
-        :data:`SINGULAR_MASS_MATRIX`; qddot is meaningless unless status is 0.
+    Tips and tip velocities (eqs. 11-14, :func:`_crane_kinematics`), the
+    hanging root of the trilateration (eqs. 15-31) and P_dot from
+    r_i . (P_dot - A_dot_i) = l_i l_dot_i by Cramer's rule.  Returns
+    (g0, g1, g2, P, P_dot, r, status): the three cranes' geometry tuples,
+    P and P_dot (3-tuples), r = (r_0, r_1, r_2) = P - A_i (a 9-tuple) and the
+    first failing check of the sequential kernels (non-finite state, a cable
+    length <= 0, a cylinder out of range, the trilateration's checks, the
+    load in the tips' plane), 0 if none.  The one implementation for
+    :func:`accelerations` and :func:`load_motion`.
     """
     g0 = _crane_kinematics(q[0], q[6], v[0], v[6], k.psi0, k.ox0, k.oy0, k, actuated)
     g1 = _crane_kinematics(q[1], q[7], v[1], v[7], k.psi1, k.ox1, k.oy1, k, actuated)
@@ -382,6 +373,45 @@ def accelerations(q, v, f, mass, k, actuated):
     pdx = (b0 * c12x + b1 * c20x + b2 * c01x) * inv_det
     pdy = (b0 * c12y + b1 * c20y + b2 * c01y) * inv_det
     pdz = (b0 * c12z + b1 * c20z + b2 * c01z) * inv_det
+    # the first failing check wins: assign in reverse order
+    code = _where((det != 0.0) & is_finite(det), OK, LOAD_IN_TIP_PLANE)
+    code = _first_failure(tri_code, code)
+    code = _where(g0[13] & g1[13] & g2[13], code, OUTSIDE_WORKSPACE)
+    code = _where((l0 > 0.0) & (l1 > 0.0) & (l2 > 0.0), code, NO_INTERSECTION)
+    code = _where(_all_finite9(q) & _all_finite9(v), code, NON_FINITE)
+    return (g0, g1, g2, (px, py, pz), (pdx, pdy, pdz), (r0x, r0y, r0z, r1x, r1y, r1z, r2x, r2y, r2z), code)
+
+
+@njit(**_LLVM_INLINE)
+def accelerations(q, v, f, mass, k, actuated):
+    """q_ddot of one state by the closed form (module docstring).
+
+    Parameters
+    ----------
+    q, v, f : 9-tuples of float
+        Coordinates, velocities and the total generalized force
+        (control plus disturbance); entries 6-8 are ignored (zero) in the
+        6-input model.
+    mass : float
+        Payload mass m [kg].
+    k : PlantConstants
+        From :func:`plant_constants`.
+    actuated : bool
+        9-input (actuated luffing) model.
+
+    Returns
+    -------
+    (qddot, status) : (9-tuple, int)
+        ``status`` as the kinematics kernels' codes, plus
+        :data:`SINGULAR_MASS_MATRIX`; qddot is meaningless unless status is 0.
+    """
+    g0, g1, g2, P, Pd, r, geometry_code = _load_kinematics(q, v, k, actuated)
+    px, py, pz = P
+    pdx, pdy, pdz = Pd
+    r0x, r0y, r0z, r1x, r1y, r1z, r2x, r2y, r2z = r
+    l0 = q[3]
+    l1 = q[4]
+    l2 = q[5]
     # Newton on the load: m P_ddot = sum_i (tau_l_i / l_i) r_i - m g e_z
     w0 = f[3] / l0
     w1 = f[4] / l1
@@ -403,12 +433,7 @@ def accelerations(q, v, f, mass, k, actuated):
     # status: the first failing check of the sequential kernels wins; assign in reverse order
     code = _where(_all_finite9(acc), OK, NON_FINITE)
     code = _where(ok0 & ok1 & ok2, code, SINGULAR_MASS_MATRIX)
-    code = _where((det != 0.0) & is_finite(det), code, LOAD_IN_TIP_PLANE)
-    code = _first_failure(tri_code, code)
-    code = _where(g0[13] & g1[13] & g2[13], code, OUTSIDE_WORKSPACE)
-    code = _where((l0 > 0.0) & (l1 > 0.0) & (l2 > 0.0), code, NO_INTERSECTION)
-    code = _where(_all_finite9(q) & _all_finite9(v), code, NON_FINITE)
-    return acc, code
+    return acc, _first_failure(geometry_code, code)
 
 
 @njit(**FAST_JIT_OPTIONS)
@@ -684,55 +709,14 @@ def forward_dynamics_soa(q, qdot, tau, mass, p, actuated, qddot, status):
 def load_motion(q, v, k, actuated):
     """The load's position and velocity of one state, ((P_x, P_y, P_z), (P_dot...), tips, status).
 
-    The first half of :func:`accelerations`: the boom tips (eqs. 11-14), the
-    hanging root of the trilateration (eqs. 15-31) and P_dot from
-    r_i . (P_dot - A_dot_i) = l_i l_dot_i by Cramer's rule, with the same
-    checks in the same order.  ``tips`` is the 9-tuple (A_0, A_1, A_2) and
+    The first half of :func:`accelerations` (:func:`_load_kinematics`),
+    with the same checks in the same order, and P_dot finite.  ``tips`` is the 9-tuple (A_0, A_1, A_2) and
     ``headings`` below (cos, sin of psi_i + phi_i) serve the lateral forces.
     Returns (P, P_dot, tips, headings, status).
     """
-    g0 = _crane_kinematics(q[0], q[6], v[0], v[6], k.psi0, k.ox0, k.oy0, k, actuated)
-    g1 = _crane_kinematics(q[1], q[7], v[1], v[7], k.psi1, k.ox1, k.oy1, k, actuated)
-    g2 = _crane_kinematics(q[2], q[8], v[2], v[8], k.psi2, k.ox2, k.oy2, k, actuated)
-    l0 = q[3]
-    l1 = q[4]
-    l2 = q[5]
-    px, py, pz, tri_code = _trilaterate(
-        g0[7], g0[8], g0[9], g1[7], g1[8], g1[9], g2[7], g2[8], g2[9], l0, l1, l2, k.singular_tol
-    )
-    r0x = px - g0[7]
-    r0y = py - g0[8]
-    r0z = pz - g0[9]
-    r1x = px - g1[7]
-    r1y = py - g1[8]
-    r1z = pz - g1[9]
-    r2x = px - g2[7]
-    r2y = py - g2[8]
-    r2z = pz - g2[9]
-    b0 = r0x * g0[10] + r0y * g0[11] + r0z * g0[12] + l0 * v[3]
-    b1 = r1x * g1[10] + r1y * g1[11] + r1z * g1[12] + l1 * v[4]
-    b2 = r2x * g2[10] + r2y * g2[11] + r2z * g2[12] + l2 * v[5]
-    c12x = r1y * r2z - r1z * r2y
-    c12y = r1z * r2x - r1x * r2z
-    c12z = r1x * r2y - r1y * r2x
-    c20x = r2y * r0z - r2z * r0y
-    c20y = r2z * r0x - r2x * r0z
-    c20z = r2x * r0y - r2y * r0x
-    c01x = r0y * r1z - r0z * r1y
-    c01y = r0z * r1x - r0x * r1z
-    c01z = r0x * r1y - r0y * r1x
-    det = r0x * c12x + r0y * c12y + r0z * c12z
-    inv_det = 1.0 / det
-    pdx = (b0 * c12x + b1 * c20x + b2 * c01x) * inv_det
-    pdy = (b0 * c12y + b1 * c20y + b2 * c01y) * inv_det
-    pdz = (b0 * c12z + b1 * c20z + b2 * c01z) * inv_det
-    code = _where(is_finite(pdx) & is_finite(pdy) & is_finite(pdz), OK, NON_FINITE)
-    code = _where((det != 0.0) & is_finite(det), code, LOAD_IN_TIP_PLANE)
-    code = _first_failure(tri_code, code)
-    code = _where(g0[13] & g1[13] & g2[13], code, OUTSIDE_WORKSPACE)
-    code = _where((l0 > 0.0) & (l1 > 0.0) & (l2 > 0.0), code, NO_INTERSECTION)
-    code = _where(_all_finite9(q) & _all_finite9(v), code, NON_FINITE)
+    g0, g1, g2, P, Pd, _, geometry_code = _load_kinematics(q, v, k, actuated)
+    code = _where(is_finite(Pd[0]) & is_finite(Pd[1]) & is_finite(Pd[2]), OK, NON_FINITE)
     tips = (g0[7], g0[8], g0[9], g1[7], g1[8], g1[9], g2[7], g2[8], g2[9])
     headings = (g0[0], g0[1], g1[0], g1[1], g2[0], g2[1])
-    return (px, py, pz), (pdx, pdy, pdz), tips, headings, code
+    return P, Pd, tips, headings, _first_failure(geometry_code, code)
 
