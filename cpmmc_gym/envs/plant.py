@@ -41,7 +41,7 @@ import math
 
 from numba import njit
 
-from ..closed_form import ZERO9, load_motion, rk4_substep
+from ..closed_form import load_motion, rk4_substep
 from ..elastic import control_step, rope_state
 from ..finite import is_finite
 from ..status import NON_FINITE, OK
@@ -209,5 +209,5 @@ def elastic_initial_stretch(l, ld, tension_per_kg, mass, ea):
     return l * f, ld * f
 
 
-__all__ = ["ZERO9", "dist_sample", "rigid_load_state", "rigid_integrate", "rigid_plant_report", "elastic_plant_step",
+__all__ = ["dist_sample", "rigid_load_state", "rigid_integrate", "rigid_plant_report", "elastic_plant_step",
            "elastic_load_state", "elastic_initial_stretch"]

@@ -43,8 +43,6 @@ named in :mod:`cpmmc_gym.envs.layouts`):
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
@@ -56,7 +54,7 @@ from ..finite import is_finite
 from ..status import INVALID_ACTION, OK
 from .layouts import (
     C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T,
-    I_TENSION_MARGIN, N_SCALARS, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT,
+    I_TENSION_MARGIN, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT,
     S_R_LATERAL, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK, info_record_widths, reference_widths,
 )
 from .plant import (
@@ -531,5 +529,5 @@ def _column9(a, col):
     return (a[0, col], a[1, col], a[2, col], a[3, col], a[4, col], a[5, col], a[6, col], a[7, col], a[8, col])
 
 
-__all__ = ["CHUNK", "N_SCALARS", "env_reset_kernel", "env_step_kernel", "env_reset_one", "env_step_one",
+__all__ = ["CHUNK", "env_reset_kernel", "env_step_kernel", "env_reset_one", "env_step_one",
            "info_offsets", "vector_reset_kernel", "vector_step_kernel"]
