@@ -217,6 +217,7 @@ class ActuatorState:
         self._tau = np.full((n, d), np.nan)  # lag state tau_k; NaN while uninitialised
         self._fresh = np.ones(n, dtype=bool)  # uninitialised: the next apply starts in steady state
         self._env_active = np.zeros(n, dtype=bool)
+        self._any_active = False  # _env_active.any(), kept by configure: the envs read it every step
         self._dynamics: list[ActuatorDynamics] = [ActuatorDynamics()] * n
         self._buf = np.empty((n, d))  # scratch for the full-batch path
 
@@ -255,6 +256,7 @@ class ActuatorState:
         self._decay[idx] = decay
         # Active when anything acts in this dof (a cylinder lag does nothing in the 6-input model).
         self._env_active[idx] = bool(np.any(coulomb) or np.any(viscous) or np.any(lag >= _LAG_EPS))
+        self._any_active = bool(self._env_active.any())
         for i in idx:
             self._dynamics[i] = dynamics
 
@@ -275,7 +277,7 @@ class ActuatorState:
     @property
     def active(self) -> bool:
         """Whether any env has a non-identity configuration (the envs skip :meth:`apply` when False)."""
-        return bool(self._env_active.any())
+        return self._any_active
 
     @property
     def lag_state(self) -> np.ndarray:

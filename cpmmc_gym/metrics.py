@@ -78,9 +78,9 @@ def batch_metrics(columns: LogColumns, dt: float, envs: np.ndarray, n_state: np.
         The buffer rows (envs) to summarise.
     n_state, n_step : (M,) int
         Each trial's instants (k + 1, >= 1) and steps (k).
-    log_state : (N, >= k + 1, .) float64
-    log64 : (N, >= k, .) float64
-    log32 : (N, >= k, .) float32 or float64
+    log_state : (>= k + 1, N, .) float64 (time major, as the envs' buffers)
+    log64 : (>= k, N, .) float64
+    log32 : (>= k, N, .) float32 or float64
         The envs' log buffers (:mod:`cpmmc_gym.envs.layouts`).
     ref : (R, >= k + 1, .) float64
         The reference tables; env ``i`` reads ``ref[ref_index[i]]``.
@@ -215,10 +215,12 @@ class _LoggedTrial:
             step64["rope_peak_tension"] = _checked(log, "rope_peak_tension", n1, 3)
             step32["rope_snaps"] = _checked(log, "rope_snaps", n1, 3).astype(np.int64)
             ref["tension_per_kg"] = np.vstack([np.zeros((1, 3)), _checked(log, "quasi_static_tensions", n1, 3)])
+        # the log blocks time major (rows, 1, .) as the envs' buffers; the reference a (1, rows, .) table
         self.state, state_cols = _block(n0, state)
         self.step64, step64_cols = _block(n1, step64)
         self.step32, step32_cols = _block(n1, step32)
-        self.ref, ref_cols = _block(max(n0, n1 + 1), ref)
+        ref_block, ref_cols = _block(max(n0, n1 + 1), ref)
+        self.ref = np.ascontiguousarray(ref_block.transpose(1, 0, 2))
         self.columns = log_columns(state_cols, step64_cols, step32_cols, ref_cols)
 
 
@@ -232,11 +234,11 @@ def _checked(log: Mapping, key: str, rows: int, width: int | None = None) -> np.
 
 
 def _block(rows: int, arrays: dict) -> tuple[np.ndarray, dict]:
-    """A (1, rows, .) float64 block of the 2-D ``arrays`` side by side (each from row 0), and their columns."""
-    out = np.zeros((1, rows, sum(a.shape[1] for a in arrays.values())))
+    """A (rows, 1, .) float64 block of the 2-D ``arrays`` side by side (each from row 0), and their columns."""
+    out = np.zeros((rows, 1, sum(a.shape[1] for a in arrays.values())))
     cols, start = {}, 0
     for name, a in arrays.items():
-        out[0, : a.shape[0], start : start + a.shape[1]] = a
+        out[: a.shape[0], 0, start : start + a.shape[1]] = a
         cols[name] = slice(start, start + a.shape[1])
         start += a.shape[1]
     return out, cols

@@ -230,11 +230,11 @@ def batch_trial_metrics(envs, n_state, n_step, log_state, log64, log32, ref, ref
         The rows of the buffers to summarise.
     n_state, n_step : (M,) int64
         Each trial's number of state rows (instants, >= 1) and of step rows (steps).
-    log_state : (N, >= n_state, .) float64
+    log_state : (>= n_state, N, .) float64
         State blocks (q, q_dot, P at the :data:`COLUMNS` of ``cols``).
-    log64 : (N, >= n_step, .) float64
+    log64 : (>= n_step, N, .) float64
         Step blocks: cable tensions, actuator powers (elastic: rope stretch, peak tension).
-    log32 : (N, >= n_step, .) float32 or float64
+    log32 : (>= n_step, N, .) float32 or float64
         Step blocks: lateral forces, slack flag (> 0: slack) (elastic: rope snaps).
     ref : (R, >= max(n_state, n_step + 1), .) float64
         Reference tables; trial ``envs[j]`` reads ``ref[ref_index[envs[j]]]``.
@@ -259,6 +259,6 @@ def batch_trial_metrics(envs, n_state, n_step, log_state, log64, log32, ref, ref
         of, oi = out_f[j], out_i[j]
         of[:] = 0.0
         oi[:] = 0
-        _trial_metrics(log_state[i], log64[i], log32[i], rt, cols, n_state[j], n_step[j], dof, dt, of, oi)
+        _trial_metrics(log_state[:, i], log64[:, i], log32[:, i], rt, cols, n_state[j], n_step[j], dof, dt, of, oi)
         if elastic:
-            _rope_metrics(log64[i], log32[i], rt, cols, n_step[j], qs_scale[j], dt, of, oi, 3 * dof + 12)
+            _rope_metrics(log64[:, i], log32[:, i], rt, cols, n_step[j], qs_scale[j], dt, of, oi, 3 * dof + 12)

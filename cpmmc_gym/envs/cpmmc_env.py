@@ -355,9 +355,10 @@ class CPMMCEnv(gym.Env):
             self.observation_structure = dict(self._task_obs.layout)
         else:
             self._task_obs = None
-        self._log_state = np.empty((1, K + 1, lay.width(s.state_layout)))  # a batch of one env
-        self._log64 = np.empty((1, max(K, 1), lay.width(s.log_step64_layout)))
-        self._log32 = np.empty((1, max(K, 1), lay.width(s.log_step32_layout)), dtype=np.float32)
+        # a batch of one env, time major as the vector env's (step, env, column)
+        self._log_state = np.empty((K + 1, 1, lay.width(s.state_layout)))
+        self._log64 = np.empty((max(K, 1), 1, lay.width(s.log_step64_layout)))
+        self._log32 = np.empty((max(K, 1), 1, lay.width(s.log_step32_layout)), dtype=np.float32)
         # the kernel's arguments but the state, action, step, disturbance and outputs, bound once
         # writable copies, typed like the vector env's per-thread copies: read-only arrays would make numba
         # compile a second specialization of the whole step kernel tree (cold compile time)
@@ -516,7 +517,7 @@ class CPMMCEnv(gym.Env):
             raise RuntimeError("trial_log() needs a reset() first")
         tables = self._task_tables
         return build_trial_log(
-            self.setup, self._log_state[0], self._log64[0], self._log32[0], self._k, self._termination_reason, self._trial,
+            self.setup, self._log_state[:, 0], self._log64[:, 0], self._log32[:, 0], self._k, self._termination_reason, self._trial,
             self._nominal_mass, plant_mass=self._mass, ref_table=None if tables is None else tables.ref_table,
             times=self._times, extra=None if tables is None else {"task": tables.task.to_dict(),
                                                                  "task_index": tables.index},

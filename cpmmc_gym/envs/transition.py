@@ -35,9 +35,12 @@ named in :mod:`cpmmc_gym.envs.layouts`):
 * ``info`` (N, :func:`~layouts.info_record_layout`): the state record, the
   step record, the desired state at the new k and the ``I_*`` extras; every
   float entry of the env's ``info`` is a view of it.
-* ``log_state`` (N, K + 1, state record), ``log64`` (N, K, :func:`~layouts.log_step64_layout`),
-  ``log32`` (N, K, :func:`~layouts.log_step32_layout`, float32): the trial
-  logs, written row k + 1 (state) and row k (step) when ``record``.
+* ``log_state`` (K + 1, N, state record), ``log64`` (K, N, :func:`~layouts.log_step64_layout`),
+  ``log32`` (K, N, :func:`~layouts.log_step32_layout`, float32): the trial
+  logs, written row k + 1 (state) and row k (step) when ``record``.  Time
+  major: a step writes one contiguous block of rows for all envs (env-major
+  rows, one block per env, are a page apart and cost a TLB miss per env and
+  step); the single env's (K + 1, 1, .) is a batch of one.
 * ``obs`` (N, :func:`~layouts.observation_size`) float32: the observations.
 """
 
@@ -171,7 +174,7 @@ def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_
     info[i, o_extra + I_TENSION_MARGIN] = -settings[C_MIN_TENSION]
     if record:
         for j in range(2 * dof + 3):
-            log_state[i, 0, j] = info[i, o_state + j]
+            log_state[0, i, j] = info[i, o_state + j]
     return code
 
 
@@ -270,21 +273,21 @@ def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, s
     # --- the trial log
     if record:
         for j in range(2 * dof + 3):
-            log_state[i, kk, j] = info[i, j]
+            log_state[kk, i, j] = info[i, j]
         for j in range(dof):
-            log64[i, ki, j] = tau[j]
-            log64[i, ki, dof + j] = d0[j]
-            log64[i, ki, 2 * dof + 3 + j] = tau[j] * v[j]
+            log64[ki, i, j] = tau[j]
+            log64[ki, i, dof + j] = d0[j]
+            log64[ki, i, 2 * dof + 3 + j] = tau[j] * v[j]
         for c in range(3):
-            log64[i, ki, 2 * dof + c] = tension[c]
-            log32[i, ki, c] = lateral[c]
-        log64[i, ki, 3 * dof + 3] = reward
-        log32[i, ki, 3] = 1.0 if slack else 0.0
+            log64[ki, i, 2 * dof + c] = tension[c]
+            log32[ki, i, c] = lateral[c]
+        log64[ki, i, 3 * dof + 3] = reward
+        log32[ki, i, 3] = 1.0 if slack else 0.0
         if elastic:
             for c in range(3):
-                log64[i, ki, 3 * dof + 4 + c] = stretch[c]
-                log64[i, ki, 3 * dof + 7 + c] = peak[c]
-                log32[i, ki, 4 + c] = snaps[c]
+                log64[ki, i, 3 * dof + 4 + c] = stretch[c]
+                log64[ki, i, 3 * dof + 7 + c] = peak[c]
+                log32[ki, i, 4 + c] = snaps[c]
     return code
 
 
@@ -299,7 +302,7 @@ def _working_dist(settings, dof):
 def env_reset_kernel(state, ref, mass, p, actuated, settings, obs, obs_low, obs_high, info_row, log_state, record,
                      rope=None):
     """:func:`env_reset_one` of one env: ``state`` (2, W), ``ref`` (K + 1, .), ``obs`` (n_obs,) float32,
-    ``info_row`` (info record,), ``log_state`` (1, K + 1, .).  Returns the plant's status."""
+    ``info_row`` (info record,), ``log_state`` (K + 1, 1, .).  Returns the plant's status."""
     return env_reset_one(
         0, state.reshape((2, state.shape[1], 1)), ref.reshape((1, ref.shape[0], ref.shape[1])), 0, mass, actuated,
         settings, obs.reshape((1, obs.shape[0])), obs_low, obs_high, info_row.reshape((1, info_row.shape[0])),
@@ -314,7 +317,7 @@ def env_step_kernel(state, action, k, dist, ref, mass, p, actuated, settings, ac
 
     ``state`` (2, W), ``action`` (dof,) float64, ``dist`` (2 n K + 1, dof),
     ``ref`` (K + 1, .), ``obs`` (n_obs,) float32, ``info_row`` (info record,),
-    the logs (1, K + 1, .), (1, K, .).
+    the logs (K + 1, 1, .), (K, 1, .).
     """
     dof = 9 if actuated else 6
     return env_step_one(

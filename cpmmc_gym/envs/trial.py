@@ -478,7 +478,7 @@ def build_trial_log(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarra
     see there.
     """
     return build_trial_logs(
-        setup, log_state[None], log64[None], log32[None], ONE_ENV, np.array([k]), [termination_reason], [trial],
+        setup, log_state[:, None], log64[:, None], log32[:, None], ONE_ENV, np.array([k]), [termination_reason], [trial],
         [payload_mass], ref_tables=None if ref_table is None else [ref_table],
         plant_masses=None if plant_mass is None else [plant_mass], times=times,
         extras=None if extra is None else [extra],
@@ -500,10 +500,10 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
     Parameters
     ----------
     setup : TrialSetup
-    log_state : (N, K + 1, state record) float64
-    log64 : (N, K, float64 step record) float64
-    log32 : (N, K, float32 step record) float32
-        The envs' preallocated buffers (:mod:`cpmmc_gym.envs.layouts`).
+    log_state : (K + 1, N, state record) float64
+    log64 : (K, N, float64 step record) float64
+    log32 : (K, N, float32 step record) float32
+        The envs' preallocated buffers, time major (:mod:`cpmmc_gym.envs.transition`).
     envs, k : (M,) int
         The envs, and the step each one's trial ended at.
     termination_reasons, trials, payload_masses : sequences of length M
@@ -581,11 +581,14 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 
 def _rows_copy(buffer: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
-    """A read-only copy of ``buffer[rows, :n]``, (m, n, .) (one env: a slice's copy, cheaper than fancy indexing)."""
+    """A read-only copy of the first ``n`` steps of envs ``rows`` of a time-major (K, N, .) buffer, as an
+    (m, n, .) view (one env: a slice's copy, cheaper than fancy indexing)."""
     if rows.size == 1:
         i = int(rows[0])
-        return _read_only(buffer[i : i + 1, :n].copy())
-    return _read_only(buffer[rows, :n])
+        return _read_only(buffer[:n, i : i + 1].copy().transpose(1, 0, 2))
+    if rows.size == buffer.shape[1] and np.array_equal(rows, np.arange(rows.size)):  # all envs: one block copy
+        return _read_only(buffer[:n].copy().transpose(1, 0, 2))
+    return _read_only(buffer[:n, rows].transpose(1, 0, 2))
 
 
 def _rope_rows(setup: TrialSetup, lp: np.ndarray, l32: np.ndarray) -> dict:

@@ -287,9 +287,10 @@ class CPMMCVectorEnv(VectorEnv):
         self._reasons = np.full(N, None, dtype=object)
         # per-env trial logs, preallocated once (the kernel writes its rows into them)
         K = self.n_steps if self.record_log else 0
-        self._log_state = np.zeros((N, K + 1, lay.width(s.state_layout)))
-        self._log64 = np.zeros((N, max(K, 1), lay.width(s.log_step64_layout)))
-        self._log32 = np.zeros((N, max(K, 1), lay.width(s.log_step32_layout)), dtype=np.float32)
+        # time major (step, env, column): a step writes one contiguous block (transition module docstring)
+        self._log_state = np.zeros((K + 1, N, lay.width(s.state_layout)))
+        self._log64 = np.zeros((max(K, 1), N, lay.width(s.log_step64_layout)))
+        self._log32 = np.zeros((max(K, 1), N, lay.width(s.log_step32_layout)), dtype=np.float32)
         self._threads_args = None
         self._build_views()
 
