@@ -705,6 +705,16 @@ def forward_dynamics_soa(q, qdot, tau, mass, p, actuated, qddot, status):
 
 
 # ------------------------------------------------------------ load motion
+@njit(**_LLVM_INLINE)
+def _load_motion(q, v, k, actuated):
+    """The body of :func:`load_motion`, inlined by LLVM (also into the SIMD loop of :func:`_block_load_motion_loop`)."""
+    g0, g1, g2, P, Pd, _, geometry_code = _load_kinematics(q, v, k, actuated)
+    code = _where(is_finite(Pd[0]) & is_finite(Pd[1]) & is_finite(Pd[2]), OK, NON_FINITE)
+    tips = (g0[7], g0[8], g0[9], g1[7], g1[8], g1[9], g2[7], g2[8], g2[9])
+    headings = (g0[0], g0[1], g1[0], g1[1], g2[0], g2[1])
+    return P, Pd, tips, headings, _first_failure(geometry_code, code)
+
+
 @njit(**FAST_JIT_OPTIONS)
 def load_motion(q, v, k, actuated):
     """The load's position and velocity of one state, ((P_x, P_y, P_z), (P_dot...), tips, status).
@@ -712,11 +722,86 @@ def load_motion(q, v, k, actuated):
     The first half of :func:`accelerations` (:func:`_load_kinematics`),
     with the same checks in the same order, and P_dot finite.  ``tips`` is the 9-tuple (A_0, A_1, A_2) and
     ``headings`` below (cos, sin of psi_i + phi_i) serve the lateral forces.
-    Returns (P, P_dot, tips, headings, status).
+    Returns (P, P_dot, tips, headings, status).  :func:`block_load_motion` is the same function on a block
+    of states, vectorised.
     """
-    g0, g1, g2, P, Pd, _, geometry_code = _load_kinematics(q, v, k, actuated)
-    code = _where(is_finite(Pd[0]) & is_finite(Pd[1]) & is_finite(Pd[2]), OK, NON_FINITE)
-    tips = (g0[7], g0[8], g0[9], g1[7], g1[8], g1[9], g2[7], g2[8], g2[9])
-    headings = (g0[0], g0[1], g1[0], g1[1], g2[0], g2[1])
-    return P, Pd, tips, headings, _first_failure(geometry_code, code)
+    return _load_motion(q, v, k, actuated)
+
+
+# rows of the load-motion block scratch (SIMD_WIDTH entries each): the state, the constants, then the
+# results in the order of :func:`load_motion`'s (P, P_dot, tips, headings, status)
+M_X = 0
+M_V = 9
+M_K = 18
+M_P = M_K + N_CONST
+M_PD = M_P + 3
+M_TIPS = M_PD + 3
+M_HEADINGS = M_TIPS + 9
+M_CODE = M_HEADINGS + 6
+M_ROWS = M_CODE + 1
+#: rows of a load-motion result column (:func:`cpmmc_gym.integrator.load_motion_chunk`): P, P_dot, tips, headings, status
+N_MOTION = M_ROWS - M_P
+
+
+@njit(**_LLVM_INLINE)
+def _block_load_motion_loop(b, actuated):
+    """:func:`load_motion` of every state of the block scratch ``b`` (rows M_*), one inlined body per state."""
+    w = SIMD_WIDTH
+    for i in range(w):
+        q = (
+            b[M_X * w + i], b[(M_X + 1) * w + i], b[(M_X + 2) * w + i], b[(M_X + 3) * w + i],
+            b[(M_X + 4) * w + i], b[(M_X + 5) * w + i], b[(M_X + 6) * w + i], b[(M_X + 7) * w + i],
+            b[(M_X + 8) * w + i],
+        )
+        v = (
+            b[M_V * w + i], b[(M_V + 1) * w + i], b[(M_V + 2) * w + i], b[(M_V + 3) * w + i],
+            b[(M_V + 4) * w + i], b[(M_V + 5) * w + i], b[(M_V + 6) * w + i], b[(M_V + 7) * w + i],
+            b[(M_V + 8) * w + i],
+        )
+        k = PlantConstants(
+            b[M_K * w + i], b[(M_K + 1) * w + i], b[(M_K + 2) * w + i], b[(M_K + 3) * w + i], b[(M_K + 4) * w + i],
+            b[(M_K + 5) * w + i], b[(M_K + 6) * w + i], b[(M_K + 7) * w + i], b[(M_K + 8) * w + i],
+            b[(M_K + 9) * w + i], b[(M_K + 10) * w + i], b[(M_K + 11) * w + i], b[(M_K + 12) * w + i],
+            b[(M_K + 13) * w + i], b[(M_K + 14) * w + i], b[(M_K + 15) * w + i], b[(M_K + 16) * w + i],
+            b[(M_K + 17) * w + i], b[(M_K + 18) * w + i], b[(M_K + 19) * w + i], b[(M_K + 20) * w + i],
+            b[(M_K + 21) * w + i], b[(M_K + 22) * w + i], b[(M_K + 23) * w + i],
+        )
+        P, Pd, tips, headings, code = _load_motion(q, v, k, actuated)
+        b[M_P * w + i] = P[0]
+        b[(M_P + 1) * w + i] = P[1]
+        b[(M_P + 2) * w + i] = P[2]
+        b[M_PD * w + i] = Pd[0]
+        b[(M_PD + 1) * w + i] = Pd[1]
+        b[(M_PD + 2) * w + i] = Pd[2]
+        b[M_TIPS * w + i] = tips[0]
+        b[(M_TIPS + 1) * w + i] = tips[1]
+        b[(M_TIPS + 2) * w + i] = tips[2]
+        b[(M_TIPS + 3) * w + i] = tips[3]
+        b[(M_TIPS + 4) * w + i] = tips[4]
+        b[(M_TIPS + 5) * w + i] = tips[5]
+        b[(M_TIPS + 6) * w + i] = tips[6]
+        b[(M_TIPS + 7) * w + i] = tips[7]
+        b[(M_TIPS + 8) * w + i] = tips[8]
+        b[M_HEADINGS * w + i] = headings[0]
+        b[(M_HEADINGS + 1) * w + i] = headings[1]
+        b[(M_HEADINGS + 2) * w + i] = headings[2]
+        b[(M_HEADINGS + 3) * w + i] = headings[3]
+        b[(M_HEADINGS + 4) * w + i] = headings[4]
+        b[(M_HEADINGS + 5) * w + i] = headings[5]
+        b[M_CODE * w + i] = float(code)
+
+
+@njit(**_INLINE)
+def block_load_motion(b, actuated):
+    """:func:`load_motion` of the SIMD_WIDTH states of the flat (M_ROWS * SIMD_WIDTH,) scratch ``b``, vectorised.
+
+    Reads the rows M_X, M_V (9 each; zeros in the l_c rows of the 6-input
+    model) and M_K; writes P, P_dot, the tips, the headings and the status
+    (as a float, exact) into the rows M_P .. M_CODE.  One loop per variant,
+    as :func:`block_accelerations`.
+    """
+    if actuated:
+        _block_load_motion_loop(b, bool(1))
+    else:
+        _block_load_motion_loop(b, bool(0))
 

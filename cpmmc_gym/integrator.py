@@ -66,9 +66,16 @@ from .closed_form import (
     B_X,
     B_XS,
     BLOCK_ROWS,
+    M_K,
+    M_P,
+    M_ROWS,
+    M_V,
+    M_X,
     N_CONST,
+    N_MOTION,
     SIMD_WIDTH,
     block_accelerations,
+    block_load_motion,
     load_state,
     plant_constants,
     rk4_substep,
@@ -76,7 +83,8 @@ from .closed_form import (
 )
 from .kinematics import NON_FINITE, OK  # noqa: F401  (re-exported status codes)
 
-__all__ = ["rk4_step_kernel", "rk4_step_soa", "rk4_chunk", "fill_constants", "N_CONST", "SOA_CHUNK"]
+__all__ = ["rk4_step_kernel", "rk4_step_soa", "rk4_chunk", "load_motion_chunk", "fill_constants", "N_CONST",
+           "N_MOTION", "SOA_CHUNK"]
 
 
 # ------------------------------------------------------------- one state
@@ -215,6 +223,57 @@ add_symbol(_BLOCK_STEP_SYMBOL, _block_rk4_step_c.address)
 
 #: ``block_rk4_step(b.ctypes, h, actuated, SIMD_WIDTH)`` in numba code: :func:`_block_rk4_step` on the scratch ``b``
 block_rk4_step = types.ExternalFunction(_BLOCK_STEP_SYMBOL, _BLOCK_STEP_SIGNATURE)
+
+
+def _block_load_motion(ptr, actuated):
+    """:func:`cpmmc_gym.closed_form.block_load_motion` on the flat (M_ROWS * SIMD_WIDTH,) scratch at ``ptr``."""
+    block_load_motion(carray(ptr, (M_ROWS * SIMD_WIDTH,)), actuated)
+
+
+# compiled once and called by symbol, as the block step (above)
+_LOAD_MOTION_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean)
+_block_load_motion_c = cfunc(_LOAD_MOTION_SIGNATURE, **FAST_CFUNC_OPTIONS)(_block_load_motion)
+_LOAD_MOTION_SYMBOL = "cpmmc_gym_integrator_block_load_motion_v1"
+add_symbol(_LOAD_MOTION_SYMBOL, _block_load_motion_c.address)
+block_load_motion_call = types.ExternalFunction(_LOAD_MOTION_SYMBOL, _LOAD_MOTION_SIGNATURE)
+
+
+@njit(**FAST_JIT_OPTIONS)
+def load_motion_chunk(x, v, kc, actuated, out) -> None:
+    """:func:`cpmmc_gym.closed_form.load_motion` of a chunk of states, vectorised over the states.
+
+    The batch form of the per-state function, callable from numba kernels
+    (the vector env's report on its chunk of envs, :mod:`cpmmc_gym.envs.transition`).
+
+    Parameters
+    ----------
+    x, v : (9, C) float64 arrays
+        Coordinates and velocities (rows 6-8 are not read in the 6-input model).
+    kc : (N_CONST, C) float64 array
+        Plant constants per state (:func:`fill_constants`).
+    actuated : bool
+        9-input model.
+    out : (N_MOTION, C) float64 array
+        Receives per state P (rows 0-2), P_dot (3-5), the tips A_0, A_1, A_2
+        (6-14), the headings' cos and sin (15-20) and the status (row 21,
+        as a float), the results of ``load_motion``.
+    """
+    w = SIMD_WIDTH
+    dof = 9 if actuated else 6
+    n_cols = x.shape[1]
+    b = np.zeros(M_ROWS * w)
+    for c0 in range(0, n_cols, w):
+        n = min(w, n_cols - c0)
+        for i in range(n):
+            for j in range(9):
+                b[(M_X + j) * w + i] = x[j, c0 + i] if j < dof else 0.0
+                b[(M_V + j) * w + i] = v[j, c0 + i] if j < dof else 0.0
+            for j in range(N_CONST):
+                b[(M_K + j) * w + i] = kc[j, c0 + i]
+        block_load_motion_call(b.ctypes, actuated)
+        for i in range(n):
+            for j in range(N_MOTION):
+                out[j, c0 + i] = b[(M_P + j) * w + i]
 
 
 @njit(**FAST_JIT_OPTIONS)

@@ -175,3 +175,35 @@ def test_fill_constants_are_the_plant_constants():
     fill_constants(p, kc, 1)
     np.testing.assert_array_equal(kc[:, 1], np.array(plant_constants(p)))
     assert (kc[:, [0, 2]] == 0.0).all()
+
+
+def test_load_motion_chunk_equals_the_per_state_load_motion(model, configs, rng):
+    """The vectorised load motion (the vector env's report) against closed_form.load_motion state by state,
+    valid states with per-state plants and the invalid ones of bad_states, with their status codes."""
+    from cpmmc_gym.closed_form import load_motion, plant_constants
+    from cpmmc_gym.integrator import N_MOTION, load_motion_chunk
+
+    act = model.params.luffing == "actuated"
+    q, qd, _, _ = random_states(model, configs, rng)
+    cases = bad_states(model, configs[0])
+    q = np.vstack([q, [c[0] for c in cases]])
+    qd = np.vstack([qd, [c[1] for c in cases]])
+    n, dof = q.shape  # spans SIMD blocks, not a multiple of one
+    plants = _plants(model, n, rng)
+    kc = np.empty((N_CONST, n))
+    for i in range(n):
+        fill_constants(plants[i], kc, i)
+    out = np.full((N_MOTION, n), np.nan)
+    load_motion_chunk(_soa9(q, dof), _soa9(qd, dof), kc, act, out)
+    pad = (0.0,) * (9 - dof)
+    for i in range(n):
+        P, Pd, tips, headings, code = load_motion(tuple(q[i]) + pad, tuple(qd[i]) + pad, plant_constants(plants[i]),
+                                                  act)
+        assert out[21, i] == code, (i, out[21, i], code)
+        if code == OK:
+            ref = np.array(P + Pd + tips + headings)
+            np.testing.assert_allclose(out[:21, i], ref, rtol=1e-12, atol=1e-12)
+    assert (out[21, : n - len(cases)] == OK).all()
+    for k, (_, _, code) in enumerate(cases):
+        if code is not None:
+            assert out[21, n - len(cases) + k] == code

@@ -100,6 +100,23 @@ def rigid_integrate(x, v, tau, dist, t, row0, n_substeps, h, mass, k, actuated):
 def rigid_plant_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, k, actuated):
     """What the rigid plant reports of a step from (x, v) that integration took to (x1, v1) with ``code``.
 
+    :func:`rigid_report` with the load's motion at the step's start and end
+    from :func:`cpmmc_gym.closed_form.load_motion` (the end's only when it
+    is read).  ``k`` are the plant constants.  The vector env computes the
+    two motions for a chunk of envs at once
+    (:func:`cpmmc_gym.integrator.load_motion_chunk`) and calls
+    :func:`rigid_report` itself.
+    """
+    start = load_motion(x, v, k, actuated)
+    valid = (code == OK) & (start[4] == OK)
+    end = load_motion(x1, v1, k, actuated) if valid else start
+    return rigid_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, start, end, actuated)
+
+
+@njit(**ENV_JIT_OPTIONS)
+def rigid_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, start, end, actuated):
+    """The rigid plant's report of a step, given the load's motion at its start and end.
+
     Parameters
     ----------
     x, v, tau : 9-tuples
@@ -109,7 +126,10 @@ def rigid_plant_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, k, ac
     x1, v1, code : 9-tuples, int
         The integrator's result (:func:`rigid_integrate`, or a column of
         :func:`cpmmc_gym.integrator.rk4_chunk`).
-    k : PlantConstants
+    start, end : tuples
+        :func:`cpmmc_gym.closed_form.load_motion` of (x, v) and of (x1, v1)
+        (P, P_dot, tips, headings, status); ``end`` is read only if the
+        start and the step are valid.
 
     Returns
     -------
@@ -123,7 +143,7 @@ def rigid_plant_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, k, ac
         largest |F_lat| and the rope fields (zero).
     """
     d0 = dist_sample(dist, t, row0, actuated)
-    P0, _, tips, headings, code0 = load_motion(x, v, k, actuated)
+    P0, Pd0, tips, headings, code0 = start
     tmin = math.inf
     for s in range(2 * n_substeps + 1):
         for i in range(3):
@@ -132,12 +152,15 @@ def rigid_plant_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, k, ac
     lateral = _lateral_forces(x, P0, tips, headings, tension)
     lat_max = max(abs(lateral[0]), max(abs(lateral[1]), abs(lateral[2])))
     code = code if code0 == OK else code0
+    P1 = P0
+    Pd1 = Pd0
     if code == OK:
-        P1, Pd1, code = rigid_load_state(x1, v1, k, actuated)
+        P1, Pd1, code = end[0], end[1], end[4]
     if code != OK:  # invalid state: back to the last valid one, the start of the step
         x1 = x
         v1 = v
-        P1, Pd1, code0 = rigid_load_state(x, v, k, actuated)
+        P1 = P0
+        Pd1 = Pd0
         if code0 != OK:  # only if the step was *given* an invalid state (the envs never hold one)
             P1 = NAN3
             Pd1 = NAN3
@@ -209,5 +232,5 @@ def elastic_initial_stretch(l, ld, tension_per_kg, mass, ea):
     return l * f, ld * f
 
 
-__all__ = ["dist_sample", "rigid_load_state", "rigid_integrate", "rigid_plant_report", "elastic_plant_step",
+__all__ = ["dist_sample", "rigid_load_state", "rigid_integrate", "rigid_plant_report", "rigid_report", "elastic_plant_step",
            "elastic_load_state", "elastic_initial_stretch"]

@@ -51,7 +51,7 @@ from numba import njit, prange
 
 from ..closed_form import N_CONST, plant_constants
 from ..elastic import rope_constants
-from ..integrator import fill_constants, rk4_chunk
+from ..integrator import N_MOTION, fill_constants, load_motion_chunk, rk4_chunk
 from ..params import IDX_ROPE_EA
 from ..finite import is_finite
 from ..status import INVALID_ACTION, OK
@@ -62,7 +62,7 @@ from .layouts import (
 )
 from .plant import (
     elastic_initial_stretch, elastic_load_state, elastic_plant_step, rigid_integrate, rigid_load_state,
-    rigid_plant_report,
+    rigid_plant_report, rigid_report,
 )
 from .task import action_is_finite, apply_action, observe, terminate_and_reward
 
@@ -425,8 +425,10 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
 
     Envs that ended on the previous step restart (:func:`env_reset_one`).
     The rigid plant integrates the others together, vectorised over the
-    chunk (:func:`cpmmc_gym.integrator.rk4_chunk`), between the per-env
-    action and the per-env report (:func:`plant.rigid_plant_report`,
+    chunk (:func:`cpmmc_gym.integrator.rk4_chunk`), and takes the load's
+    motion at the step's start and end the same way
+    (:func:`cpmmc_gym.integrator.load_motion_chunk`), between the per-env
+    action and the per-env report (:func:`plant.rigid_report`,
     :func:`env_report_one`); the elastic plant steps each env
     (:func:`env_step_one`).  Each env's plant constants come from its row of
     ``p`` (once per chunk when the envs share one).
@@ -465,6 +467,8 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
         ms = np.empty(m)
         kcs = np.empty((N_CONST, m))
         status = np.empty(m, dtype=np.int64)
+        filled = False
+        first = 0
         for i in range(c0, c1):
             col = i - c0
             status[col] = -1  # not stepped: carried unchanged
@@ -478,11 +482,23 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
                 for s_ in range(rows + 1):
                     ds[s_, j, col] = dist[dist_index[i], rows * k[i] + s_, j]
             ms[col] = mass[i]
-            if not shared:
+            if shared:  # one plant: its constants made once per chunk, copied per env
+                if not filled:
+                    fill_constants(p_c, kcs, col)
+                    first = col
+                    filled = True
+                for j in range(N_CONST):
+                    kcs[j, col] = kcs[j, first]
+            else:
                 _copy_row(p, p_index[i], p_c)
-            fill_constants(p_c, kcs, col)
+                fill_constants(p_c, kcs, col)
             status[col] = OK
+        # the load's motion at the step's start and end, for the report: vectorised over the chunk as well
+        start = np.empty((N_MOTION, m))
+        end = np.empty((N_MOTION, m))
+        load_motion_chunk(xs, vs, kcs, actuated, start)
         rk4_chunk(xs, vs, taus, ds, ms, kcs, status, actuated, h, n_sub)
+        load_motion_chunk(xs, vs, kcs, actuated, end)
     else:
         dist_k = _working_dist(settings, dof)
     # --- per env: the report (rigid), or the whole step (elastic)
@@ -500,8 +516,9 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
             x = _state_column(state, 0, i, actuated)
             v = _state_column(state, 1, i, actuated)
             tau, clip = apply_action(actions, i, action_limit, actuated)
-            res = rigid_plant_report(x, v, tau, dist, dist_index[i], rows * ki, n_sub, _column9(xs, col),
-                                     _column9(vs, col), status[col], kc, actuated)
+            res = rigid_report(x, v, tau, dist, dist_index[i], rows * ki, n_sub, _column9(xs, col),
+                               _column9(vs, col), status[col], _motion_column(start, col),
+                               _motion_column(end, col), actuated)
             code = env_report_one(i, res, v, tau, clip, state, ki, ref, ref_index[i], mass[i], actuated, settings,
                                   action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state,
                                   log64, log32, False)
@@ -524,6 +541,18 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
         pending[i] = term | trunc
         n_ended += term | trunc
     return n_ended
+
+
+@njit(**ENV_JIT_OPTIONS)
+def _motion_column(a, col):
+    """Column ``col`` of a (N_MOTION, C) :func:`~cpmmc_gym.integrator.load_motion_chunk` result, as
+    :func:`~cpmmc_gym.closed_form.load_motion` returns it: (P, P_dot, tips, headings, status)."""
+    return (
+        (a[0, col], a[1, col], a[2, col]), (a[3, col], a[4, col], a[5, col]),
+        (a[6, col], a[7, col], a[8, col], a[9, col], a[10, col], a[11, col], a[12, col], a[13, col], a[14, col]),
+        (a[15, col], a[16, col], a[17, col], a[18, col], a[19, col], a[20, col]),
+        int(a[21, col]),
+    )
 
 
 @njit(**ENV_JIT_OPTIONS)
