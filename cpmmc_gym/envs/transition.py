@@ -35,9 +35,12 @@ named in :mod:`cpmmc_gym.envs.layouts`):
 * ``info`` (N, :func:`~layouts.info_record_layout`): the state record, the
   step record, the desired state at the new k and the ``I_*`` extras; every
   float entry of the env's ``info`` is a view of it.
-* ``log_state`` (N, K + 1, state record), ``log64`` (N, K, :func:`~layouts.log_step64_layout`),
-  ``log32`` (N, K, :func:`~layouts.log_step32_layout`, float32): the trial
-  logs, written row k + 1 (state) and row k (step) when ``record``.
+* ``log_state`` (K + 1, N, state record), ``log64`` (K, N, :func:`~layouts.log_step64_layout`),
+  ``log32`` (K, N, :func:`~layouts.log_step32_layout`, float32): the trial
+  logs, written row k + 1 (state) and row k (step) when ``record``.  Time
+  major: a step writes one contiguous block of rows for all envs (env-major
+  rows, one block per env, are a page apart and cost a TLB miss per env and
+  step); the single env's (K + 1, 1, .) is a batch of one.
 * ``obs`` (N, :func:`~layouts.observation_size`) float32: the observations.
 """
 
@@ -48,7 +51,7 @@ from numba import njit, prange
 
 from ..closed_form import N_CONST, plant_constants
 from ..elastic import rope_constants
-from ..integrator import fill_constants, rk4_chunk
+from ..integrator import N_MOTION, fill_constants, load_motion_chunk, rk4_chunk
 from ..params import IDX_ROPE_EA
 from ..finite import is_finite
 from ..status import INVALID_ACTION, OK
@@ -59,7 +62,7 @@ from .layouts import (
 )
 from .plant import (
     elastic_initial_stretch, elastic_load_state, elastic_plant_step, rigid_integrate, rigid_load_state,
-    rigid_plant_report,
+    rigid_plant_report, rigid_report,
 )
 from .task import action_is_finite, apply_action, observe, terminate_and_reward
 
@@ -171,7 +174,7 @@ def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_
     info[i, o_extra + I_TENSION_MARGIN] = -settings[C_MIN_TENSION]
     if record:
         for j in range(2 * dof + 3):
-            log_state[i, 0, j] = info[i, o_state + j]
+            log_state[0, i, j] = info[i, o_state + j]
     return code
 
 
@@ -270,21 +273,21 @@ def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, s
     # --- the trial log
     if record:
         for j in range(2 * dof + 3):
-            log_state[i, kk, j] = info[i, j]
+            log_state[kk, i, j] = info[i, j]
         for j in range(dof):
-            log64[i, ki, j] = tau[j]
-            log64[i, ki, dof + j] = d0[j]
-            log64[i, ki, 2 * dof + 3 + j] = tau[j] * v[j]
+            log64[ki, i, j] = tau[j]
+            log64[ki, i, dof + j] = d0[j]
+            log64[ki, i, 2 * dof + 3 + j] = tau[j] * v[j]
         for c in range(3):
-            log64[i, ki, 2 * dof + c] = tension[c]
-            log32[i, ki, c] = lateral[c]
-        log64[i, ki, 3 * dof + 3] = reward
-        log32[i, ki, 3] = 1.0 if slack else 0.0
+            log64[ki, i, 2 * dof + c] = tension[c]
+            log32[ki, i, c] = lateral[c]
+        log64[ki, i, 3 * dof + 3] = reward
+        log32[ki, i, 3] = 1.0 if slack else 0.0
         if elastic:
             for c in range(3):
-                log64[i, ki, 3 * dof + 4 + c] = stretch[c]
-                log64[i, ki, 3 * dof + 7 + c] = peak[c]
-                log32[i, ki, 4 + c] = snaps[c]
+                log64[ki, i, 3 * dof + 4 + c] = stretch[c]
+                log64[ki, i, 3 * dof + 7 + c] = peak[c]
+                log32[ki, i, 4 + c] = snaps[c]
     return code
 
 
@@ -299,7 +302,7 @@ def _working_dist(settings, dof):
 def env_reset_kernel(state, ref, mass, p, actuated, settings, obs, obs_low, obs_high, info_row, log_state, record,
                      rope=None):
     """:func:`env_reset_one` of one env: ``state`` (2, W), ``ref`` (K + 1, .), ``obs`` (n_obs,) float32,
-    ``info_row`` (info record,), ``log_state`` (1, K + 1, .).  Returns the plant's status."""
+    ``info_row`` (info record,), ``log_state`` (K + 1, 1, .).  Returns the plant's status."""
     return env_reset_one(
         0, state.reshape((2, state.shape[1], 1)), ref.reshape((1, ref.shape[0], ref.shape[1])), 0, mass, actuated,
         settings, obs.reshape((1, obs.shape[0])), obs_low, obs_high, info_row.reshape((1, info_row.shape[0])),
@@ -314,7 +317,7 @@ def env_step_kernel(state, action, k, dist, ref, mass, p, actuated, settings, ac
 
     ``state`` (2, W), ``action`` (dof,) float64, ``dist`` (2 n K + 1, dof),
     ``ref`` (K + 1, .), ``obs`` (n_obs,) float32, ``info_row`` (info record,),
-    the logs (1, K + 1, .), (1, K, .).
+    the logs (K + 1, 1, .), (K, 1, .).
     """
     dof = 9 if actuated else 6
     return env_step_one(
@@ -422,8 +425,10 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
 
     Envs that ended on the previous step restart (:func:`env_reset_one`).
     The rigid plant integrates the others together, vectorised over the
-    chunk (:func:`cpmmc_gym.integrator.rk4_chunk`), between the per-env
-    action and the per-env report (:func:`plant.rigid_plant_report`,
+    chunk (:func:`cpmmc_gym.integrator.rk4_chunk`), and takes the load's
+    motion at the step's start and end the same way
+    (:func:`cpmmc_gym.integrator.load_motion_chunk`), between the per-env
+    action and the per-env report (:func:`plant.rigid_report`,
     :func:`env_report_one`); the elastic plant steps each env
     (:func:`env_step_one`).  Each env's plant constants come from its row of
     ``p`` (once per chunk when the envs share one).
@@ -462,6 +467,8 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
         ms = np.empty(m)
         kcs = np.empty((N_CONST, m))
         status = np.empty(m, dtype=np.int64)
+        filled = False
+        first = 0
         for i in range(c0, c1):
             col = i - c0
             status[col] = -1  # not stepped: carried unchanged
@@ -475,11 +482,23 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
                 for s_ in range(rows + 1):
                     ds[s_, j, col] = dist[dist_index[i], rows * k[i] + s_, j]
             ms[col] = mass[i]
-            if not shared:
+            if shared:  # one plant: its constants made once per chunk, copied per env
+                if not filled:
+                    fill_constants(p_c, kcs, col)
+                    first = col
+                    filled = True
+                for j in range(N_CONST):
+                    kcs[j, col] = kcs[j, first]
+            else:
                 _copy_row(p, p_index[i], p_c)
-            fill_constants(p_c, kcs, col)
+                fill_constants(p_c, kcs, col)
             status[col] = OK
+        # the load's motion at the step's start and end, for the report: vectorised over the chunk as well
+        start = np.empty((N_MOTION, m))
+        end = np.empty((N_MOTION, m))
+        load_motion_chunk(xs, vs, kcs, actuated, start)
         rk4_chunk(xs, vs, taus, ds, ms, kcs, status, actuated, h, n_sub)
+        load_motion_chunk(xs, vs, kcs, actuated, end)
     else:
         dist_k = _working_dist(settings, dof)
     # --- per env: the report (rigid), or the whole step (elastic)
@@ -497,8 +516,9 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
             x = _state_column(state, 0, i, actuated)
             v = _state_column(state, 1, i, actuated)
             tau, clip = apply_action(actions, i, action_limit, actuated)
-            res = rigid_plant_report(x, v, tau, dist, dist_index[i], rows * ki, n_sub, _column9(xs, col),
-                                     _column9(vs, col), status[col], kc, actuated)
+            res = rigid_report(x, v, tau, dist, dist_index[i], rows * ki, n_sub, _column9(xs, col),
+                               _column9(vs, col), status[col], _motion_column(start, col),
+                               _motion_column(end, col), actuated)
             code = env_report_one(i, res, v, tau, clip, state, ki, ref, ref_index[i], mass[i], actuated, settings,
                                   action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state,
                                   log64, log32, False)
@@ -521,6 +541,18 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
         pending[i] = term | trunc
         n_ended += term | trunc
     return n_ended
+
+
+@njit(**ENV_JIT_OPTIONS)
+def _motion_column(a, col):
+    """Column ``col`` of a (N_MOTION, C) :func:`~cpmmc_gym.integrator.load_motion_chunk` result, as
+    :func:`~cpmmc_gym.closed_form.load_motion` returns it: (P, P_dot, tips, headings, status)."""
+    return (
+        (a[0, col], a[1, col], a[2, col]), (a[3, col], a[4, col], a[5, col]),
+        (a[6, col], a[7, col], a[8, col], a[9, col], a[10, col], a[11, col], a[12, col], a[13, col], a[14, col]),
+        (a[15, col], a[16, col], a[17, col], a[18, col], a[19, col], a[20, col]),
+        int(a[21, col]),
+    )
 
 
 @njit(**ENV_JIT_OPTIONS)
