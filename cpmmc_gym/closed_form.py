@@ -39,10 +39,10 @@ Two ways of running it, one implementation:
 * **scalar**: :func:`accelerations_call`, one out-of-line compiled copy,
   called four times per RK4 step by :func:`rk4_substep` (the single-state
   kernels) and by the forward-dynamics kernels below;
-* **SIMD**: :func:`block_accelerations`, a loop over a block of SIMD_WIDTH
-  states whose body is one inlined :func:`accelerations`, which LLVM
-  vectorises (the batch RK4 of :func:`cpmmc_gym.integrator.rk4_chunk` calls
-  it once per stage).
+* **SIMD**: :func:`block_rk4_stage`, a loop over a block of SIMD_WIDTH
+  states whose body is one inlined :func:`accelerations` and its RK4 stage
+  update, which LLVM vectorises (the batch RK4 of
+  :func:`cpmmc_gym.integrator.rk4_chunk` calls it once per stage).
 
 What makes that loop vectorisable: no call and no branch on per-state data
 inside it.  The helpers and :func:`accelerations` are inlined by LLVM
@@ -442,7 +442,7 @@ def accelerations_call(q, v, f, mass, k, actuated):
 
     :func:`accelerations` itself is inlined by LLVM wherever it is called
     (``forceinline``: that is how its body gets into the vectorised loop of
-    :func:`block_accelerations`); the scalar RK4 step calls it four times and
+    :func:`block_rk4_stage`); the scalar RK4 step calls it four times and
     would otherwise hold, and compile, four copies.  The same function, one
     copy.
     """
@@ -572,30 +572,52 @@ B_TAU = 18  # control tau (zero-order hold)
 B_D0 = 27  # disturbance at t, t + h/2, t + h
 B_DM = 36
 B_D1 = 45
-B_XS = 54  # stage position, input of block_accelerations
-B_VS = 63  # stage velocity, input
-B_FS = 72  # stage force tau + disturbance, input
-B_A = 81  # stage acceleration, output
-B_KX = 90  # RK4 weighted sums of the stage velocities
-B_KV = 99  # RK4 weighted sums of the stage accelerations
-B_K = 108  # N_CONST rows: the plant constants per state
+B_XS = 54  # stage position: input of a stage, then the next stage's (after the last: the step's result)
+B_VS = 63  # stage velocity, likewise
+B_FS = 72  # stage force tau + disturbance, likewise
+B_KX = 81  # RK4 weighted sums of the stage velocities
+B_KV = 90  # RK4 weighted sums of the stage accelerations
+B_K = 99  # N_CONST rows: the plant constants per state
 B_MASS = B_K + N_CONST  # payload mass per state
 B_CODE = B_MASS + 1  # status code per state as a float (exact): the one array, so no alias check
-BLOCK_ROWS = B_CODE + 1
+B_COEF = B_CODE + 1  # one row, not per state: per stage s, entry 2 s the weight of the sums, 2 s + 1 c
+BLOCK_ROWS = B_COEF + 1
 
 
 @njit(**_LLVM_INLINE)
-def _block_loop(b, actuated):
-    """The loop of :func:`block_accelerations`: one :func:`accelerations` body per state, inlined by LLVM.
+def _stage_update(b, i, j, a, weight, c):
+    """Coordinate j of state i after an RK4 stage whose acceleration is ``a`` (:func:`block_rk4_stage`).
+
+    The sums kx += weight v_s, kv += weight a_s, and the next stage's state
+    x + c v_s, v + c a_s: the formulas of :func:`rk4_substep`.
+    """
+    w = SIMD_WIDTH
+    vs = b[(B_VS + j) * w + i]
+    b[(B_KX + j) * w + i] = b[(B_KX + j) * w + i] + weight * vs
+    b[(B_KV + j) * w + i] = b[(B_KV + j) * w + i] + weight * a
+    b[(B_XS + j) * w + i] = b[(B_X + j) * w + i] + c * vs
+    b[(B_VS + j) * w + i] = b[(B_V + j) * w + i] + c * a
+
+
+@njit(**_LLVM_INLINE)
+def _block_loop(b, actuated, stage):
+    """The loop of :func:`block_rk4_stage`: one :func:`accelerations` body and its stage update per state,
+    inlined by LLVM.
 
     All SIMD_WIDTH columns, used or not: a constant trip count, a multiple of
     any vector width, leaves LLVM no scalar remainder loop (a second copy of
     the body); an unused column holds finite values or garbage that nobody
     reads.  Rows 6-8 of the 9-row groups are read in the 6-input model too:
     they hold zeros there.  The loads are written out: numba's IR inliner
-    costs seconds of compile time on helper functions here.
+    costs seconds of compile time on helper functions here.  The stage's
+    coefficients are read from the scratch (row B_COEF, written by the
+    caller) and enter as plain factors, no select: a select on a stage flag
+    would let LLVM unswitch the loop, one copy of the inlined body per flag
+    value.
     """
     w = SIMD_WIDTH
+    weight = b[B_COEF * w + 2 * stage]
+    c = b[B_COEF * w + 2 * stage + 1]
     for i in range(w):
         q = (
             b[B_XS * w + i], b[(B_XS + 1) * w + i], b[(B_XS + 2) * w + i], b[(B_XS + 3) * w + i],
@@ -620,40 +642,45 @@ def _block_loop(b, actuated):
             b[(B_K + 17) * w + i], b[(B_K + 18) * w + i], b[(B_K + 19) * w + i], b[(B_K + 20) * w + i],
             b[(B_K + 21) * w + i], b[(B_K + 22) * w + i], b[(B_K + 23) * w + i],
         )
-        acc, c = accelerations(q, v, f, b[B_MASS * w + i], k, actuated)
-        b[B_A * w + i] = acc[0]
-        b[(B_A + 1) * w + i] = acc[1]
-        b[(B_A + 2) * w + i] = acc[2]
-        b[(B_A + 3) * w + i] = acc[3]
-        b[(B_A + 4) * w + i] = acc[4]
-        b[(B_A + 5) * w + i] = acc[5]
-        b[(B_A + 6) * w + i] = acc[6]
-        b[(B_A + 7) * w + i] = acc[7]
-        b[(B_A + 8) * w + i] = acc[8]
+        acc, code = accelerations(q, v, f, b[B_MASS * w + i], k, actuated)
+        _stage_update(b, i, 0, acc[0], weight, c)
+        _stage_update(b, i, 1, acc[1], weight, c)
+        _stage_update(b, i, 2, acc[2], weight, c)
+        _stage_update(b, i, 3, acc[3], weight, c)
+        _stage_update(b, i, 4, acc[4], weight, c)
+        _stage_update(b, i, 5, acc[5], weight, c)
+        _stage_update(b, i, 6, acc[6], weight, c)
+        _stage_update(b, i, 7, acc[7], weight, c)
+        _stage_update(b, i, 8, acc[8], weight, c)
         old = b[B_CODE * w + i]
-        b[B_CODE * w + i] = _where(old == 0.0, float(c), old)
+        b[B_CODE * w + i] = _where(old == 0.0, float(code), old)
 
 
 @njit(**_INLINE)
-def block_accelerations(b, actuated):
-    """:func:`accelerations` of the SIMD_WIDTH states of the block scratch ``b``, vectorised over the states.
+def block_rk4_stage(b, actuated, stage):
+    """RK4 stage ``stage`` (0-3) of the SIMD_WIDTH states of the block scratch ``b``, vectorised over the states.
 
-    ``b`` is the flat (BLOCK_ROWS * SIMD_WIDTH,) float64 scratch.  Reads its
-    rows B_XS, B_VS, B_FS (9 rows each), B_K (N_CONST rows) and B_MASS,
-    writes the accelerations into the rows B_A (all 9; zeros in the l_c rows
-    of the 6-input model) and folds each state's status into row B_CODE: a
-    state keeps an earlier failure, else gets this evaluation's code.  One
-    loop per variant, each holding one inlined :func:`accelerations` body and
-    no branch on per-state data.  Inlined where it is called, so call it in
-    one place per kernel (a loop over the RK4 stages, not four calls).
+    ``b`` is the flat (BLOCK_ROWS * SIMD_WIDTH,) float64 scratch.  Evaluates
+    :func:`accelerations` a_s at the stage's input (rows B_XS, B_VS, B_FS,
+    9 rows each; B_K, N_CONST rows; B_MASS), adds weight v_s and weight a_s
+    to the sums (B_KX, B_KV), and writes the next stage's state x + c v_s,
+    v + c a_s over this one's (:func:`_stage_update`; weight and c from row
+    B_COEF); folds each state's status into row B_CODE: a state keeps an
+    earlier failure, else gets this evaluation's code.  The caller sets the
+    next stage's force.  The update is fused into the loop over the states:
+    each stage reads and writes the scratch once (separate loops over the
+    rows after the evaluation cost about half as much as the evaluation).  One loop per
+    variant, each holding one inlined :func:`accelerations` body and no
+    branch on per-state data.  Inlined where it is called, so call it in one
+    place (:func:`cpmmc_gym.integrator._block_stage`, one C callable).
     """
     # bool(1), bool(0): values that numba types as plain bool (a literal True
     # or False would make it compile accelerations once more per value) and
     # that LLVM folds into the inlined body
     if actuated:
-        _block_loop(b, bool(1))
+        _block_loop(b, bool(1), stage)
     else:
-        _block_loop(b, bool(0))
+        _block_loop(b, bool(0), stage)
 
 
 # ------------------------------------------------------------ array <-> tuple
@@ -798,7 +825,7 @@ def block_load_motion(b, actuated):
     Reads the rows M_X, M_V (9 each; zeros in the l_c rows of the 6-input
     model) and M_K; writes P, P_dot, the tips, the headings and the status
     (as a float, exact) into the rows M_P .. M_CODE.  One loop per variant,
-    as :func:`block_accelerations`.
+    as :func:`block_rk4_stage`.
     """
     if actuated:
         _block_load_motion_loop(b, bool(1))

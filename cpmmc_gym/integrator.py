@@ -23,15 +23,16 @@ per-state function (:func:`cpmmc_gym.closed_form.accelerations`), run two ways:
   arrays, states along the contiguous axis, per-state plant constants from
   :func:`fill_constants`), vectorised over the states: blocks of SIMD_WIDTH
   states in one flat scratch, an RK4 step per block (:func:`_block_rk4_step`:
-  the four stages as a loop around one inlined evaluation, the stage
-  combinations as flat loops over the scratch rows).  Callable from numba
+  four calls of one stage function, :func:`_block_stage`, the vectorised
+  evaluation with the stage's update fused into its loop over the states).  Callable from numba
   kernels; :func:`rk4_step_soa` (the vector path of :meth:`CPMMCModel.step`)
   threads over chunks of SOA_CHUNK states and runs it on each.
 
-The block step is compiled once, as a C callable registered under a symbol
-name, and the numba kernels call it by that name: numba links the code of
-every njit callee into each of its callers and optimises and compiles it
-again there, which for the vectorised loop costs seconds per caller.
+The block step, the stage and the block load motion are compiled once each,
+as C callables registered under symbol names, and the numba kernels call
+them by those names: numba links the code of every njit callee into each of
+its callers and optimises and compiles it again there, which for the
+vectorised loops costs seconds per caller.
 
 Status codes: those of :mod:`cpmmc_gym.kinematics` plus
 :data:`SINGULAR_MASS_MATRIX`; a state that fails keeps the last valid
@@ -40,18 +41,17 @@ sub-step's state and the first failure's code.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from llvmlite.binding import add_symbol
 from numba import carray, cfunc, njit, prange, types
 
 from ._jit import FAST_CFUNC_OPTIONS, FAST_JIT_OPTIONS
+from .finite import is_finite
 
 from .closed_form import SINGULAR_MASS_MATRIX  # noqa: F401  (re-exported status code)
 from .closed_form import (
-    B_A,
     B_CODE,
+    B_COEF,
     B_D0,
     B_D1,
     B_DM,
@@ -74,7 +74,7 @@ from .closed_form import (
     N_CONST,
     N_MOTION,
     SIMD_WIDTH,
-    block_accelerations,
+    block_rk4_stage,
     block_load_motion,
     load_state,
     plant_constants,
@@ -147,43 +147,62 @@ def fill_constants(p: np.ndarray, kc: np.ndarray, col: int) -> None:
         kc[j, col] = k[j]
 
 
+def _block_stage(ptr, actuated, stage):
+    """:func:`cpmmc_gym.closed_form.block_rk4_stage` on the block scratch at ``ptr``.
+
+    Compiled once as its own C callable and called by symbol from the block
+    step (below), so that the vectorised evaluation exists once per variant:
+    inlined into the block step's loop over the four stages, LLVM unrolls
+    that loop and copies the evaluation four times (four times the code and
+    its compile time, no faster).
+    """
+    block_rk4_stage(carray(ptr, (BLOCK_ROWS * SIMD_WIDTH,)), actuated, stage)
+
+
+_STAGE_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean, types.intp)
+_block_stage_c = cfunc(_STAGE_SIGNATURE, **FAST_CFUNC_OPTIONS)(_block_stage)
+_STAGE_SYMBOL = "cpmmc_gym_integrator_block_rk4_stage_v1"
+add_symbol(_STAGE_SYMBOL, _block_stage_c.address)
+block_stage_call = types.ExternalFunction(_STAGE_SYMBOL, _STAGE_SIGNATURE)
+
+
 def _block_rk4_step(ptr, h, actuated, width):
     """One RK4 step of length h of the SIMD_WIDTH states of a block scratch: the formulas of
-    :func:`cpmmc_gym.closed_form.rk4_substep`, row by row.
+    :func:`cpmmc_gym.closed_form.rk4_substep`, four fused stages.
 
     ``ptr`` points to the flat (BLOCK_ROWS * SIMD_WIDTH,) scratch of
     :mod:`cpmmc_gym.closed_form` (rows B_*): in, the state (B_X, B_V), the
     force (B_TAU), the disturbance at t, t + h/2, t + h (B_D0, B_DM, B_D1),
     the constants, masses and codes; out, the state and codes.  A state whose
-    code is not 0, before or after the step, keeps (B_X, B_V).  ``width`` is
-    SIMD_WIDTH, passed at run time: with a constant trip count LLVM would
-    unroll the short loops below completely (much code, much compile time).
+    code is not 0, before or after the step, keeps (B_X, B_V).  ``width``
+    (SIMD_WIDTH) is not read: every loop here runs over the whole block, a
+    compile-time constant, which is what lets LLVM vectorise them (it must
+    see that the rows a loop reads and writes do not overlap).
 
-    The four stages are one loop so that the inlined evaluation
-    (:func:`block_accelerations`) appears once per variant.
+    Each stage is one call of :func:`_block_stage`
+    (:func:`cpmmc_gym.closed_form.block_rk4_stage`: the vectorised
+    evaluation with the stage's update fused into it).  Stage coefficients (row
+    B_COEF): weights 1, 2, 2, 1 of the sums; the next stage at x + c v_s,
+    v + c a_s with c = h/2, h/2, h; the force of stages 2 and 3 is
+    tau + d(t + h/2), of stage 4 tau + d(t + h); after the last, the result
+    x + h/6 (v_1 + 2 v_2 + 2 v_3 + v_4), v + h/6 (a_1 + 2 a_2 + 2 a_3 + a_4).
     """
     b = carray(ptr, (BLOCK_ROWS * SIMD_WIDTH,))
     w = SIMD_WIDTH
-    m = 9 * width  # one flat loop covers a 9-row group (its rows are contiguous)
-    hh = 0.5 * h
+    m = 9 * SIMD_WIDTH  # one flat loop covers a 9-row group (its rows are contiguous)
     for i in range(m):
         b[B_XS * w + i] = b[B_X * w + i]
         b[B_VS * w + i] = b[B_V * w + i]
         b[B_FS * w + i] = b[B_TAU * w + i] + b[B_D0 * w + i]
         b[B_KX * w + i] = 0.0
         b[B_KV * w + i] = 0.0
+    # the stage coefficients (row B_COEF): weights 1, 2, 2, 1 of the sums; c = h/2, h/2, h (the last unused)
+    o = B_COEF * w
     for stage in range(4):
-        block_accelerations(b, actuated)
-        # weights 1, 2, 2, 1 of the stages; next stage at x + c v_s, v + c a_s with c = h/2, h/2, h
-        weight = 2.0 if (stage == 1) | (stage == 2) else 1.0
-        c = h if stage == 2 else hh
-        for i in range(m):
-            b[B_KX * w + i] += weight * b[B_VS * w + i]
-            b[B_KV * w + i] += weight * b[B_A * w + i]
-        if stage < 3:
-            for i in range(m):
-                b[B_XS * w + i] = b[B_X * w + i] + c * b[B_VS * w + i]
-                b[B_VS * w + i] = b[B_V * w + i] + c * b[B_A * w + i]
+        b[o + 2 * stage] = 2.0 if (stage == 1) | (stage == 2) else 1.0
+        b[o + 2 * stage + 1] = h if stage == 2 else 0.5 * h
+    for stage in range(4):
+        block_stage_call(ptr, actuated, stage)
         if stage == 0:  # stages 2 and 3 at t + h/2, stage 4 at t + h
             for i in range(m):
                 b[B_FS * w + i] = b[B_TAU * w + i] + b[B_DM * w + i]
@@ -198,10 +217,10 @@ def _block_rk4_step(ptr, h, actuated, width):
     # a state whose step failed (or had failed before) keeps (x, v) and its first failure's code;
     # the row loops (j) have constant trip counts, so LLVM proves every index non-negative
     # and drops numba's negative-index wrap-around, which would keep the loops scalar
-    for i in range(width):
+    for i in range(SIMD_WIDTH):
         finite = True
         for j in range(9):
-            finite = finite & math.isfinite(b[(B_XS + j) * w + i]) & math.isfinite(b[(B_VS + j) * w + i])
+            finite = finite & is_finite(b[(B_XS + j) * w + i]) & is_finite(b[(B_VS + j) * w + i])
         old = b[B_CODE * w + i]
         code = old if old != 0.0 else (0.0 if finite else float(NON_FINITE))
         b[B_CODE * w + i] = code
@@ -218,7 +237,7 @@ def _block_rk4_step(ptr, h, actuated, width):
 # a call by symbol links nothing, and cached callers stay valid.
 _BLOCK_STEP_SIGNATURE = types.void(types.CPointer(types.float64), types.float64, types.boolean, types.intp)
 _block_rk4_step_c = cfunc(_BLOCK_STEP_SIGNATURE, **FAST_CFUNC_OPTIONS)(_block_rk4_step)
-_BLOCK_STEP_SYMBOL = "cpmmc_gym_integrator_block_rk4_step_v1"
+_BLOCK_STEP_SYMBOL = "cpmmc_gym_integrator_block_rk4_step_v2"
 add_symbol(_BLOCK_STEP_SYMBOL, _block_rk4_step_c.address)
 
 #: ``block_rk4_step(b.ctypes, h, actuated, SIMD_WIDTH)`` in numba code: :func:`_block_rk4_step` on the scratch ``b``
@@ -285,7 +304,7 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
     blocks of SIMD_WIDTH (:func:`_block_rk4_step`); the physics is the one
     per-state :func:`cpmmc_gym.closed_form.accelerations`, inlined into the
     loop over the states of a block
-    (:func:`cpmmc_gym.closed_form.block_accelerations`).
+    (:func:`cpmmc_gym.closed_form.block_rk4_stage`).
 
     Parameters
     ----------
