@@ -281,17 +281,19 @@ def load_motion_chunk(x, v, kc, actuated, out) -> None:
     dof = 9 if actuated else 6
     n_cols = x.shape[1]
     b = np.zeros(M_ROWS * w)
+    # rows outer, states inner: both sides of every copy are contiguous; rows dof..8 stay zero
     for c0 in range(0, n_cols, w):
         n = min(w, n_cols - c0)
-        for i in range(n):
-            for j in range(9):
-                b[(M_X + j) * w + i] = x[j, c0 + i] if j < dof else 0.0
-                b[(M_V + j) * w + i] = v[j, c0 + i] if j < dof else 0.0
-            for j in range(N_CONST):
+        for j in range(dof):
+            for i in range(n):
+                b[(M_X + j) * w + i] = x[j, c0 + i]
+                b[(M_V + j) * w + i] = v[j, c0 + i]
+        for j in range(N_CONST):
+            for i in range(n):
                 b[(M_K + j) * w + i] = kc[j, c0 + i]
         block_load_motion_call(b.ctypes, actuated)
-        for i in range(n):
-            for j in range(N_MOTION):
+        for j in range(N_MOTION):
+            for i in range(n):
                 out[j, c0 + i] = b[(M_P + j) * w + i]
 
 
@@ -333,39 +335,37 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
     """
     w = SIMD_WIDTH
     n_cols = x.shape[1]
-    # 0 for the l_c rows of the 6-input model (the caller's rows 6-8 may hold anything)
-    lc_rows = 1.0 if actuated else 0.0
-    # zeros: an absent disturbance, and finite values in unused columns
+    # zeros: an absent disturbance, the l_c rows of the 6-input model, finite values in unused columns
     b = np.zeros(BLOCK_ROWS * w)
-    # the row loops have constant trip counts (9, N_CONST): LLVM then proves the
-    # indices non-negative and drops numba's wrap-around selects from the loops
+    dof = 9 if actuated else 6
+    # rows outer, states inner: both sides of every copy are contiguous (the caller's (9, C) rows and the
+    # block's rows); rows dof..8 are never written in the 6-input model (the caller's may hold anything)
     for c0 in range(0, n_cols, w):
         n = min(w, n_cols - c0)
-        for i in range(n):
-            for j in range(9):
-                f = 1.0 if j < 6 else lc_rows
-                b[(B_X + j) * w + i] = f * x[j, c0 + i]
-                b[(B_V + j) * w + i] = f * v[j, c0 + i]
-                b[(B_TAU + j) * w + i] = f * tau[j, c0 + i]
-            for j in range(N_CONST):
+        for j in range(dof):
+            for i in range(n):
+                b[(B_X + j) * w + i] = x[j, c0 + i]
+                b[(B_V + j) * w + i] = v[j, c0 + i]
+                b[(B_TAU + j) * w + i] = tau[j, c0 + i]
+        for j in range(N_CONST):
+            for i in range(n):
                 b[(B_K + j) * w + i] = kc[j, c0 + i]
+        for i in range(n):
             b[B_MASS * w + i] = mass[c0 + i]
             b[B_CODE * w + i] = float(status[c0 + i])
         for s in range(n_substeps):
             if dist is not None:
-                for i in range(n):
-                    for j in range(9):
-                        f = 1.0 if j < 6 else lc_rows
-                        b[(B_D0 + j) * w + i] = f * dist[2 * s, j, c0 + i]
-                        b[(B_DM + j) * w + i] = f * dist[2 * s + 1, j, c0 + i]
-                        b[(B_D1 + j) * w + i] = f * dist[2 * s + 2, j, c0 + i]
+                for j in range(dof):
+                    for i in range(n):
+                        b[(B_D0 + j) * w + i] = dist[2 * s, j, c0 + i]
+                        b[(B_DM + j) * w + i] = dist[2 * s + 1, j, c0 + i]
+                        b[(B_D1 + j) * w + i] = dist[2 * s + 2, j, c0 + i]
             block_rk4_step(b.ctypes, h, actuated, w)
-        dof = 9 if actuated else 6
+        for j in range(dof):
+            for i in range(n):
+                x[j, c0 + i] = b[(B_X + j) * w + i]
+                v[j, c0 + i] = b[(B_V + j) * w + i]
         for i in range(n):
-            for j in range(9):
-                if j < dof:
-                    x[j, c0 + i] = b[(B_X + j) * w + i]
-                    v[j, c0 + i] = b[(B_V + j) * w + i]
             status[c0 + i] = int(b[B_CODE * w + i])
 
 

@@ -45,13 +45,13 @@ from ..closed_form import load_motion, rk4_substep
 from ..elastic import control_step, rope_state
 from ..finite import is_finite
 from ..status import NON_FINITE, OK
-from .layouts import ENV_JIT_OPTIONS
+from .layouts import ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS
 
 NAN3 = (math.nan, math.nan, math.nan)
 ZERO3 = (0.0, 0.0, 0.0)
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def dist_sample(dist, t, row, actuated):
     """The disturbance 9-tuple of row ``row`` of table ``t`` of a (T, rows, dof) disturbance array."""
     if actuated:

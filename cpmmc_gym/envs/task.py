@@ -27,13 +27,14 @@ from .layouts import (
     C_W_EFFORT,
     C_W_LATERAL,
     C_W_TRACK,
+    ENV_INLINE_OPTIONS,
     ENV_JIT_OPTIONS,
     observation_widths,
     reference_widths,
 )
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def action_is_finite(actions, i, dof) -> bool:
     """Whether every entry of row ``i`` of the (N, dof) actions is finite."""
     ok = True
@@ -42,7 +43,7 @@ def action_is_finite(actions, i, dof) -> bool:
     return ok
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def apply_action(actions, i, action_limit, actuated):
     """Row ``i`` of the raw (N, dof) actions (float32 or float64) clipped to ``action_limit``.
 
@@ -70,7 +71,7 @@ def apply_action(actions, i, action_limit, actuated):
     return tau, clipped
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def _put(obs, i, col, val, obs_low, obs_high, clip) -> bool:
     """Write one observation entry (clipped into its bounds, non-finite -> 0, with ``clip``); True if out of bounds."""
     if not clip:

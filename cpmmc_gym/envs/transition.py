@@ -56,7 +56,7 @@ from ..params import IDX_ROPE_EA
 from ..finite import is_finite
 from ..status import INVALID_ACTION, OK
 from .layouts import (
-    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T,
+    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T,
     I_TENSION_MARGIN, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT,
     S_R_LATERAL, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK, info_record_widths, reference_widths,
 )
@@ -71,7 +71,7 @@ CHUNK = 64
 
 
 # ------------------------------------------------------------------ state and record access
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def _state_column(state, row, i, actuated):
     """9-tuple of row ``row`` (0: positions, 1: rates) of env i's state (2, W, N); zeros beyond dof."""
     if actuated:
@@ -81,13 +81,13 @@ def _state_column(state, row, i, actuated):
             state[row, 5, i], 0.0, 0.0, 0.0)
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def _load_column(state, row, i, dof):
     """The load entries (P or P_dot) of row ``row`` of env i's elastic-plant state (columns dof .. dof + 2)."""
     return state[row, dof, i], state[row, dof + 1, i], state[row, dof + 2, i]
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def _store_state(state, i, x, v, P, Pd, dof, elastic):
     """Write env i's state (and on the elastic plant its load) into ``state`` (2, W, N)."""
     for j in range(dof):
@@ -106,7 +106,7 @@ def info_offsets(dof):
     return 0, w[0], w[0] + w[1], w[0] + w[1] + w[2], w[0] + w[1] + w[2] + w[3]
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def _write_state_record(info, i, x, v, P, dof):
     """The state record (q, q_dot, P) at the start of env i's info record."""
     for j in range(dof):
@@ -116,7 +116,7 @@ def _write_state_record(info, i, x, v, P, dof):
         info[i, 2 * dof + c] = P[c]
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def _write_desired(info, i, ref, r, kk, dof):
     """q_d, q_d_dot, q_d_ddot and P_d of reference row ``kk`` into env i's info record."""
     des = info_offsets(dof)[2]
@@ -336,7 +336,7 @@ def _thread_copy(a):
     return a.copy()
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def _copy_row(table, r, out):
     """Row ``r`` of a shared (R, n) table into a thread's own (n,) copy, element by element."""
     for j in range(out.shape[0]):
@@ -543,7 +543,7 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
     return n_ended
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def _motion_column(a, col):
     """Column ``col`` of a (N_MOTION, C) :func:`~cpmmc_gym.integrator.load_motion_chunk` result, as
     :func:`~cpmmc_gym.closed_form.load_motion` returns it: (P, P_dot, tips, headings, status)."""
@@ -555,7 +555,7 @@ def _motion_column(a, col):
     )
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
 def _column9(a, col):
     """9-tuple of column ``col`` of a (9, C) array."""
     return (a[0, col], a[1, col], a[2, col], a[3, col], a[4, col], a[5, col], a[6, col], a[7, col], a[8, col])
