@@ -257,6 +257,17 @@ add_symbol(_LOAD_MOTION_SYMBOL, _block_load_motion_c.address)
 block_load_motion_call = types.ExternalFunction(_LOAD_MOTION_SYMBOL, _LOAD_MOTION_SIGNATURE)
 
 
+@njit(inline="always", **FAST_JIT_OPTIONS)
+def _gather_rows(src, n_rows, b, row0, c0, n, w) -> None:
+    """Copy columns c0 .. c0 + n of rows 0 .. n_rows - 1 of ``src`` (R, C) into block rows row0 .. of ``b``.
+
+    Rows outer, states inner: both sides of every copy are contiguous (the caller's rows and the block's).
+    """
+    for j in range(n_rows):
+        for i in range(n):
+            b[(row0 + j) * w + i] = src[j, c0 + i]
+
+
 @njit(**FAST_JIT_OPTIONS)
 def load_motion_chunk(x, v, kc, actuated, out) -> None:
     """:func:`cpmmc_gym.closed_form.load_motion` of a chunk of states, vectorised over the states.
@@ -281,16 +292,11 @@ def load_motion_chunk(x, v, kc, actuated, out) -> None:
     dof = 9 if actuated else 6
     n_cols = x.shape[1]
     b = np.zeros(M_ROWS * w)
-    # rows outer, states inner: both sides of every copy are contiguous; rows dof..8 stay zero
-    for c0 in range(0, n_cols, w):
+    for c0 in range(0, n_cols, w):  # rows dof..8 of the block stay zero
         n = min(w, n_cols - c0)
-        for j in range(dof):
-            for i in range(n):
-                b[(M_X + j) * w + i] = x[j, c0 + i]
-                b[(M_V + j) * w + i] = v[j, c0 + i]
-        for j in range(N_CONST):
-            for i in range(n):
-                b[(M_K + j) * w + i] = kc[j, c0 + i]
+        _gather_rows(x, dof, b, M_X, c0, n, w)
+        _gather_rows(v, dof, b, M_V, c0, n, w)
+        _gather_rows(kc, N_CONST, b, M_K, c0, n, w)
         block_load_motion_call(b.ctypes, actuated)
         for j in range(N_MOTION):
             for i in range(n):
@@ -338,28 +344,21 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
     # zeros: an absent disturbance, the l_c rows of the 6-input model, finite values in unused columns
     b = np.zeros(BLOCK_ROWS * w)
     dof = 9 if actuated else 6
-    # rows outer, states inner: both sides of every copy are contiguous (the caller's (9, C) rows and the
-    # block's rows); rows dof..8 are never written in the 6-input model (the caller's may hold anything)
+    # rows dof..8 are never written in the 6-input model (the caller's may hold anything)
     for c0 in range(0, n_cols, w):
         n = min(w, n_cols - c0)
-        for j in range(dof):
-            for i in range(n):
-                b[(B_X + j) * w + i] = x[j, c0 + i]
-                b[(B_V + j) * w + i] = v[j, c0 + i]
-                b[(B_TAU + j) * w + i] = tau[j, c0 + i]
-        for j in range(N_CONST):
-            for i in range(n):
-                b[(B_K + j) * w + i] = kc[j, c0 + i]
+        _gather_rows(x, dof, b, B_X, c0, n, w)
+        _gather_rows(v, dof, b, B_V, c0, n, w)
+        _gather_rows(tau, dof, b, B_TAU, c0, n, w)
+        _gather_rows(kc, N_CONST, b, B_K, c0, n, w)
         for i in range(n):
             b[B_MASS * w + i] = mass[c0 + i]
             b[B_CODE * w + i] = float(status[c0 + i])
         for s in range(n_substeps):
             if dist is not None:
-                for j in range(dof):
-                    for i in range(n):
-                        b[(B_D0 + j) * w + i] = dist[2 * s, j, c0 + i]
-                        b[(B_DM + j) * w + i] = dist[2 * s + 1, j, c0 + i]
-                        b[(B_D1 + j) * w + i] = dist[2 * s + 2, j, c0 + i]
+                _gather_rows(dist[2 * s], dof, b, B_D0, c0, n, w)
+                _gather_rows(dist[2 * s + 1], dof, b, B_DM, c0, n, w)
+                _gather_rows(dist[2 * s + 2], dof, b, B_D1, c0, n, w)
             block_rk4_step(b.ctypes, h, actuated, w)
         for j in range(dof):
             for i in range(n):
