@@ -33,8 +33,8 @@ from .._jit import JIT_OPTIONS
 #: checks (``math.isfinite``, comparisons with NaN) still see what they test.
 ENV_JIT_OPTIONS = dict(cache=True, nogil=True, fastmath={"contract", "reassoc", "arcp", "nsz"}, error_model="numpy")
 #: the small per-env helpers (element reads and writes of the batch arrays): inlined by numba, so that the
-#: arrays they touch are the caller's variables; called, every array argument costs an atomic reference-count
-#: increment and decrement per call, which the profile of the vector step showed as a tenth of its time
+#: arrays they touch are the caller's variables; a call costs an atomic reference-count increment and
+#: decrement per array argument, for a few loads or stores
 ENV_INLINE_OPTIONS = dict(inline="always", **ENV_JIT_OPTIONS)
 
 __all__ = [
