@@ -200,6 +200,40 @@ def test_info_forces_powers_and_reward_terms_follow_their_definitions():
     assert info["slack"] is False and info["cost"] == 0.0 and info["action_clipped"] is False
 
 
+def test_slewing_reward_term_rewards_tracking_the_joint_reference_and_is_off_by_default():
+    """r_slewing = exp(-|phi_d - phi| / slewing_scale) over the three slewing angles at the step's end."""
+    from cpmmc_gym.envs import CPMMCVectorEnv
+
+    w = {"tracking": 1.0, "effort": 0.1, "lateral": 0.1, "slewing": 0.7}
+    env = CPMMCEnv(reward_weights=w, slewing_scale=0.02)
+    default = CPMMCEnv()
+    act = plant_pd(env)
+    obs, info = env.reset(seed=0)
+    obs_d, _ = default.reset(seed=0)
+    for _ in range(60):
+        a = act(obs, info["k"])
+        obs, reward, _, _, info = env.step(a)
+        obs_d, reward_d, _, _, info_d = default.step(a)
+    e_slew = np.linalg.norm(info["q_desired"][:3] - info["q"][:3])
+    assert e_slew > 1e-5  # PD lags: the term is not trivially 1
+    assert info["reward_slewing"] == pytest.approx(math.exp(-e_slew / 0.02), rel=1e-9)
+    base = info["reward_tracking"] + 0.1 * info["reward_effort"] + 0.1 * info["reward_lateral"]
+    assert reward == pytest.approx(base + 0.7 * info["reward_slewing"], rel=1e-12)
+    # off by default: the same states, the reward without the term
+    np.testing.assert_array_equal(obs_d, obs)
+    assert reward_d == pytest.approx(base, rel=1e-12)
+    # the vector env reports the same term
+    venv = CPMMCVectorEnv(2, reward_weights=w, slewing_scale=0.02)
+    vobs, vinfo = venv.reset(seed=0)
+    for _ in range(60):
+        vobs, vr, _, _, vinfo = venv.step(np.stack([act(vobs[i], vinfo["k"][i]) for i in range(2)]))
+    np.testing.assert_allclose(vinfo["reward_slewing"], info["reward_slewing"], rtol=1e-12)
+    with pytest.raises(ValueError, match="slewing_scale"):
+        CPMMCEnv(slewing_scale=0.0)
+    with pytest.raises(ValueError, match="slewing"):
+        CPMMCEnv(reward_weights={"slewing": -1.0})
+
+
 def test_static_equilibrium_tensions_match_newton_on_the_load():
     """A still reference, no disturbance, tau = G(q0): the load stays put and the
     winches carry the load's weight as Newton's law on the load says."""

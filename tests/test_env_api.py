@@ -134,7 +134,7 @@ def test_numpy_scalars_are_accepted_where_numbers_are():
               min_tension=np.float32(10.0), terminate_on_slack=np.bool_(False), record_log=np.bool_(True),
               payload_mass=np.float32(3000.0), n_substeps=np.int32(2), **SHORT)
     env = CPMMCEnv(**kw)
-    assert env.setup.reward_weights == {"tracking": 1.0, "effort": pytest.approx(0.1), "lateral": 0.0}
+    assert env.setup.reward_weights == {"tracking": 1.0, "effort": pytest.approx(0.1), "lateral": 0.0, "slewing": 0.0}
     assert env.setup.min_tension == 10.0 and env.setup.terminate_on_slack is False and env.record_log is True
     CPMMCVectorEnv(num_envs=2, **kw)
 

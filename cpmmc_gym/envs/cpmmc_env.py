@@ -17,7 +17,7 @@ from . import transition as tr
 from ..status import termination_reason
 from . import layouts as lay
 from .layouts import (
-    S_CLIPPED, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_TRACK, S_REWARD, S_SLACK,
+    S_CLIPPED, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_SLEWING, S_R_TRACK, S_REWARD, S_SLACK,
 )
 
 #: ``info`` entries of a state (reset and step): read-only views of the env's info record
@@ -152,9 +152,15 @@ class CPMMCEnv(gym.Env):
     ## Rewards
 
     r = w_track exp(-|P - P_d| / 0.25 m) - w_effort mean((tau / limit)^2)
-    - w_lateral mean(|F_lat|) / 1000 N, defaults w = (1, 0.1, 0.1).  Why: it
+    - w_lateral mean(|F_lat|) / 1000 N + w_slewing exp(-|phi_d - phi| / 0.01 rad),
+    defaults w = (1, 0.1, 0.1, 0).  Why: it
     ranks controllers as the paper does, load tracking first, then effort and
-    the lateral (off-plane) load on the booms.  The tracking term is in
+    the lateral (off-plane) load on the booms.  The optional slewing term
+    (``reward_weights={"slewing": w}``, scale ``slewing_scale``) rewards the
+    slewing angles' tracking of q_d = IK(P_d): the cranes have three degrees
+    of freedom more than the load, and a controller rewarded on the load
+    alone may track it with the booms slewed off their reference, which
+    tilts the cables out of the boom planes (lateral force).  The tracking term is in
     [0, 1] and the effort term in [-1, 0] (the action is clipped), but the
     lateral term is unbounded below: |F_lat| has no a-priori bound.  So with
     ``terminate_on_*`` rules off, ending early never pays only as long as
@@ -164,7 +170,7 @@ class CPMMCEnv(gym.Env):
     that drives larger lateral forces can earn more by ending the trial
     (the reward will be revisited, with a version bump, in ``-v1``).  The
     terms are in ``info["reward_tracking"]``, ``["reward_effort"]``,
-    ``["reward_lateral"]``.  For constrained RL, ``info["cost"]`` is 1 on a
+    ``["reward_lateral"]``, ``["reward_slewing"]``.  For constrained RL, ``info["cost"]`` is 1 on a
     step with a slack cable, ``info["constraint_tension_margin"]`` the
     smallest tension minus ``min_tension`` and
     ``info["constraint_lateral_force"]`` the largest |F_lat|.
@@ -227,9 +233,10 @@ class CPMMCEnv(gym.Env):
     | `disturbance` | str or callable | `"paper"` | `"paper"` (eq. 98), `"none"`, or `f(t: (K,)) -> (K, dof)` |
     | `disturbance_noise_std` | float or array | 0.0 | seeded non-repetitive noise on top [N m, N] |
     | `reference` | CartesianPath | None (helix, eq. 97) | desired load path (`cpmmc_gym.trajectory`); kept as `env.reference_path`, its image on the control grid is `env.joint_reference` |
-    | `reward_weights` | dict | None (`{"tracking": 1, "effort": 0.1, "lateral": 0.1}`) | reward weights; missing keys keep their default |
+    | `reward_weights` | dict | None (`{"tracking": 1, "effort": 0.1, "lateral": 0.1, "slewing": 0}`) | reward weights; missing keys keep their default |
     | `tracking_scale` | float | 0.25 | length scale of the tracking term [m] |
     | `lateral_scale` | float | 1000.0 | force scale of the lateral term [N] |
+    | `slewing_scale` | float | 0.01 | angle scale of the slewing-tracking term [rad] |
     | `min_tension` | float | 0.0 | slack threshold [N] |
     | `terminate_on_slack` | bool | None (True rigid, False elastic) | end the episode on slack (else count it in the log and in `info["cost"]`); None: True on the rigid plant, whose cables are valid only while taut, False on the elastic plant, where slack is physics |
     | `max_load_error` | float | 2.0 | termination bound on |P - P_d| [m] |
@@ -284,6 +291,7 @@ class CPMMCEnv(gym.Env):
         reward_weights: dict | None = None,
         tracking_scale: float = 0.25,
         lateral_scale: float = 1000.0,
+        slewing_scale: float = 0.01,
         min_tension: float = 0.0,
         terminate_on_slack: bool | None = None,
         max_load_error: float = 2.0,
@@ -478,6 +486,7 @@ class CPMMCEnv(gym.Env):
         info["reward_tracking"] = sc[S_R_TRACK]
         info["reward_effort"] = sc[S_R_EFFORT]
         info["reward_lateral"] = sc[S_R_LATERAL]
+        info["reward_slewing"] = sc[S_R_SLEWING]
         info["slack"] = sc[S_SLACK] > 0.0
         info["cost"] = sc[S_SLACK]
         info["constraint_tension_margin"] = sc[S_MIN_TENSION] - self._min_tension

@@ -185,6 +185,7 @@ STEP_SCALARS = (
     "action_clipped",
     "max_lateral_force",
     "rope_slack",
+    "reward_slewing",
 )
 S_REWARD = STEP_SCALARS.index("reward")
 S_R_TRACK = STEP_SCALARS.index("reward_tracking")
@@ -199,6 +200,8 @@ S_MAX_LATERAL = STEP_SCALARS.index("max_lateral_force")
 #: filled by the plant: 1 if a rope was slack during the step (elastic plant: slack at the step's end or
 #: a snap within it), else 0 (always 0 on the rigid plant, whose slack is a tension below ``min_tension``)
 S_ROPE_SLACK = STEP_SCALARS.index("rope_slack")
+#: the slewing-tracking reward term (appended last so that the older slots keep their places)
+S_R_SLEWING = STEP_SCALARS.index("reward_slewing")
 N_SCALARS = len(STEP_SCALARS)
 
 #: The task's settings vector (slot ``C_<NAME>``): reward weights and scales,
@@ -214,6 +217,8 @@ TASK_SETTINGS = (
     "terminate_on_slack",
     "dt",
     "n_substeps",
+    "w_slewing",
+    "slewing_scale",
 )
 C_W_TRACK = TASK_SETTINGS.index("w_track")
 C_W_EFFORT = TASK_SETTINGS.index("w_effort")
@@ -225,6 +230,8 @@ C_MAX_LOAD_ERROR = TASK_SETTINGS.index("max_load_error")
 C_TERMINATE_ON_SLACK = TASK_SETTINGS.index("terminate_on_slack")
 C_DT = TASK_SETTINGS.index("dt")
 C_N_SUBSTEPS = TASK_SETTINGS.index("n_substeps")
+C_W_SLEWING = TASK_SETTINGS.index("w_slewing")
+C_SLEWING_SCALE = TASK_SETTINGS.index("slewing_scale")
 N_SETTINGS = len(TASK_SETTINGS)
 
 

@@ -26,6 +26,8 @@ from .layouts import (
     C_TRACK_SCALE,
     C_W_EFFORT,
     C_W_LATERAL,
+    C_W_SLEWING,
+    C_SLEWING_SCALE,
     C_W_TRACK,
     ENV_INLINE_OPTIONS,
     ENV_JIT_OPTIONS,
@@ -113,8 +115,8 @@ def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
 
 
 @njit(**ENV_JIT_OPTIONS)
-def terminate_and_reward(code, err, out_of_bounds, P, tau, lateral, min_tension, rope_slack, settings, action_limit,
-                         actuated):
+def terminate_and_reward(code, err, slew_err, out_of_bounds, P, tau, lateral, min_tension, rope_slack, settings,
+                         action_limit, actuated):
     """Termination and reward of a step the plant has just taken (``docs/model.md`` s. 7-8).
 
     ``code`` is the plant's validity code.  A step is slack when its smallest
@@ -122,7 +124,14 @@ def terminate_and_reward(code, err, out_of_bounds, P, tau, lateral, min_tension,
     state left in bounds by a valid plant step may still end the trial: out
     of bounds, cable slack (if ``terminate_on_slack``), load error limit,
     load below ground, in that order of precedence.  Returns (code, slack,
-    reward, r_track, r_effort, r_lateral).
+    reward, r_track, r_effort, r_lateral, r_slewing).
+
+    ``slew_err`` is |phi_d - phi| [rad] over the three slewing angles.  Why
+    the slewing term: the load has 3 degrees of freedom and the cranes 6, so
+    a controller rewarded on the load alone may track it with the slewing
+    angles off their reference q_d = IK(P_d) and the cable lengths making up
+    for it; that moves the cables out of the boom planes, i.e. lateral boom
+    force (``docs/model.md`` s. 8).  It is off by default (weight 0).
     """
     dof = 9 if actuated else 6
     slack = (min_tension < settings[C_MIN_TENSION]) | (rope_slack > 0.0)
@@ -142,9 +151,13 @@ def terminate_and_reward(code, err, out_of_bounds, P, tau, lateral, min_tension,
     r_track = math.exp(-err / settings[C_TRACK_SCALE]) if (code == OK or code >= FIRST_TASK_CODE) else 0.0
     if not is_finite(r_track):
         r_track = 0.0
+    r_slew = math.exp(-slew_err / settings[C_SLEWING_SCALE]) if (code == OK or code >= FIRST_TASK_CODE) else 0.0
+    if not is_finite(r_slew):
+        r_slew = 0.0
     r_effort = -effort
     r_lat = -lat_sum / 3.0 / settings[C_LATERAL_SCALE]
     if not is_finite(r_lat):
         r_lat = 0.0
     reward = settings[C_W_TRACK] * r_track + settings[C_W_EFFORT] * r_effort + settings[C_W_LATERAL] * r_lat
-    return code, slack, reward, r_track, r_effort, r_lat
+    reward += settings[C_W_SLEWING] * r_slew
+    return code, slack, reward, r_track, r_effort, r_lat, r_slew

@@ -46,6 +46,8 @@ named in :mod:`cpmmc_gym.envs.layouts`):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -58,7 +60,7 @@ from ..status import INVALID_ACTION, OK
 from .layouts import (
     C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T,
     I_TENSION_MARGIN, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT,
-    S_R_LATERAL, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK, info_record_widths, reference_widths,
+    S_R_LATERAL, S_R_SLEWING, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK, info_record_widths, reference_widths,
 )
 from .plant import (
     elastic_initial_stretch, elastic_load_state, elastic_plant_step, rigid_integrate, rigid_load_state,
@@ -235,8 +237,11 @@ def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, s
     _store_state(state, i, x1, v1, P1, Pd1, dof, elastic)
     kk = ki + 1
     err, oob = observe(x1, v1, P1, Pd1, ref, r, kk, obs, i, obs_low, obs_high, actuated, True)
-    code, slack, reward, r_track, r_effort, r_lat = terminate_and_reward(
-        code, err, oob, P1, tau, lateral, tmin, rope_slack, settings, action_limit, actuated
+    slew2 = 0.0
+    for j in range(3):
+        slew2 += (ref[r, kk, j] - x1[j]) ** 2
+    code, slack, reward, r_track, r_effort, r_lat, r_slew = terminate_and_reward(
+        code, err, math.sqrt(slew2), oob, P1, tau, lateral, tmin, rope_slack, settings, action_limit, actuated
     )
     # --- the info record
     _, o_step, _, o_extra, o_rope = info_offsets(dof)
@@ -256,6 +261,7 @@ def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, s
     info[i, o_sc + S_R_TRACK] = r_track
     info[i, o_sc + S_R_EFFORT] = r_effort
     info[i, o_sc + S_R_LATERAL] = r_lat
+    info[i, o_sc + S_R_SLEWING] = r_slew
     info[i, o_sc + S_LOAD_ERROR] = err
     info[i, o_sc + S_MIN_TENSION] = tmin
     info[i, o_sc + S_CODE] = code

@@ -34,7 +34,7 @@ from . import transition as tr
 #: plant-scaled gains, cable ~4e4 N static for 10 t, cylinders ~3e5 N).
 DEFAULT_ACTION_LIMITS = {"slewing": 2.0e5, "winch": 2.0e5, "cylinder": 2.0e6}
 
-DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "effort": 0.1, "lateral": 0.1}
+DEFAULT_REWARD_WEIGHTS = {"tracking": 1.0, "effort": 0.1, "lateral": 0.1, "slewing": 0.0}
 
 #: Trial indices j are integers with 0 <= j < MAX_TRIAL (both envs; int64 with room to count on).
 MAX_TRIAL = 2**62
@@ -206,6 +206,7 @@ class TrialSetup:
     reward_weights: dict | None = None
     tracking_scale: float = 0.25
     lateral_scale: float = 1000.0
+    slewing_scale: float = 0.01
     min_tension: float = 0.0
     terminate_on_slack: bool | None = None
     max_load_error: float = 2.0
@@ -273,6 +274,7 @@ class TrialSetup:
             raise ValueError(f"duration ({self.duration}) must be a whole multiple of dt ({self.dt})")
         self.tracking_scale = _positive("tracking_scale", self.tracking_scale)
         self.lateral_scale = _positive("lateral_scale", self.lateral_scale)
+        self.slewing_scale = _positive("slewing_scale", self.slewing_scale)
         self.max_load_error = _positive("max_load_error", self.max_load_error)
         if not (is_real(self.min_tension) and math.isfinite(self.min_tension)):
             raise ValueError(f"min_tension must be a finite number [N], got {self.min_tension!r}")
@@ -367,6 +369,8 @@ class TrialSetup:
         s[lay.C_TERMINATE_ON_SLACK] = 1.0 if self.terminate_on_slack else 0.0
         s[lay.C_DT] = self.dt
         s[lay.C_N_SUBSTEPS] = self.n_substeps
+        s[lay.C_W_SLEWING] = w["slewing"]
+        s[lay.C_SLEWING_SCALE] = self.slewing_scale
         self.settings = s
         self.layout = lay.observation_layout(dof)
         self.n_obs = n_obs

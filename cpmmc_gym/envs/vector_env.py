@@ -55,6 +55,7 @@ class CPMMCVectorEnv(VectorEnv):
     | `reward_weights` | dict | None | as in :class:`CPMMCEnv` |
     | `tracking_scale` | float | 0.25 | as in :class:`CPMMCEnv` |
     | `lateral_scale` | float | 1000.0 | as in :class:`CPMMCEnv` |
+    | `slewing_scale` | float | 0.01 | as in :class:`CPMMCEnv` |
     | `min_tension` | float | 0.0 | as in :class:`CPMMCEnv` |
     | `terminate_on_slack` | bool | None | as in :class:`CPMMCEnv` (None: True rigid, False elastic) |
     | `max_load_error` | float | 2.0 | as in :class:`CPMMCEnv` |
@@ -85,7 +86,7 @@ class CPMMCVectorEnv(VectorEnv):
     ``actuator_powers`` (N, dof), ``load_position``, ``load_reference``,
     ``cable_tensions``, ``lateral_forces`` (N, 3), ``slack``,
     ``action_clipped`` (N,) bool, ``payload_mass``, ``load_error``, ``t``,
-    ``reward_tracking``, ``reward_effort``, ``reward_lateral``, ``cost``,
+    ``reward_tracking``, ``reward_effort``, ``reward_lateral``, ``reward_slewing``, ``cost``,
     ``constraint_tension_margin``, ``constraint_lateral_force`` (N,) float,
     ``trial``, ``k`` (N,) int64, ``termination_reason`` (object array, None
     while running), plus ``episode_max_load_error`` (running max over the
@@ -127,6 +128,7 @@ class CPMMCVectorEnv(VectorEnv):
         reward_weights: dict | None = None,
         tracking_scale: float = 0.25,
         lateral_scale: float = 1000.0,
+        slewing_scale: float = 0.01,
         min_tension: float = 0.0,
         terminate_on_slack: bool | None = None,
         max_load_error: float = 2.0,
@@ -507,6 +509,7 @@ class CPMMCVectorEnv(VectorEnv):
             views[key] = info[:, il[key]]
         for key, slot in (("load_error", lay.S_LOAD_ERROR), ("reward_tracking", lay.S_R_TRACK),
                           ("reward_effort", lay.S_R_EFFORT), ("reward_lateral", lay.S_R_LATERAL),
+                          ("reward_slewing", lay.S_R_SLEWING),
                           ("cost", lay.S_SLACK), ("constraint_lateral_force", lay.S_MAX_LATERAL)):
             views[key] = info[:, sc + slot]
         for key in list(views):
