@@ -201,11 +201,11 @@ def test_info_forces_powers_and_reward_terms_follow_their_definitions():
 
 
 def test_slewing_reward_term_rewards_tracking_the_joint_reference_and_is_off_by_default():
-    """r_slewing = exp(-|phi_d - phi| / slewing_scale) over the three slewing angles at the step's end."""
+    """r_slewing = exp(-|phi_d - phi| / slewing_tracking_scale) over the three slewing angles at the step's end."""
     from cpmmc_gym.envs import CPMMCVectorEnv
 
     w = {"tracking": 1.0, "effort": 0.1, "lateral": 0.1, "slewing": 0.7}
-    env = CPMMCEnv(reward_weights=w, slewing_scale=0.02)
+    env = CPMMCEnv(reward_weights=w, slewing_tracking_scale=0.02)
     default = CPMMCEnv()
     act = plant_pd(env)
     obs, info = env.reset(seed=0)
@@ -223,13 +223,13 @@ def test_slewing_reward_term_rewards_tracking_the_joint_reference_and_is_off_by_
     np.testing.assert_array_equal(obs_d, obs)
     assert reward_d == pytest.approx(base, rel=1e-12)
     # the vector env reports the same term
-    venv = CPMMCVectorEnv(2, reward_weights=w, slewing_scale=0.02)
+    venv = CPMMCVectorEnv(2, reward_weights=w, slewing_tracking_scale=0.02)
     vobs, vinfo = venv.reset(seed=0)
     for _ in range(60):
         vobs, vr, _, _, vinfo = venv.step(np.stack([act(vobs[i], vinfo["k"][i]) for i in range(2)]))
     np.testing.assert_allclose(vinfo["reward_slewing"], info["reward_slewing"], rtol=1e-12)
-    with pytest.raises(ValueError, match="slewing_scale"):
-        CPMMCEnv(slewing_scale=0.0)
+    with pytest.raises(ValueError, match="slewing_tracking_scale"):
+        CPMMCEnv(slewing_tracking_scale=0.0)
     with pytest.raises(ValueError, match="slewing"):
         CPMMCEnv(reward_weights={"slewing": -1.0})
 

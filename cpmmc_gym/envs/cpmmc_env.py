@@ -156,7 +156,7 @@ class CPMMCEnv(gym.Env):
     defaults w = (1, 0.1, 0.1, 0).  Why: it
     ranks controllers as the paper does, load tracking first, then effort and
     the lateral (off-plane) load on the booms.  The optional slewing term
-    (``reward_weights={"slewing": w}``, scale ``slewing_scale``) rewards the
+    (``reward_weights={"slewing": w}``, scale ``slewing_tracking_scale``) rewards the
     slewing angles' tracking of q_d = IK(P_d): the cranes have three degrees
     of freedom more than the load, and a controller rewarded on the load
     alone may track it with the booms slewed off their reference, which
@@ -236,7 +236,7 @@ class CPMMCEnv(gym.Env):
     | `reward_weights` | dict | None (`{"tracking": 1, "effort": 0.1, "lateral": 0.1, "slewing": 0}`) | reward weights; missing keys keep their default |
     | `tracking_scale` | float | 0.25 | length scale of the tracking term [m] |
     | `lateral_scale` | float | 1000.0 | force scale of the lateral term [N] |
-    | `slewing_scale` | float | 0.01 | angle scale of the slewing-tracking term [rad] |
+    | `slewing_tracking_scale` | float | 0.01 | angle scale of the slewing-tracking term [rad] |
     | `min_tension` | float | 0.0 | slack threshold [N] |
     | `terminate_on_slack` | bool | None (True rigid, False elastic) | end the episode on slack (else count it in the log and in `info["cost"]`); None: True on the rigid plant, whose cables are valid only while taut, False on the elastic plant, where slack is physics |
     | `max_load_error` | float | 2.0 | termination bound on |P - P_d| [m] |
@@ -291,7 +291,7 @@ class CPMMCEnv(gym.Env):
         reward_weights: dict | None = None,
         tracking_scale: float = 0.25,
         lateral_scale: float = 1000.0,
-        slewing_scale: float = 0.01,
+        slewing_tracking_scale: float = 0.01,
         min_tension: float = 0.0,
         terminate_on_slack: bool | None = None,
         max_load_error: float = 2.0,

@@ -218,7 +218,7 @@ TASK_SETTINGS = (
     "dt",
     "n_substeps",
     "w_slewing",
-    "slewing_scale",
+    "slewing_tracking_scale",
 )
 C_W_TRACK = TASK_SETTINGS.index("w_track")
 C_W_EFFORT = TASK_SETTINGS.index("w_effort")
@@ -231,7 +231,7 @@ C_TERMINATE_ON_SLACK = TASK_SETTINGS.index("terminate_on_slack")
 C_DT = TASK_SETTINGS.index("dt")
 C_N_SUBSTEPS = TASK_SETTINGS.index("n_substeps")
 C_W_SLEWING = TASK_SETTINGS.index("w_slewing")
-C_SLEWING_SCALE = TASK_SETTINGS.index("slewing_scale")
+C_SLEWING_TRACKING_SCALE = TASK_SETTINGS.index("slewing_tracking_scale")
 N_SETTINGS = len(TASK_SETTINGS)
 
 

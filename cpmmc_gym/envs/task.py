@@ -27,7 +27,7 @@ from .layouts import (
     C_W_EFFORT,
     C_W_LATERAL,
     C_W_SLEWING,
-    C_SLEWING_SCALE,
+    C_SLEWING_TRACKING_SCALE,
     C_W_TRACK,
     ENV_INLINE_OPTIONS,
     ENV_JIT_OPTIONS,
@@ -151,7 +151,8 @@ def terminate_and_reward(code, err, slew_err, out_of_bounds, P, tau, lateral, mi
     r_track = math.exp(-err / settings[C_TRACK_SCALE]) if (code == OK or code >= FIRST_TASK_CODE) else 0.0
     if not is_finite(r_track):
         r_track = 0.0
-    r_slew = math.exp(-slew_err / settings[C_SLEWING_SCALE]) if (code == OK or code >= FIRST_TASK_CODE) else 0.0
+    valid = code == OK or code >= FIRST_TASK_CODE
+    r_slew = math.exp(-slew_err / settings[C_SLEWING_TRACKING_SCALE]) if valid else 0.0
     if not is_finite(r_slew):
         r_slew = 0.0
     r_effort = -effort

@@ -206,7 +206,7 @@ class TrialSetup:
     reward_weights: dict | None = None
     tracking_scale: float = 0.25
     lateral_scale: float = 1000.0
-    slewing_scale: float = 0.01
+    slewing_tracking_scale: float = 0.01
     min_tension: float = 0.0
     terminate_on_slack: bool | None = None
     max_load_error: float = 2.0
@@ -274,7 +274,7 @@ class TrialSetup:
             raise ValueError(f"duration ({self.duration}) must be a whole multiple of dt ({self.dt})")
         self.tracking_scale = _positive("tracking_scale", self.tracking_scale)
         self.lateral_scale = _positive("lateral_scale", self.lateral_scale)
-        self.slewing_scale = _positive("slewing_scale", self.slewing_scale)
+        self.slewing_tracking_scale = _positive("slewing_tracking_scale", self.slewing_tracking_scale)
         self.max_load_error = _positive("max_load_error", self.max_load_error)
         if not (is_real(self.min_tension) and math.isfinite(self.min_tension)):
             raise ValueError(f"min_tension must be a finite number [N], got {self.min_tension!r}")
@@ -370,7 +370,7 @@ class TrialSetup:
         s[lay.C_DT] = self.dt
         s[lay.C_N_SUBSTEPS] = self.n_substeps
         s[lay.C_W_SLEWING] = w["slewing"]
-        s[lay.C_SLEWING_SCALE] = self.slewing_scale
+        s[lay.C_SLEWING_TRACKING_SCALE] = self.slewing_tracking_scale
         self.settings = s
         self.layout = lay.observation_layout(dof)
         self.n_obs = n_obs

@@ -55,7 +55,7 @@ class CPMMCVectorEnv(VectorEnv):
     | `reward_weights` | dict | None | as in :class:`CPMMCEnv` |
     | `tracking_scale` | float | 0.25 | as in :class:`CPMMCEnv` |
     | `lateral_scale` | float | 1000.0 | as in :class:`CPMMCEnv` |
-    | `slewing_scale` | float | 0.01 | as in :class:`CPMMCEnv` |
+    | `slewing_tracking_scale` | float | 0.01 | as in :class:`CPMMCEnv` |
     | `min_tension` | float | 0.0 | as in :class:`CPMMCEnv` |
     | `terminate_on_slack` | bool | None | as in :class:`CPMMCEnv` (None: True rigid, False elastic) |
     | `max_load_error` | float | 2.0 | as in :class:`CPMMCEnv` |
@@ -128,7 +128,7 @@ class CPMMCVectorEnv(VectorEnv):
         reward_weights: dict | None = None,
         tracking_scale: float = 0.25,
         lateral_scale: float = 1000.0,
-        slewing_scale: float = 0.01,
+        slewing_tracking_scale: float = 0.01,
         min_tension: float = 0.0,
         terminate_on_slack: bool | None = None,
         max_load_error: float = 2.0,

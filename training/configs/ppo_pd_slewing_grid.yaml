@@ -1,5 +1,5 @@
 # Issue 9: residual PPO over PD with the reward's slewing-tracking term (reward_weights "slewing", the env's
-# slewing_scale 0.01 rad; docs/model.md s. 7). Why: on the validation suite the load-only reward's policies cut
+# slewing_tracking_scale 0.01 rad; docs/model.md s. 7). Why: on the validation suite the load-only reward's policies cut
 # PD's load error far more than its slewing error, at 1.3-1.4x PD's peak lateral force (the cranes have 3 more
 # degrees of freedom than the load; results/generalisation/README.md). Same budget and settings as
 # ppo_pd_budget_grid.yaml (1.6 M env steps, lateral weight at the env default 0.1). Grid: the slewing weight,
