@@ -17,7 +17,9 @@ setup: $(STAMP)
 reproduce: $(STAMP)
 	$(PY) -m baselines.reproduce_paper
 
+# the kernels first, once each, two processes side by side (tests/compile_kernels.py says why)
 test: $(STAMP)
+	$(PY) tests/compile_kernels.py
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
 bench: $(STAMP)
