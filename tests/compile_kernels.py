@@ -30,13 +30,13 @@ def _hold(env) -> np.ndarray:
 
 
 def compile_single() -> None:
-    """Single envs (rigid 6 and 9 inputs, elastic, a task env) and the model's single and batched calls."""
+    """Single envs (rigid 6 and 9 inputs, elastic 6 inputs, a task env) and the model's single and batched calls."""
     import gymnasium as gym
 
     import cpmmc_gym  # noqa: F401  (registers the envs)
     from cpmmc_gym import CPMMCModel, CPMMCParams
 
-    for kw in ({}, {"luffing": "actuated"}, {"cable": "elastic"}, {"cable": "elastic", "luffing": "actuated"}):
+    for kw in ({}, {"luffing": "actuated"}, {"cable": "elastic"}):
         env = gym.make("CPMMC-v0", **kw)
         env.reset(seed=0)
         a = _hold(env)
@@ -59,11 +59,26 @@ def compile_single() -> None:
         model.dynamics_terms(Q, V)
         model.forward_dynamics(Q, V, T)
         model.step(Q, V, T, 0.01)
+        # the batch step's disturbance and payload variants (one kernel signature each)
+        masses = np.full(4, 3000.0)
+        model.step(Q, V, T, 0.02, n_substeps=3, payload_mass=masses)
+        model.step(Q, V, T, 0.02, n_substeps=3, disturbance=np.zeros((4, 7, model.dof)), payload_mass=masses)
+        model.step(Q, V, T, 0.02, n_substeps=3, disturbance=np.zeros((7, model.dof)), payload_mass=4000.0)
+        model.step(q, v, tau, 0.02, n_substeps=3, disturbance=np.zeros((7, model.dof)), payload_mass=4000.0)
 
 
 def compile_vector() -> None:
-    """Native vector envs (rigid 6 and 9 inputs, elastic, a task env)."""
+    """Native vector envs (rigid 6 and 9 inputs, elastic, a task env), and the elastic 9-input single env."""
+    import gymnasium as gym
+
+    import cpmmc_gym  # noqa: F401  (registers the envs)
     from cpmmc_gym.envs import CPMMCVectorEnv
+
+    env = gym.make("CPMMC-v0", cable="elastic", luffing="actuated")
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(_hold(env))
+    env.close()
 
     for kw in ({}, {"luffing": "actuated"}, {"cable": "elastic"}, {"task": "validation", "reference_preview": (0, 10, 25)}):
         env = CPMMCVectorEnv(2, **kw)

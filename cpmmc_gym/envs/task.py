@@ -131,7 +131,7 @@ def terminate_and_reward(code, err, slew_err, out_of_bounds, P, tau, lateral, mi
     a controller rewarded on the load alone may track it with the slewing
     angles off their reference q_d = IK(P_d) and the cable lengths making up
     for it; that moves the cables out of the boom planes, i.e. lateral boom
-    force (``docs/model.md`` s. 8).  It is off by default (weight 0).
+    force (``docs/model.md`` s. 7).  It is off by default (weight 0).
     """
     dof = 9 if actuated else 6
     slack = (min_tension < settings[C_MIN_TENSION]) | (rope_slack > 0.0)
