@@ -80,7 +80,8 @@ def compile_vector() -> None:
         env.step(_hold(env))
     env.close()
 
-    for kw in ({}, {"luffing": "actuated"}, {"cable": "elastic"}, {"task": "validation", "reference_preview": (0, 10, 25)}):
+    task = {"task": "validation", "reference_preview": (0, 10, 25)}
+    for kw in ({}, {"luffing": "actuated"}, {"cable": "elastic"}, task):
         env = CPMMCVectorEnv(2, **kw)
         env.reset(seed=0)
         a = np.tile(_hold(env), (2, 1)) if "task" not in kw else np.zeros((2,) + env.single_action_space.shape,

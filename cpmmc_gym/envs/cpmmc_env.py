@@ -17,7 +17,8 @@ from . import transition as tr
 from ..status import termination_reason
 from . import layouts as lay
 from .layouts import (
-    S_CLIPPED, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_SLEWING, S_R_TRACK, S_REWARD, S_SLACK,
+    S_CLIPPED, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_SLEWING, S_R_TRACK, S_REWARD,
+    S_SLACK,
 )
 
 #: ``info`` entries of a state (reset and step): read-only views of the env's info record
