@@ -148,10 +148,10 @@ def terminate_and_reward(code, err, slew_err, out_of_bounds, P, tau, lateral, mi
         effort += a * a
     effort /= dof
     lat_sum = abs(lateral[0]) + abs(lateral[1]) + abs(lateral[2])
-    r_track = math.exp(-err / settings[C_TRACK_SCALE]) if (code == OK or code >= FIRST_TASK_CODE) else 0.0
+    valid = code == OK or code >= FIRST_TASK_CODE
+    r_track = math.exp(-err / settings[C_TRACK_SCALE]) if valid else 0.0
     if not is_finite(r_track):
         r_track = 0.0
-    valid = code == OK or code >= FIRST_TASK_CODE
     r_slew = math.exp(-slew_err / settings[C_SLEWING_TRACKING_SCALE]) if valid else 0.0
     if not is_finite(r_slew):
         r_slew = 0.0
