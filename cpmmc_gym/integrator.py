@@ -265,7 +265,25 @@ def _gather_rows(src, n_rows, b, row0, c0, n, w) -> None:
     """
     for j in range(n_rows):
         for i in range(n):
-            b[(row0 + j) * w + i] = src[j, c0 + i]
+            # unsigned indices: numba wraps a negative signed index around (a select per element), which
+            # keeps the copy scalar; an unsigned one it takes as it is
+            b[np.uint64((row0 + j) * w + i)] = src[np.uint64(j), np.uint64(c0 + i)]
+
+
+@njit(inline="always", **FAST_JIT_OPTIONS)
+def _gather_constants(kc, b, row0, c0, n, w) -> None:
+    """The plant constants of columns c0 .. c0 + n into block rows row0 .. row0 + N_CONST - 1 of ``b``.
+
+    ``kc`` is (N_CONST, C), one column per state, or (N_CONST, 1), one plant for every state: then its
+    column is broadcast (stores only; the caller need not copy it per state).
+    """
+    if kc.shape[1] == 1:
+        for j in range(N_CONST):
+            value = kc[np.uint64(j), np.uint64(0)]
+            for i in range(n):
+                b[np.uint64((row0 + j) * w + i)] = value
+    else:
+        _gather_rows(kc, N_CONST, b, row0, c0, n, w)
 
 
 @njit(**FAST_JIT_OPTIONS)
@@ -279,8 +297,8 @@ def load_motion_chunk(x, v, kc, actuated, out) -> None:
     ----------
     x, v : (9, C) float64 arrays
         Coordinates and velocities (rows 6-8 are not read in the 6-input model).
-    kc : (N_CONST, C) float64 array
-        Plant constants per state (:func:`fill_constants`).
+    kc : (N_CONST, C) or (N_CONST, 1) float64 array
+        Plant constants per state (:func:`fill_constants`), or one column for every state.
     actuated : bool
         9-input model.
     out : (N_MOTION, C) float64 array
@@ -296,11 +314,11 @@ def load_motion_chunk(x, v, kc, actuated, out) -> None:
         n = min(w, n_cols - c0)
         _gather_rows(x, dof, b, M_X, c0, n, w)
         _gather_rows(v, dof, b, M_V, c0, n, w)
-        _gather_rows(kc, N_CONST, b, M_K, c0, n, w)
+        _gather_constants(kc, b, M_K, c0, n, w)
         block_load_motion_call(b.ctypes, actuated)
         for j in range(N_MOTION):
             for i in range(n):
-                out[j, c0 + i] = b[(M_P + j) * w + i]
+                out[np.uint64(j), np.uint64(c0 + i)] = b[np.uint64((M_P + j) * w + i)]
 
 
 @njit(**FAST_JIT_OPTIONS)
@@ -325,9 +343,10 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
         Disturbance per state at the stage times t0 + k h / 2; None for none.
     mass : (C,) float64 array
         Payload mass per state [kg].
-    kc : (N_CONST, C) float64 array
+    kc : (N_CONST, C) or (N_CONST, 1) float64 array
         Plant constants per state, one column per state, filled by the
-        caller with :func:`fill_constants` (so states may have different plants).
+        caller with :func:`fill_constants` (so states may have different
+        plants); or one column, the one plant of every state.
     status : (C,) int64 array
         In: a state with status != 0 is carried unchanged.  Out: 0, or the
         first failure's code; a state whose step fails keeps its last valid
@@ -350,10 +369,10 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
         _gather_rows(x, dof, b, B_X, c0, n, w)
         _gather_rows(v, dof, b, B_V, c0, n, w)
         _gather_rows(tau, dof, b, B_TAU, c0, n, w)
-        _gather_rows(kc, N_CONST, b, B_K, c0, n, w)
+        _gather_constants(kc, b, B_K, c0, n, w)
         for i in range(n):
-            b[B_MASS * w + i] = mass[c0 + i]
-            b[B_CODE * w + i] = float(status[c0 + i])
+            b[np.uint64(B_MASS * w + i)] = mass[np.uint64(c0 + i)]
+            b[np.uint64(B_CODE * w + i)] = float(status[np.uint64(c0 + i)])
         for s in range(n_substeps):
             if dist is not None:
                 _gather_rows(dist[2 * s], dof, b, B_D0, c0, n, w)
@@ -362,10 +381,10 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
             block_rk4_step(b.ctypes, h, actuated, w)
         for j in range(dof):
             for i in range(n):
-                x[j, c0 + i] = b[(B_X + j) * w + i]
-                v[j, c0 + i] = b[(B_V + j) * w + i]
+                x[np.uint64(j), np.uint64(c0 + i)] = b[np.uint64((B_X + j) * w + i)]
+                v[np.uint64(j), np.uint64(c0 + i)] = b[np.uint64((B_V + j) * w + i)]
         for i in range(n):
-            status[c0 + i] = int(b[B_CODE * w + i])
+            status[np.uint64(c0 + i)] = int(b[np.uint64(B_CODE * w + i)])
 
 
 # ---------------------------------------------------------------- batch
@@ -376,7 +395,7 @@ def _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out,
     x = np.zeros((9, m))
     v = np.zeros((9, m))
     t = np.zeros((9, m))
-    kc = np.empty((N_CONST, m))
+    kc = np.empty((N_CONST, 1))
     st = np.zeros(m, dtype=np.int64)
     ms = np.empty(m)
     for j in range(dof):
@@ -384,11 +403,9 @@ def _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out,
             x[j, i] = q[j, c0 + i]
             v[j, i] = qdot[j, c0 + i]
             t[j, i] = tau[j, c0 + i]
-    fill_constants(p, kc, 0)  # one plant for the whole batch
+    fill_constants(p, kc, 0)  # one plant for the whole batch: one column
     for i in range(m):
         ms[i] = mass[c0 + i]
-        for j in range(N_CONST):
-            kc[j, i] = kc[j, 0]
     if dist is None:
         rk4_chunk(x, v, t, None, ms, kc, st, actuated, h, n_substeps)
     else:

@@ -471,31 +471,30 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
         taus = np.zeros((9, m))
         ds = np.zeros((rows + 1, 9, m))
         ms = np.empty(m)
-        kcs = np.empty((N_CONST, m))
+        kcs = np.empty((N_CONST, 1 if shared else m))  # one plant: one column, broadcast by the chunk kernels
         status = np.empty(m, dtype=np.int64)
-        filled = False
-        first = 0
+        if shared:
+            fill_constants(p_c, kcs, 0)
         for i in range(c0, c1):
             col = i - c0
             status[col] = -1  # not stepped: carried unchanged
             if pending[i]:
                 continue
             tau, _ = apply_action(actions, i, action_limit, actuated)
+            # unsigned indices: numba wraps negative signed indices around, a select per access
+            ui = np.uint64(i)
+            uc = np.uint64(col)
+            t_d = np.uint64(dist_index[i])
+            row0 = rows * k[i]
             for j in range(dof):
-                xs[j, col] = state[0, j, i]
-                vs[j, col] = state[1, j, i]
-                taus[j, col] = tau[j]
+                uj = np.uint64(j)
+                xs[uj, uc] = state[np.uint64(0), uj, ui]
+                vs[uj, uc] = state[np.uint64(1), uj, ui]
+                taus[uj, uc] = tau[j]
                 for s_ in range(rows + 1):
-                    ds[s_, j, col] = dist[dist_index[i], rows * k[i] + s_, j]
-            ms[col] = mass[i]
-            if shared:  # one plant: its constants made once per chunk, copied per env
-                if not filled:
-                    fill_constants(p_c, kcs, col)
-                    first = col
-                    filled = True
-                for j in range(N_CONST):
-                    kcs[j, col] = kcs[j, first]
-            else:
+                    ds[np.uint64(s_), uj, uc] = dist[t_d, np.uint64(row0 + s_), uj]
+            ms[uc] = mass[ui]
+            if not shared:
                 _copy_row(p, p_index[i], p_c)
                 fill_constants(p_c, kcs, col)
             status[col] = OK
