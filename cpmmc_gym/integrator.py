@@ -398,14 +398,18 @@ def _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out,
     kc = np.empty((N_CONST, 1))
     st = np.zeros(m, dtype=np.int64)
     ms = np.empty(m)
+    # unsigned indices, as in _gather_rows: the copies vectorise
     for j in range(dof):
+        uj = np.uint64(j)
         for i in range(m):
-            x[j, i] = q[j, c0 + i]
-            v[j, i] = qdot[j, c0 + i]
-            t[j, i] = tau[j, c0 + i]
+            ui = np.uint64(i)
+            uc = np.uint64(c0 + i)
+            x[uj, ui] = q[uj, uc]
+            v[uj, ui] = qdot[uj, uc]
+            t[uj, ui] = tau[uj, uc]
     fill_constants(p, kc, 0)  # one plant for the whole batch: one column
     for i in range(m):
-        ms[i] = mass[c0 + i]
+        ms[np.uint64(i)] = mass[np.uint64(c0 + i)]
     if dist is None:
         rk4_chunk(x, v, t, None, ms, kc, st, actuated, h, n_substeps)
     else:
@@ -413,14 +417,17 @@ def _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out,
         for r in range(dist.shape[0]):
             for j in range(dof):
                 for i in range(m):
-                    d[r, j, i] = dist[r, j, c0 + i]
+                    d[np.uint64(r), np.uint64(j), np.uint64(i)] = dist[np.uint64(r), np.uint64(j), np.uint64(c0 + i)]
         rk4_chunk(x, v, t, d, ms, kc, st, actuated, h, n_substeps)
     for j in range(dof):
+        uj = np.uint64(j)
         for i in range(m):
-            q_out[j, c0 + i] = x[j, i]
-            qdot_out[j, c0 + i] = v[j, i]
+            ui = np.uint64(i)
+            uc = np.uint64(c0 + i)
+            q_out[uj, uc] = x[uj, ui]
+            qdot_out[uj, uc] = v[uj, ui]
     for i in range(m):
-        status[c0 + i] = st[i]
+        status[np.uint64(c0 + i)] = st[np.uint64(i)]
 
 
 @njit(parallel=True, **FAST_JIT_OPTIONS)
