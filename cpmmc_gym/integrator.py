@@ -257,17 +257,73 @@ add_symbol(_LOAD_MOTION_SYMBOL, _block_load_motion_c.address)
 block_load_motion_call = types.ExternalFunction(_LOAD_MOTION_SYMBOL, _LOAD_MOTION_SIGNATURE)
 
 
+def _copy_rows(dst, dst_start, dst_row_stride, src, src_start, src_row_stride, n_rows, n, broadcast):
+    """Rows of float64 elements: dst[dst_start + r dst_row_stride + i] = src[src_start + r src_row_stride + i]
+    (``broadcast``: src[src_start + r src_row_stride], one value per row), r < n_rows, i < n.
+
+    The copies between the callers' (R, C) arrays and the SIMD blocks.  Unsigned indices: numba wraps a
+    negative signed index around with a select per element, which keeps a copy loop scalar, at several
+    cycles per element.  Compiled once as a C callable and called by symbol (below): as an inlined loop the
+    vectorised copy would be optimised again in every kernel that calls the chunk kernels, which added
+    about a quarter to the cold compile time.
+    """
+    d = carray(dst, (dst_start + n_rows * dst_row_stride + n,))
+    s = carray(src, (src_start + n_rows * src_row_stride + n,))
+    if broadcast:
+        for r in range(n_rows):
+            value = s[np.uint64(src_start + r * src_row_stride)]
+            for i in range(n):
+                d[np.uint64(dst_start + r * dst_row_stride + i)] = value
+    else:
+        for r in range(n_rows):
+            for i in range(n):
+                d[np.uint64(dst_start + r * dst_row_stride + i)] = s[np.uint64(src_start + r * src_row_stride + i)]
+
+
+_COPY_SIGNATURE = types.void(types.CPointer(types.float64), types.intp, types.intp, types.CPointer(types.float64),
+                             types.intp, types.intp, types.intp, types.intp, types.boolean)
+_copy_rows_c = cfunc(_COPY_SIGNATURE, **FAST_CFUNC_OPTIONS)(_copy_rows)
+_COPY_SYMBOL = "cpmmc_gym_integrator_copy_rows_v1"
+add_symbol(_COPY_SYMBOL, _copy_rows_c.address)
+copy_rows_call = types.ExternalFunction(_COPY_SYMBOL, _COPY_SIGNATURE)
+
+
 @njit(inline="always", **FAST_JIT_OPTIONS)
 def _gather_rows(src, n_rows, b, row0, c0, n, w) -> None:
     """Copy columns c0 .. c0 + n of rows 0 .. n_rows - 1 of ``src`` (R, C) into block rows row0 .. of ``b``.
 
-    Rows outer, states inner: both sides of every copy are contiguous (the caller's rows and the block's).
+    Rows outer, states inner: both sides of every copy are contiguous (the caller's rows and the block's);
+    a ``src`` whose rows are not contiguous is copied element by element.
     """
-    for j in range(n_rows):
-        for i in range(n):
-            # unsigned indices: numba wraps a negative signed index around (a select per element), which
-            # keeps the copy scalar; an unsigned one it takes as it is
-            b[np.uint64((row0 + j) * w + i)] = src[np.uint64(j), np.uint64(c0 + i)]
+    if src.strides[1] == 8:
+        copy_rows_call(b.ctypes, row0 * w, w, src.ctypes, c0, src.strides[0] // 8, n_rows, n, False)
+    else:
+        for j in range(n_rows):
+            for i in range(n):
+                b[(row0 + j) * w + i] = src[j, c0 + i]
+
+
+@njit(inline="always", **FAST_JIT_OPTIONS)
+def _scatter_rows(b, row0, w, dst, n_rows, c0, n) -> None:
+    """The inverse of :func:`_gather_rows`: block rows row0 .. row0 + n_rows - 1 of ``b`` into columns c0 .. c0 + n of ``dst``."""
+    if dst.strides[1] == 8:
+        copy_rows_call(dst.ctypes, c0, dst.strides[0] // 8, b.ctypes, row0 * w, w, n_rows, n, False)
+    else:
+        for j in range(n_rows):
+            for i in range(n):
+                dst[j, c0 + i] = b[(row0 + j) * w + i]
+
+
+@njit(inline="always", **FAST_JIT_OPTIONS)
+def _copy_columns(dst, dst_c0, src, src_c0, n_rows, n) -> None:
+    """dst[j, dst_c0 + i] = src[j, src_c0 + i] for j < n_rows, i < n (2-D float64 arrays)."""
+    if (dst.strides[1] == 8) & (src.strides[1] == 8):
+        copy_rows_call(dst.ctypes, dst_c0, dst.strides[0] // 8, src.ctypes, src_c0, src.strides[0] // 8, n_rows, n,
+                       False)
+    else:
+        for j in range(n_rows):
+            for i in range(n):
+                dst[j, dst_c0 + i] = src[j, src_c0 + i]
 
 
 @njit(inline="always", **FAST_JIT_OPTIONS)
@@ -278,10 +334,7 @@ def _gather_constants(kc, b, row0, c0, n, w) -> None:
     column is broadcast (stores only; the caller need not copy it per state).
     """
     if kc.shape[1] == 1:
-        for j in range(N_CONST):
-            value = kc[np.uint64(j), np.uint64(0)]
-            for i in range(n):
-                b[np.uint64((row0 + j) * w + i)] = value
+        copy_rows_call(b.ctypes, row0 * w, w, kc.ctypes, 0, kc.strides[0] // 8, N_CONST, n, True)
     else:
         _gather_rows(kc, N_CONST, b, row0, c0, n, w)
 
@@ -316,9 +369,7 @@ def load_motion_chunk(x, v, kc, actuated, out) -> None:
         _gather_rows(v, dof, b, M_V, c0, n, w)
         _gather_constants(kc, b, M_K, c0, n, w)
         block_load_motion_call(b.ctypes, actuated)
-        for j in range(N_MOTION):
-            for i in range(n):
-                out[np.uint64(j), np.uint64(c0 + i)] = b[np.uint64((M_P + j) * w + i)]
+        _scatter_rows(b, M_P, w, out, N_MOTION, c0, n)
 
 
 @njit(**FAST_JIT_OPTIONS)
@@ -371,20 +422,18 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
         _gather_rows(tau, dof, b, B_TAU, c0, n, w)
         _gather_constants(kc, b, B_K, c0, n, w)
         for i in range(n):
-            b[np.uint64(B_MASS * w + i)] = mass[np.uint64(c0 + i)]
-            b[np.uint64(B_CODE * w + i)] = float(status[np.uint64(c0 + i)])
+            b[B_MASS * w + i] = mass[c0 + i]
+            b[B_CODE * w + i] = float(status[c0 + i])
         for s in range(n_substeps):
             if dist is not None:
                 _gather_rows(dist[2 * s], dof, b, B_D0, c0, n, w)
                 _gather_rows(dist[2 * s + 1], dof, b, B_DM, c0, n, w)
                 _gather_rows(dist[2 * s + 2], dof, b, B_D1, c0, n, w)
             block_rk4_step(b.ctypes, h, actuated, w)
-        for j in range(dof):
-            for i in range(n):
-                x[np.uint64(j), np.uint64(c0 + i)] = b[np.uint64((B_X + j) * w + i)]
-                v[np.uint64(j), np.uint64(c0 + i)] = b[np.uint64((B_V + j) * w + i)]
+        _scatter_rows(b, B_X, w, x, dof, c0, n)
+        _scatter_rows(b, B_V, w, v, dof, c0, n)
         for i in range(n):
-            status[np.uint64(c0 + i)] = int(b[np.uint64(B_CODE * w + i)])
+            status[c0 + i] = int(b[B_CODE * w + i])
 
 
 # ---------------------------------------------------------------- batch
@@ -398,36 +447,23 @@ def _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out,
     kc = np.empty((N_CONST, 1))
     st = np.zeros(m, dtype=np.int64)
     ms = np.empty(m)
-    # unsigned indices, as in _gather_rows: the copies vectorise
-    for j in range(dof):
-        uj = np.uint64(j)
-        for i in range(m):
-            ui = np.uint64(i)
-            uc = np.uint64(c0 + i)
-            x[uj, ui] = q[uj, uc]
-            v[uj, ui] = qdot[uj, uc]
-            t[uj, ui] = tau[uj, uc]
+    _copy_columns(x, 0, q, c0, dof, m)
+    _copy_columns(v, 0, qdot, c0, dof, m)
+    _copy_columns(t, 0, tau, c0, dof, m)
     fill_constants(p, kc, 0)  # one plant for the whole batch: one column
     for i in range(m):
-        ms[np.uint64(i)] = mass[np.uint64(c0 + i)]
+        ms[i] = mass[c0 + i]
     if dist is None:
         rk4_chunk(x, v, t, None, ms, kc, st, actuated, h, n_substeps)
     else:
         d = np.zeros((dist.shape[0], 9, m))
         for r in range(dist.shape[0]):
-            for j in range(dof):
-                for i in range(m):
-                    d[np.uint64(r), np.uint64(j), np.uint64(i)] = dist[np.uint64(r), np.uint64(j), np.uint64(c0 + i)]
+            _copy_columns(d[r], 0, dist[r], c0, dof, m)
         rk4_chunk(x, v, t, d, ms, kc, st, actuated, h, n_substeps)
-    for j in range(dof):
-        uj = np.uint64(j)
-        for i in range(m):
-            ui = np.uint64(i)
-            uc = np.uint64(c0 + i)
-            q_out[uj, uc] = x[uj, ui]
-            qdot_out[uj, uc] = v[uj, ui]
+    _copy_columns(q_out, c0, x, 0, dof, m)
+    _copy_columns(qdot_out, c0, v, 0, dof, m)
     for i in range(m):
-        status[np.uint64(c0 + i)] = st[np.uint64(i)]
+        status[c0 + i] = st[i]
 
 
 @njit(parallel=True, **FAST_JIT_OPTIONS)
