@@ -28,10 +28,11 @@ per-state function (:func:`cpmmc_gym.closed_form.accelerations`), run two ways:
   kernels; :func:`rk4_step_soa` (the vector path of :meth:`CPMMCModel.step`)
   threads over chunks of SOA_CHUNK states and runs it on each.
 
-The block step, the stage and the block load motion are compiled once each,
-as C callables registered under symbol names, and the numba kernels call
-them by those names: numba links the code of every njit callee into each of
-its callers and optimises and compiles it again there, which for the
+The block step, the stage, the block load motion and the row copies between
+the callers' arrays and the blocks (:func:`_copy_rows`) are compiled once
+each, as C callables registered under symbol names, and the numba kernels
+call them by those names: numba links the code of every njit callee into
+each of its callers and optimises and compiles it again there, which for the
 vectorised loops costs seconds per caller.
 
 Status codes: those of :mod:`cpmmc_gym.kinematics` plus

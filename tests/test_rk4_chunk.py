@@ -207,3 +207,46 @@ def test_load_motion_chunk_equals_the_per_state_load_motion(model, configs, rng)
     for k, (_, _, code) in enumerate(cases):
         if code is not None:
             assert out[21, n - len(cases) + k] == code
+
+
+def test_chunk_equals_itself_on_arrays_whose_rows_are_not_contiguous(model, configs, rng):
+    """The copies into and out of the SIMD blocks run in a C callable when each row of an array is contiguous
+    and element by element otherwise: both give the same states bit for bit, one plant broadcast from one
+    column (N_CONST, 1) gives the same as that plant in every column, and the chunk writes back into the
+    caller's (strided) arrays."""
+    q, qd, tau, mass = random_states(model, configs, rng)
+    n, dof = q.shape
+    act = model.params.luffing == "actuated"
+    dist = rng.standard_normal((n, 3, dof)) * 300.0
+    h = 0.01
+    kc1 = np.empty((N_CONST, 1))
+    fill_constants(model.params.vector(), kc1, 0)
+    d = np.zeros((3, 9, n))
+    d[:, :dof] = dist.transpose(1, 2, 0)
+
+    def run(strided, kc):
+        arrays = []
+        for a in (_soa9(q, dof), _soa9(qd, dof), _soa9(tau, dof)):
+            if strided:  # every other column of a twice as wide array: rows with a stride of 16 bytes
+                wide = np.full((9, 2 * n), np.nan)
+                wide[:, ::2] = a
+                a = wide[:, ::2]
+                assert a.strides[1] == 16
+            arrays.append(a)
+        dd = d
+        if strided:
+            wide = np.full((3, 9, 2 * n), np.nan)
+            wide[:, :, ::2] = d
+            dd = wide[:, :, ::2]
+        st = np.zeros(n, dtype=np.int64)
+        rk4_chunk(arrays[0], arrays[1], arrays[2], dd, mass.copy(), kc, st, act, h, 1)
+        return arrays[0][:dof].copy(), arrays[1][:dof].copy(), st
+
+    contiguous = run(False, kc1)
+    strided = run(True, kc1)
+    per_state = run(False, np.repeat(kc1, n, axis=1))
+    assert (contiguous[2] == OK).all()
+    for got in (strided, per_state):
+        for a, b in zip(got, contiguous):
+            np.testing.assert_array_equal(a, b)
+    assert np.abs(contiguous[0] - _soa9(q, dof)[:dof]).max() > 1e-6  # the states did move
