@@ -290,34 +290,12 @@ copy_rows_call = types.ExternalFunction(_COPY_SYMBOL, _COPY_SIGNATURE)
 
 
 @njit(inline="always", **FAST_JIT_OPTIONS)
-def _gather_rows(src, n_rows, b, row0, c0, n, w) -> None:
-    """Copy columns c0 .. c0 + n of rows 0 .. n_rows - 1 of ``src`` (R, C) into block rows row0 .. of ``b``.
-
-    Rows outer, states inner: both sides of every copy are contiguous (the caller's rows and the block's);
-    a ``src`` whose rows are not contiguous is copied element by element.
-    """
-    if src.strides[1] == 8:
-        copy_rows_call(b.ctypes, row0 * w, w, src.ctypes, c0, src.strides[0] // 8, n_rows, n, False)
-    else:
-        for j in range(n_rows):
-            for i in range(n):
-                b[(row0 + j) * w + i] = src[j, c0 + i]
-
-
-@njit(inline="always", **FAST_JIT_OPTIONS)
-def _scatter_rows(b, row0, w, dst, n_rows, c0, n) -> None:
-    """The inverse of :func:`_gather_rows`: block rows row0 .. row0 + n_rows - 1 of ``b`` into columns c0 .. c0 + n of ``dst``."""
-    if dst.strides[1] == 8:
-        copy_rows_call(dst.ctypes, c0, dst.strides[0] // 8, b.ctypes, row0 * w, w, n_rows, n, False)
-    else:
-        for j in range(n_rows):
-            for i in range(n):
-                dst[j, c0 + i] = b[(row0 + j) * w + i]
-
-
-@njit(inline="always", **FAST_JIT_OPTIONS)
 def _copy_columns(dst, dst_c0, src, src_c0, n_rows, n) -> None:
-    """dst[j, dst_c0 + i] = src[j, src_c0 + i] for j < n_rows, i < n (2-D float64 arrays)."""
+    """dst[j, dst_c0 + i] = src[j, src_c0 + i] for j < n_rows, i < n (2-D float64 arrays): the one row copy.
+
+    Rows whose elements are contiguous on both sides go through :func:`_copy_rows`; other arrays are
+    copied element by element.
+    """
     if (dst.strides[1] == 8) & (src.strides[1] == 8):
         copy_rows_call(dst.ctypes, dst_c0, dst.strides[0] // 8, src.ctypes, src_c0, src.strides[0] // 8, n_rows, n,
                        False)
@@ -325,6 +303,24 @@ def _copy_columns(dst, dst_c0, src, src_c0, n_rows, n) -> None:
         for j in range(n_rows):
             for i in range(n):
                 dst[j, dst_c0 + i] = src[j, src_c0 + i]
+
+
+@njit(inline="always", **FAST_JIT_OPTIONS)
+def _block_rows(b, row0, n_rows, w):
+    """Rows row0 .. row0 + n_rows - 1 of the flat block scratch ``b`` (rows of ``w`` states) as a 2-D view."""
+    return b.reshape((b.shape[0] // w, w))[row0:row0 + n_rows]
+
+
+@njit(inline="always", **FAST_JIT_OPTIONS)
+def _gather_rows(src, n_rows, b, row0, c0, n, w) -> None:
+    """Copy columns c0 .. c0 + n of rows 0 .. n_rows - 1 of ``src`` (R, C) into block rows row0 .. of ``b``."""
+    _copy_columns(_block_rows(b, row0, n_rows, w), 0, src, c0, n_rows, n)
+
+
+@njit(inline="always", **FAST_JIT_OPTIONS)
+def _scatter_rows(b, row0, w, dst, n_rows, c0, n) -> None:
+    """The inverse of :func:`_gather_rows`: block rows row0 .. row0 + n_rows - 1 of ``b`` into columns c0 .. c0 + n of ``dst``."""
+    _copy_columns(dst, c0, _block_rows(b, row0, n_rows, w), 0, n_rows, n)
 
 
 @njit(inline="always", **FAST_JIT_OPTIONS)
