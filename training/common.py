@@ -97,13 +97,15 @@ def make_train_env(
     margin_penalty: float = 0.0,
     tension_margin: float = 0.1,
     base_options: dict | None = None,
+    policy_features=(),
 ):
     """The residual training env: :class:`training.vec_env.ResidualVecEnv` in SB3's ``VecMonitor``.
 
     ``base`` is any controller spec of the registry
     (:func:`cpmmc_gym.controllers.make_controller`); observations are
-    normalised by :class:`ObservationScaler`; the load is redrawn from
-    ``payload_mass_range`` at every reset.
+    normalised by :class:`ObservationScaler`, then ``policy_features``
+    appended (:class:`~cpmmc_gym.controllers.features.PolicyFeatures`); the
+    load is redrawn from ``payload_mass_range`` at every reset.
     """
     from .vec_env import ResidualVecEnv, monitored
 
@@ -117,7 +119,7 @@ def make_train_env(
             mass_kw["payload_mass_range"] = tuple(payload_mass_range)
     venv = ResidualVecEnv(n_envs, base=base, scale=scale, obs_scaler="physical", slack_penalty=slack_penalty,
                           margin_penalty=margin_penalty, tension_margin=tension_margin, seed=seed,
-                          base_options=base_options, **mass_kw, **kw)
+                          base_options=base_options, policy_features=tuple(policy_features), **mass_kw, **kw)
     return monitored(venv)
 
 

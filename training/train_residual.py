@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cpmmc_gym.controllers import controller_names
+from cpmmc_gym.controllers import POLICY_FEATURES, controller_names
 
 from .common import (
     ALGORITHMS,
@@ -145,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--preview", type=_number(int, 0), nargs="*", default=None, metavar="H",
                    help="reference preview horizons [control steps] in the observation (default with tasks: "
                         "0 10 25; give no value for none)")
+    g.add_argument("--policy-features", nargs="+", choices=POLICY_FEATURES, default=None, metavar="NAME",
+                   help="entries appended to the agent's observation (cpmmc_gym.controllers.features): "
+                        "'feedforward', what computed torque adds to PD, in residual units")
     g.add_argument("--select-on", default=None, metavar="SUITE",
                    help="suite of the periodic evaluation that selects best/ (default: 'validation' with "
                         "--tasks train, else the training task(s)); never 'test'")
@@ -361,8 +364,9 @@ def main(argv=None) -> dict:
     scale = args.scale
     if args.slewing_scale is not None:
         scale = {"kind": "plant", "slewing": args.slewing_scale}
+    features = list(args.policy_features or [])
     env = make_train_env(args.n_envs, args.base, scale, args.mass, args.mass_range, args.seed, args.slack_penalty,
-                         env_kwargs, args.margin_penalty, args.tension_margin)
+                         env_kwargs, args.margin_penalty, args.tension_margin, policy_features=features)
     run_dir.mkdir(parents=True, exist_ok=True)  # only once the arguments and the env are valid
     scaler = training_obs_scaler(env)  # the normalisation the agent is trained on, stored in policy.json
     model, hp = make_model(args, env, run_dir)
@@ -374,6 +378,7 @@ def main(argv=None) -> dict:
         "gains": "plant",
         "scale": scale,
         "obs_scaler": scaler.to_dict(),
+        **({"policy_features": features} if features else {}),
         "seed": args.seed,
         "total_steps": args.total_steps,
         "n_envs": args.n_envs,
@@ -404,14 +409,16 @@ def main(argv=None) -> dict:
                               name_prefix=f"{args.algo}_{tag}")
     limiter = TimeLimitCallback(args.time_limit)
     callbacks = CallbackList([progress, EpisodeStatsCallback(), evaluator, ckpt, limiter])
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=args.total_steps, callback=callbacks, log_interval=1 if args.algo == "ppo" else 10)
     train_time = time.perf_counter() - t0
+    train_cpu_time = time.process_time() - cpu0  # the budget of issue 9 is in CPU time: all threads of this process
     save_fn(run_dir / "final", model, {"train_time_s": train_time})
     env.close()
     result = {
         **config,
         "train_time_s": train_time,
+        "train_cpu_time_s": train_cpu_time,
         "timesteps": int(model.num_timesteps),
         "best_score": evaluator.best_score,
         "best_timesteps": evaluator.best_step,

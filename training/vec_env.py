@@ -30,7 +30,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import cpmmc_gym  # noqa: F401  (registers CPMMC-v0)
-from cpmmc_gym.controllers import Controller, make_controller
+from cpmmc_gym.controllers import Controller, PolicyFeatures, make_controller
 from cpmmc_gym.params import CPMMCParams
 from cpmmc_gym.wrappers import ObservationScaler, ResidualVectorWrapper
 
@@ -87,6 +87,10 @@ class ResidualVecEnv(VecEnv):
         Seed of the first reset (mass draws).
     base_options : dict, optional
         Keyword arguments of the base's registry factory.
+    policy_features : sequence of str
+        :class:`~cpmmc_gym.controllers.features.PolicyFeatures` appended to
+        the agent's (scaled) observation, as the deployed
+        :class:`~cpmmc_gym.controllers.residual.ResidualController` does.
     env_kwargs
         ``CPMMCVectorEnv`` arguments (``payload_mass``, ``payload_mass_range``,
         ``terminate_on_slack``, ``reward_weights``...).
@@ -108,6 +112,7 @@ class ResidualVecEnv(VecEnv):
         tension_margin: float = 0.1,
         seed: int | None = None,
         base_options: dict | None = None,
+        policy_features: Sequence[str] = (),
         **env_kwargs: Any,
     ):
         venv = gym.make_vec("CPMMC-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", **env_kwargs)
@@ -127,7 +132,12 @@ class ResidualVecEnv(VecEnv):
         self.slack_penalty = float(slack_penalty)
         self.margin_penalty = float(margin_penalty)
         self.tension_margin = float(tension_margin)
+        self.features = PolicyFeatures(policy_features, self.model) if policy_features else None
         n_obs = u.single_observation_space.shape[0]
+        if self.features is not None:
+            if obs_scaler is None:
+                raise ValueError("policy_features need an obs_scaler: they are appended to the scaled observation")
+            n_obs += self.features.size
         if obs_scaler is None:
             obs_space = u.single_observation_space
         else:
@@ -149,17 +159,23 @@ class ResidualVecEnv(VecEnv):
         """Each env's load now [kg]."""
         return self._u.payload_masses
 
-    def _agent_obs(self, raw: np.ndarray) -> np.ndarray:
-        return raw if self.obs_scaler is None else self.obs_scaler(raw)
+    def _agent_obs(self, raw: np.ndarray, info=None, indices=None) -> np.ndarray:
+        """What the agent sees: the scaled raw observations of the envs ``indices`` (default all), then the
+        policy features from their ``info`` (rows of ``indices``)."""
+        x = raw if self.obs_scaler is None else self.obs_scaler(raw)
+        if self.features is None:
+            return x
+        idx = np.arange(self.num_envs) if indices is None else indices
+        return self.features.observe(x, info, idx, self.residual.rule.scales(idx)).astype(np.float32)
 
     # ------------------------------------------------------------- VecEnv API
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if self._seeds[0] is not None else self._seed
         self._seed = None
-        obs, _ = self.residual.reset(seed=seed)
+        obs, info = self.residual.reset(seed=seed)
         self._reset_seeds()
         self._ep_slack[:] = 0
-        return self._agent_obs(np.asarray(obs, dtype=np.float32))
+        return self._agent_obs(np.asarray(obs, dtype=np.float32), info)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, self.dof)
@@ -184,14 +200,16 @@ class ResidualVecEnv(VecEnv):
         } for i in range(self.num_envs)]
         idx = np.flatnonzero(done)
         if idx.size:
-            agent_terminal = self._agent_obs(raw[idx])
+            agent_terminal = self._agent_obs(raw[idx], None if self.features is None else
+                                             {key: np.asarray(infos[key])[idx] for key in PolicyFeatures.INFO_KEYS
+                                              if key in infos}, idx)
             for j, i in enumerate(idx):
                 out[i]["terminal_observation"] = agent_terminal[j]
             # same-step autoreset (SB3's convention): restart the finished envs now
-            new_obs, _ = self.residual.reset_envs(done)
+            new_obs, infos = self.residual.reset_envs(done)
             raw[idx] = new_obs[idx]
             self._ep_slack[idx] = 0
-        return self._agent_obs(raw), rew.astype(np.float32), done, out
+        return self._agent_obs(raw, infos), rew.astype(np.float32), done, out
 
     def close(self) -> None:
         self.residual.close()

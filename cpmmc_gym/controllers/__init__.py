@@ -2,6 +2,7 @@
 
 from .base import Controller, EnvContext, env_info, joint_errors
 from .feedforward import FEEDFORWARD_KINDS, Feedforward
+from .features import POLICY_FEATURES, PolicyFeatures
 from .ilc import RobustILC, default_robust_gain, linear_beta
 from .pd import PDController, PlantGainSchedule, paper_gains, plant_scaled_gains
 from .registry import controller_names, make_controller, register_controller
@@ -22,6 +23,8 @@ __all__ = [
     "joint_errors",
     "Feedforward",
     "FEEDFORWARD_KINDS",
+    "POLICY_FEATURES",
+    "PolicyFeatures",
     "RobustILC",
     "default_robust_gain",
     "linear_beta",

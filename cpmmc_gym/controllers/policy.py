@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .base import EnvContext
+from .features import PolicyFeatures
 from .observation import ObservationScaler
 from .registry import make_controller, register_controller
 from .residual import ResidualController
@@ -119,8 +120,10 @@ def build_residual_controller(policy, config: dict, env, base: str | None = None
     Base, residual scale and observation normalisation as in training: the
     base is rebuilt by the controller registry for this env (single or
     vector; ``base`` overrides the recorded spec, e.g. another ILC memory),
-    a ``"plant"`` scale follows each env's load, and the observation scaler
-    is the stored one.  The base is frozen, as in training.
+    a ``"plant"`` scale follows each env's load, the observation scaler
+    is the stored one, and the ``policy_features`` it was trained with are
+    appended (:class:`~cpmmc_gym.controllers.features.PolicyFeatures`).
+    The base is frozen, as in training.
     """
     cfg = config
     ctx = EnvContext(env)
@@ -128,15 +131,18 @@ def build_residual_controller(policy, config: dict, env, base: str | None = None
     options = {"frozen": True} if spec.startswith("ilc:") else {}
     base_ctrl = make_controller(spec, env, **options)
     scaler = ObservationScaler.from_dict(cfg["obs_scaler"]) if cfg.get("obs_scaler") else None
+    features = PolicyFeatures(cfg["policy_features"], ctx.model) if cfg.get("policy_features") else None
     n_obs = int(policy.observation_space.shape[0])
     n_env = int(np.asarray(env.unwrapped.single_observation_space.shape if hasattr(env.unwrapped, "single_observation_space")
                            else env.unwrapped.observation_space.shape)[-1])
-    if n_obs != n_env:
+    n_features = 0 if features is None else features.size
+    if n_obs != n_env + n_features:
         raise ValueError(
-            f"the policy observes {n_obs} entries but the env gives {n_env}: build the env with the policy's "
-            f"arguments {policy_env_kwargs(cfg)} (cpmmc_gym.controllers.policy.policy_env_kwargs)")
+            f"the policy observes {n_obs} entries but the env gives {n_env} (+ {n_features} of the policy's "
+            f"features): build the env with the policy's arguments {policy_env_kwargs(cfg)} "
+            "(cpmmc_gym.controllers.policy.policy_env_kwargs)")
     ctrl = ResidualController(base_ctrl, policy, ctx.dof, scale=cfg.get("scale", "plant"), obs_transform=scaler,
-                              model=ctx.model)
+                              model=ctx.model, features=features)
     if hasattr(base_ctrl, "frozen"):
         base_ctrl.frozen = True
     ctrl.rule.freeze_base = True

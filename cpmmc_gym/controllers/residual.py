@@ -287,11 +287,16 @@ class ResidualController(Controller):
         Passed to ``policy.predict``.
     model : CPMMCModel, optional
         The env's model: the load and g of a ``"plant"`` scale.
+    features : PolicyFeatures, optional
+        Appended to the transformed observation
+        (:class:`~cpmmc_gym.controllers.features.PolicyFeatures`), as in the
+        training env :class:`training.vec_env.ResidualVecEnv`.
     """
 
     def __init__(self, base: Controller | None, policy, dof: int, scale=None, obs_transform=None, deterministic=True,
-                 model=None):
+                 model=None, features=None):
         self.rule = ResidualRule(base, scale, model=model, dof=dof)
+        self.features = features
         self.base = base
         self.policy = policy
         self.dof = dof
@@ -302,19 +307,21 @@ class ResidualController(Controller):
     def begin_trial(self, trial: int, info=None, index: int = 0) -> None:
         self.rule.begin_trial(trial, info, index)
 
-    def _policy_action(self, obs) -> np.ndarray:
+    def _policy_action(self, obs, info, index) -> np.ndarray:
         x = obs if self.obs_transform is None else self.obs_transform(obs)
+        if self.features is not None:
+            x = self.features.observe(x, info, index, self.rule.scales(np.atleast_1d(index)))
         action, _ = self.policy.predict(x, deterministic=self.deterministic)
         return np.asarray(action, dtype=np.float64)
 
     def act(self, obs, info, index: int = 0) -> np.ndarray:
-        a = self._policy_action(obs).reshape(self.dof)
+        a = self._policy_action(obs, info, index).reshape(self.dof)
         return self.rule.torque(self.rule.base_torque(obs, info, index), a, index)
 
     def act_batch(self, obs, info, indices=None) -> np.ndarray:
         obs = np.asarray(obs)
         idx = np.arange(obs.shape[0]) if indices is None else np.asarray(indices)
-        a = self._policy_action(obs).reshape(obs.shape[0], self.dof)
+        a = self._policy_action(obs, info, idx).reshape(obs.shape[0], self.dof)
         return self.rule.torque(self.rule.base_torque_batch(obs, info, idx), a, idx)
 
     def end_trial(self, trial_log, index: int = 0) -> None:

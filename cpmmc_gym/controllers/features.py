@@ -1,0 +1,90 @@
+"""Policy input features: entries a residual policy observes beyond the env's (scaled) observation.
+
+A feature is a function of the reference, the nominal model and the
+residual scale only, never of the true plant, so it is the same at training
+and at deployment and leaks nothing a controller may not know
+(docs/model.md s. 12.6).  The one feature so far:
+
+``"feedforward"``
+    What computed torque adds to the PD base, in units of the residual action:
+
+        f = (tau_ID(q_d, qdot_d, qddot_d) - G(q_d)) / scale,
+
+    tau_ID = M qddot_d + C qdot_d + G the nominal model's inverse dynamics and
+    G its gravity vector, both at the desired state of the step the policy
+    acts on (``info["q_desired"]``, ``["qdot_desired"]``,
+    ``["qddot_desired"]``) and at the nominal load ``info["payload_mass"]``;
+    ``scale`` the env's unit residual action
+    (:meth:`~cpmmc_gym.controllers.residual.ResidualRule.scales`).  Over the
+    PD base (gravity feedforward), the action a = f is exactly computed
+    torque (the registry's ``ct``).
+
+Why (choice): the plain observation already holds everything f is made of
+(the preview's accelerations, the state and the nominal load), but the
+inverse dynamics is a product of a configuration-dependent inertia with the
+accelerations, which an MLP learns slowly.  Handing it over lets a residual
+over PD start from the model-based correction and learn what the model gets
+wrong (the load, the boom inertia, friction and lag of the true plant).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .feedforward import Feedforward
+
+__all__ = ["POLICY_FEATURES", "PolicyFeatures"]
+
+#: The names a policy's ``policy_features`` may hold, in the order they are appended.
+POLICY_FEATURES = ("feedforward",)
+
+
+class PolicyFeatures:
+    """The features ``names`` of one env or N envs, appended after the scaled observation.
+
+    Parameters
+    ----------
+    names : sequence of str
+        A non-empty subset of :data:`POLICY_FEATURES`, without repeats.
+    model : CPMMCModel
+        The env's (nominal) model, ``env.unwrapped.model``.
+    """
+
+    #: the ``info`` entries the features read
+    INFO_KEYS = ("k", "q_desired", "qdot_desired", "qddot_desired", "payload_mass")
+
+    def __init__(self, names: Sequence[str], model):
+        names = tuple(names)
+        unknown = [n for n in names if n not in POLICY_FEATURES]
+        if unknown or not names or len(set(names)) != len(names):
+            raise ValueError(f"policy_features must be distinct names of {POLICY_FEATURES}, got {list(names)!r}")
+        self.names = names
+        self.dof = int(model.dof)
+        self._inverse_dynamics = Feedforward(model, "inverse_dynamics")
+        self._gravity = Feedforward(model, "gravity")
+
+    @property
+    def size(self) -> int:
+        """Number of entries appended to the observation."""
+        return self.dof * len(self.names)
+
+    def __call__(self, info: Mapping[str, Any], indices, scale: np.ndarray) -> np.ndarray:
+        """The features of the step of ``info``: (size,) for a single env's info, (N, size) for a vector env's.
+
+        ``indices``: the env index (single) or the (N,) env indices of the
+        rows of ``info``; ``scale``: their unit residual actions, (dof,) or
+        (N, dof).
+        """
+        single = np.ndim(info["k"]) == 0
+        idx = None if indices is None else np.atleast_1d(np.asarray(indices, dtype=np.int64))
+        ff = self._inverse_dynamics(info, idx) - self._gravity(info, idx)
+        f = ff / np.reshape(scale, np.shape(ff))
+        return f.reshape(self.size) if single else f.reshape(-1, self.size)
+
+    def observe(self, scaled_obs, info: Mapping[str, Any], indices, scale: np.ndarray) -> np.ndarray:
+        """``scaled_obs`` (n_obs,) or (N, n_obs) with the features appended (float64)."""
+        x = np.asarray(scaled_obs, dtype=np.float64)
+        f = self(info, indices, scale)
+        return np.concatenate([x, f.reshape(x.shape[:-1] + (self.size,))], axis=-1)
