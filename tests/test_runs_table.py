@@ -53,3 +53,22 @@ def test_bad_input(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([str(tmp_path / "r"), "--out", str(tmp_path / "bad.csv"), "--append"])
     assert "expected" in capsys.readouterr().err
+
+
+def test_cpu_time_is_a_column_and_older_tables_are_extended(tmp_path):
+    """A run's CPU time (issue 9's budget) is its own column; a table written before it existed is extended on
+    --append, its old rows blank there."""
+    from training.runs_table import OLD_COLUMNS
+
+    out = tmp_path / "t.csv"
+    with out.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=OLD_COLUMNS)
+        w.writeheader()
+        w.writerow({c: "x" for c in OLD_COLUMNS} | {"command": "old"})
+    _run(tmp_path / "new", 0, 0.5, "new")
+    summary = json.loads((tmp_path / "new/summary.json").read_text())
+    (tmp_path / "new/summary.json").write_text(json.dumps({**summary, "train_cpu_time_s": 654.321}))
+    main([str(tmp_path / "new"), "--out", str(out), "--append"])
+    rows = _read(out)
+    assert tuple(rows[0]) == COLUMNS
+    assert [r["train_cpu_time_s"] for r in rows] == ["", "654.3"]

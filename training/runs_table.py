@@ -9,9 +9,11 @@ configuration of every run under DIR.  Without a label a run's configuration
 is the one in its ``sweep_trial.json`` (the sweep's name and configuration,
 ``sweep/configuration``), else ``<algorithm>_<base>``.  The rows are what
 the runs recorded, nothing recomputed: the training time is wall time on the
-machine that trained them.  With ``--append`` the rows are added to an
-existing CSV of the same columns (one row per run directory: a run already
-in it is replaced).
+machine that trained them, ``train_cpu_time_s`` the process's CPU time
+(issue 9's budget; blank for runs that predate it).  With ``--append`` the
+rows are added to an existing CSV of the same columns, or of the columns
+before ``train_cpu_time_s`` (one row per run directory: a run already in it
+is replaced).
 """
 
 from __future__ import annotations
@@ -23,7 +25,9 @@ import sys
 from pathlib import Path
 
 COLUMNS = ("configuration", "seed", "timesteps", "train_time_s", "best_validation_score", "best_timesteps",
-           "git_commit", "command")
+           "git_commit", "command", "train_cpu_time_s")
+#: the columns of files written before ``train_cpu_time_s`` was recorded (``--append`` extends them, blank there)
+OLD_COLUMNS = COLUMNS[:-1]
 
 
 def run_dirs(root: Path) -> list[Path]:
@@ -51,6 +55,7 @@ def run_row(run: Path, label: str | None = None) -> dict:
         "train_time_s": round(float(summary["train_time_s"]), 1),
         "best_validation_score": round(float(summary["best_score"]), 5), "best_timesteps": summary["best_timesteps"],
         "git_commit": summary["git_commit"], "command": summary["command"], "_dir": str(run),
+        "train_cpu_time_s": round(float(summary["train_cpu_time_s"]), 1) if "train_cpu_time_s" in summary else "",
     }
 
 
@@ -72,10 +77,11 @@ def main(argv=None) -> int:
     if args.append and out.is_file():
         with out.open(newline="") as f:
             reader = csv.DictReader(f)
-            if tuple(reader.fieldnames or ()) != COLUMNS:
+            if tuple(reader.fieldnames or ()) not in (COLUMNS, OLD_COLUMNS):
                 ap.error(f"--append: {out} has columns {reader.fieldnames}, expected {list(COLUMNS)}")
             new_cmds = {r["command"] for r in rows}
-            old = [r for r in reader if r["command"] not in new_cmds]
+            old = [{**r, "train_cpu_time_s": r.get("train_cpu_time_s") or ""} for r in reader
+                   if r["command"] not in new_cmds]
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
