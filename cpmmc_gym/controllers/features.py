@@ -33,7 +33,6 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .feedforward import Feedforward
 
 __all__ = ["POLICY_FEATURES", "PolicyFeatures"]
 
@@ -61,9 +60,8 @@ class PolicyFeatures:
         if unknown or not names or len(set(names)) != len(names):
             raise ValueError(f"policy_features must be distinct names of {POLICY_FEATURES}, got {list(names)!r}")
         self.names = names
+        self.model = model
         self.dof = int(model.dof)
-        self._inverse_dynamics = Feedforward(model, "inverse_dynamics")
-        self._gravity = Feedforward(model, "gravity")
 
     @property
     def size(self) -> int:
@@ -74,14 +72,23 @@ class PolicyFeatures:
         """The features of the step of ``info``: (size,) for a single env's info, (N, size) for a vector env's.
 
         ``indices``: the env index (single) or the (N,) env indices of the
-        rows of ``info``; ``scale``: their unit residual actions, (dof,) or
-        (N, dof).
+        rows of ``info`` (the features do not depend on them); ``scale``:
+        their unit residual actions, (dof,) or (N, dof).
         """
         single = np.ndim(info["k"]) == 0
-        idx = None if indices is None else np.atleast_1d(np.asarray(indices, dtype=np.int64))
-        ff = self._inverse_dynamics(info, idx) - self._gravity(info, idx)
-        f = ff / np.reshape(scale, np.shape(ff))
-        return f.reshape(self.size) if single else f.reshape(-1, self.size)
+        d = self.dof
+        q = np.reshape(np.asarray(info["q_desired"], dtype=np.float64), (-1, d))
+        qdot = np.reshape(np.asarray(info["qdot_desired"], dtype=np.float64), (-1, d))
+        qddot = np.reshape(np.asarray(info["qddot_desired"], dtype=np.float64), (-1, d))
+        n = q.shape[0]
+        m = np.broadcast_to(np.asarray(info.get("payload_mass", self.model.payload_mass), dtype=np.float64), (n,))
+        # one (M, C, G) call for both terms; tau_ID is summed as CPMMCModel.inverse_dynamics sums it, so f is
+        # bit for bit (inverse_dynamics - gravity_vector) / scale (G does not depend on q_dot)
+        M, C, G = self.model.dynamics_terms(q, qdot, payload_mass=m)
+        M, C, G = M.reshape(n, d, d), C.reshape(n, d, d), G.reshape(n, d)
+        tau = np.einsum("nij,nj->ni", M, qddot) + np.einsum("nij,nj->ni", C, qdot) + G
+        f = (tau - G) / np.reshape(scale, (n, d))
+        return f.reshape(self.size) if single else f.reshape(n, self.size)
 
     def observe(self, scaled_obs, info: Mapping[str, Any], indices, scale: np.ndarray) -> np.ndarray:
         """``scaled_obs`` (n_obs,) or (N, n_obs) with the features appended (float64)."""
