@@ -33,7 +33,6 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-
 __all__ = ["POLICY_FEATURES", "PolicyFeatures"]
 
 #: The names a policy's ``policy_features`` may hold, in the order they are appended.
