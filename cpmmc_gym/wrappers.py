@@ -43,6 +43,9 @@ class ScaledObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs)
 class ResidualActionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Action space [-1, 1]^dof; the env receives tau = base(obs, info) + scale * action (:class:`ResidualRule`).
 
+    With a load scale (``{"kind": "load"}``) the action space is [-1, 1]^3, a load acceleration
+    (:func:`~cpmmc_gym.controllers.residual.load_residual_map`).
+
     The base controller is driven exactly as by :func:`cpmmc_gym.runner.run_trial`
     (``begin_trial`` on reset, ``end_trial`` with the trial log), so an ILC
     base keeps learning across episodes unless ``freeze_base=True``.  Put this
@@ -55,7 +58,7 @@ class ResidualActionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         A ``CPMMC-v0`` env (possibly wrapped).
     base : Controller or None
         None: the policy acts alone on ``scale * action``.
-    scale : None, "default", "plant", plant dict or (dof,) array
+    scale : None, "default", "plant", plant dict, load dict or (dof,) array
         Physical size of a unit action
         (:func:`~cpmmc_gym.controllers.residual.residual_scale`); ``"plant"``
         follows the env's load at every reset.
@@ -72,7 +75,7 @@ class ResidualActionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.base = base
         self.scale = self.rule.scale
         self.freeze_base = self.rule.freeze_base
-        self.action_space = spaces.Box(-1.0, 1.0, (self.rule.dof,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.rule.action_dim,), dtype=np.float32)
         self._obs = None
         self._info = None
 
@@ -89,7 +92,7 @@ class ResidualActionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self.rule.base_torque(self._obs, self._info, 0)
 
     def step(self, action):
-        tau = self.rule.torque(self.base_torque(), action, 0)
+        tau = self.rule.torque(self.base_torque(), action, 0, self._info)
         obs, reward, terminated, truncated, info = self.env.step(tau)
         self._obs, self._info = obs, info
         info["residual_action"] = np.asarray(action, dtype=np.float64).copy()
@@ -123,8 +126,8 @@ class ResidualVectorWrapper(VectorWrapper):
         self.rule = ResidualRule(base, scale, model=ctx.model, freeze_base=freeze_base)
         self.base = base
         n = self.num_envs
-        self.single_action_space = spaces.Box(-1.0, 1.0, (ctx.dof,), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (n, ctx.dof), dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self.rule.action_dim,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (n, self.rule.action_dim), dtype=np.float32)
         self._obs = None
         self._info = None
         self._pending = np.zeros(n, dtype=bool)  # envs the next step autoresets
@@ -151,7 +154,7 @@ class ResidualVectorWrapper(VectorWrapper):
         return tau
 
     def step(self, actions):
-        tau = self.rule.torque(self.base_torque(), actions, self._all)
+        tau = self.rule.torque(self.base_torque(), actions, self._all, self._info)
         obs, reward, terminated, truncated, info = self.env.step(tau)
         self._after_step(info, terminated | truncated)
         self._obs, self._info = obs, info

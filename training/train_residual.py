@@ -108,8 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mass", type=POSITIVE, default=3000.0, help="payload [kg] without --mass-range")
     p.add_argument("--mass-range", type=POSITIVE, nargs=2, default=None, metavar=("LOW", "HIGH"),
                    help="draw each training episode's payload uniformly in [LOW, HIGH] kg")
-    p.add_argument("--scale", choices=("plant", "default"), default="plant",
-                   help="size of a unit residual action: plant_residual_scale (winch ~ m g) or default_residual_scale")
+    p.add_argument("--scale", choices=("plant", "default", "load"), default="plant",
+                   help="size of a unit residual action: plant_residual_scale (winch ~ m g), default_residual_scale, "
+                        "or 'load': the action is a load acceleration (3,) of 0.5 g per unit, turned into joint "
+                        "forces along the inverse kinematics (cpmmc_gym.controllers.residual.load_residual_map)")
     p.add_argument("--slewing-scale", type=NON_NEGATIVE, default=None,
                    help="slewing entry [N m] of the plant scale (default 1e4): smaller keeps the booms on the load")
     p.add_argument("--slack-penalty", type=NON_NEGATIVE, default=0.0, help="reward penalty per slack step (training only)")
@@ -200,6 +202,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"argument --checkpoint-freq: must be >= --n-envs ({args.n_envs}), got {args.checkpoint_freq}")
     if args.slewing_scale is not None and args.scale != "plant":
         p.error("argument --slewing-scale: applies to --scale plant only")
+    if args.policy_features and args.scale == "load":
+        p.error("argument --policy-features: the features are in units of a joint-space action; --scale load "
+                "takes none")
     single_task_flags = [f for f, v in (("--path", args.path), ("--duration", args.duration),
                                         ("--disturbance-scale", args.disturbance_scale),
                                         ("--disturbance-frequency", args.disturbance_frequency),
@@ -361,7 +366,7 @@ def main(argv=None) -> dict:
             select_on = "validation" if args.tasks == "train" else task_spec
     elif args.preview:
         env_kwargs["reference_preview"] = tuple(args.preview)
-    scale = args.scale
+    scale = {"kind": "load"} if args.scale == "load" else args.scale
     if args.slewing_scale is not None:
         scale = {"kind": "plant", "slewing": args.slewing_scale}
     features = list(args.policy_features or [])

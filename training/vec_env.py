@@ -77,7 +77,9 @@ class ResidualVecEnv(VecEnv):
         its memory; it does not learn during training).
     scale : {"plant", "default"}, dict or (dof,) array
         Size of a unit residual action, resolved per env by
-        :func:`~cpmmc_gym.controllers.residual.residual_scale`.
+        :func:`~cpmmc_gym.controllers.residual.residual_scale`; a load dict
+        ``{"kind": "load"}`` makes the action a load acceleration (3,)
+        (:func:`~cpmmc_gym.controllers.residual.load_residual_map`).
     obs_scaler : ObservationScaler, "physical" or None
         Normalisation of the observations handed to the agent (``"physical"``:
         :meth:`ObservationScaler.from_env`); the base always sees raw ones.
@@ -133,6 +135,9 @@ class ResidualVecEnv(VecEnv):
         self.margin_penalty = float(margin_penalty)
         self.tension_margin = float(tension_margin)
         self.features = PolicyFeatures(policy_features, self.model) if policy_features else None
+        if self.features is not None and self.residual.rule.load_space:
+            raise ValueError("policy_features are in units of a joint-space action: a load-space residual "
+                             "(scale kind 'load') takes none")
         n_obs = u.single_observation_space.shape[0]
         if self.features is not None:
             if obs_scaler is None:
@@ -142,16 +147,17 @@ class ResidualVecEnv(VecEnv):
             obs_space = u.single_observation_space
         else:
             obs_space = spaces.Box(-obs_scaler.clip, obs_scaler.clip, (n_obs,), dtype=np.float32)
-        act_space = spaces.Box(-1.0, 1.0, (self.dof,), dtype=np.float32)
+        self.action_dim = self.residual.rule.action_dim  # dof, or 3 for a load-space residual
+        act_space = spaces.Box(-1.0, 1.0, (self.action_dim,), dtype=np.float32)
         self.render_mode = None
         super().__init__(num_envs, obs_space, act_space)
         self._seed = seed
-        self._actions = np.zeros((num_envs, self.dof))
+        self._actions = np.zeros((num_envs, self.action_dim))
         self._ep_slack = np.zeros(num_envs, dtype=np.int64)
 
     @property
     def scale(self) -> np.ndarray:
-        """Each env's size of a unit residual action now, (N, dof) [N m, N]."""
+        """Each env's size of a unit residual action now, (N, action_dim) [N m, N; m/s^2 for a load scale]."""
         return self.residual.rule.scales(np.arange(self.num_envs))
 
     @property
@@ -178,7 +184,7 @@ class ResidualVecEnv(VecEnv):
         return self._agent_obs(np.asarray(obs, dtype=np.float32), info)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, self.dof)
+        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, self.action_dim)
 
     def step_wait(self):
         obs, rew, term, trunc, infos = self.residual.step(self._actions)

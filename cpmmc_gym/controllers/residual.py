@@ -1,6 +1,6 @@
 """Residual policies: tau = base controller's tau + scale * policy(obs).
 
-Two ways to size a unit residual action (``scale``):
+Two ways to size a unit residual action (``scale``) in joint space:
 
 * :func:`default_residual_scale` -- fixed numbers, the same for every load;
 * :func:`plant_residual_scale` -- scaled to the plant: the winch entries are
@@ -10,6 +10,12 @@ Two ways to size a unit residual action (``scale``):
   (its closed-loop errors are the same for 3, 5, 7 and 10 t), so a residual
   sized like this makes the whole loop nearly independent of the mass.  This
   is what the training scripts use (``training/``).
+
+And one in load space (the scale dict ``{"kind": "load"}``,
+:func:`load_residual_map`, docs/model.md s. 12.6): the action is a load
+acceleration, a (3,) vector, and the joint forces that give it move the
+cranes along the inverse kinematics (eqs. 32-35), so that the booms stay in
+the cables' planes and the residual adds no lateral boom force of its own.
 """
 
 from __future__ import annotations
@@ -18,8 +24,8 @@ import numpy as np
 
 from .base import Controller, env_info
 
-__all__ = ["ResidualController", "ResidualRule", "default_residual_scale", "is_plant_scale", "plant_residual_scale", "residual_scale",
-           "residual_torque"]
+__all__ = ["ResidualController", "ResidualRule", "default_residual_scale", "is_load_scale", "is_plant_scale",
+           "load_residual_map", "plant_residual_scale", "residual_scale", "residual_torque"]
 
 #: Slewing entry of :func:`plant_residual_scale` [N m].  The slewing inertia
 #: (boom and turret, ~2.2e4 kg m^2 at the default 75 deg) does not depend on
@@ -33,6 +39,13 @@ PLANT_SLEWING_SCALE = 1.0e4
 PLANT_WINCH_FRACTION = 0.5
 #: Cylinder entry of both scales [N].
 CYLINDER_SCALE = 5.0e4
+#: Load-space residual: a unit action is this fraction of g of load acceleration, per axis.  Choice: the
+#: largest gravity error of the training distribution's payload mass error (true / nominal up to 1.4,
+#: ``tasks.TaskDistribution``) is 0.4 g in the nominal model's units, and the references' horizontal
+#: accelerations are well below it; the same 0.5 as :data:`PLANT_WINCH_FRACTION`.
+LOAD_ACCELERATION_FRACTION = 0.5
+#: The ``info`` entries :func:`load_residual_map` reads (the desired state of the step acted on, the nominal load).
+LOAD_MAP_INFO_KEYS = ("q_desired", "load_reference", "payload_mass")
 
 
 def default_residual_scale(dof: int) -> np.ndarray:
@@ -92,7 +105,57 @@ def plant_residual_scale(model=None, *, dof: int | None = None, payload_mass: fl
 
 def is_plant_scale(scale) -> bool:
     """True when ``scale`` depends on the load (``"plant"`` or a plant dict): re-resolve it for a new mass."""
-    return (isinstance(scale, str) and scale == "plant") or isinstance(scale, dict)
+    return (isinstance(scale, str) and scale == "plant") or (isinstance(scale, dict) and not is_load_scale(scale))
+
+
+def is_load_scale(scale) -> bool:
+    """True for a load-space residual's scale, a dict ``{"kind": "load", ...}`` (:func:`load_residual_map`)."""
+    return isinstance(scale, dict) and scale.get("kind") == "load"
+
+
+def load_residual_map(model, info, single: bool | None = None) -> np.ndarray:
+    """B = M(q_d) J_IK(P_d): the joint forces per unit load acceleration, (dof, 3) or (N, dof, 3) [kg, kg m].
+
+    The load-space residual's torque is ``B @ (s * a)`` (:class:`ResidualRule` with a ``{"kind": "load"}``
+    scale).  J_IK = dq/dP is the Jacobian of the paper's constrained inverse kinematics (eqs. 32-35, the
+    boom in the cable's vertical plane) at the step's load reference P_d (``info["load_reference"]``), and
+    M the nominal model's mass matrix (eqs. 42-50) at the desired joints q_d = IK(P_d)
+    (``info["q_desired"]``) and the nominal load ``info["payload_mass"]``.  At rest on the reference,
+    tau = G + B a gives q_ddot = J_IK a: the load accelerates by a and the cranes follow it along the
+    inverse kinematics, so the cables stay in the booms' planes (no lateral force, docs/model.md s. 6).
+
+    Why at the reference and not at the measured state (choice): the map is then a function of the task
+    and the nominal model only, free of observation noise, the same in training and deployment, and the
+    inverse kinematics is always valid on it (every task is feasible along its reference).
+
+    Parameters
+    ----------
+    model : CPMMCModel
+        The nominal model (``env.unwrapped.model``).
+    info : mapping
+        A single env's ``info`` ((dof,), (3,), scalar entries) or a vector env's ((N, ...) entries) with
+        the keys :data:`LOAD_MAP_INFO_KEYS`.
+    single : bool, optional
+        Force the single-env form; default: inferred from ``info["load_reference"]``'s shape.
+    """
+    missing = [k for k in LOAD_MAP_INFO_KEYS if k not in info]
+    if missing:
+        raise ValueError(f"a load-space residual needs the step's info entries {list(LOAD_MAP_INFO_KEYS)}; "
+                         f"missing {missing}")
+    d = int(model.dof)
+    P = np.asarray(info["load_reference"], dtype=np.float64)
+    if single is None:
+        single = P.ndim == 1
+    P = P.reshape(-1, 3)
+    q = np.asarray(info["q_desired"], dtype=np.float64).reshape(-1, d)
+    n = P.shape[0]
+    m = np.broadcast_to(np.asarray(info["payload_mass"], dtype=np.float64), (n,))
+    # J_IK column j = q_dot of the IK for a unit load velocity along axis j (exact derivatives of eqs. 32-35)
+    _, qdot, _ = model.joint_trajectory(np.repeat(P, 3, axis=0), np.tile(np.eye(3), (n, 1)))
+    J_ik = np.reshape(qdot, (n, 3, d)).transpose(0, 2, 1)
+    M = np.reshape(model.mass_matrix(q, payload_mass=m), (n, d, d))
+    B = M @ J_ik
+    return B[0] if single else B
 
 
 def residual_scale(scale, model=None, *, dof: int | None = None, payload_mass=None) -> np.ndarray:
@@ -101,7 +164,10 @@ def residual_scale(scale, model=None, *, dof: int | None = None, payload_mass=No
     None or ``"default"``: :func:`default_residual_scale`; ``"plant"``:
     :func:`plant_residual_scale`; a dict ``{"kind": "plant", "slewing": ...,
     "winch_fraction": ...}``: :func:`plant_residual_scale` with those
-    entries; an array: broadcast to (dof,), finite and >= 0.
+    entries; an array: broadcast to (dof,), finite and >= 0.  A dict
+    ``{"kind": "load", "acceleration_fraction": f}`` is the load-space
+    residual's: (3,) load accelerations f g [m/s^2] (default
+    :data:`LOAD_ACCELERATION_FRACTION`), whatever the load.
 
     Parameters
     ----------
@@ -119,10 +185,20 @@ def residual_scale(scale, model=None, *, dof: int | None = None, payload_mass=No
         dof = model.dof if dof is None else dof
     if dof is None:
         raise ValueError("residual_scale needs a model or dof")
+    if is_load_scale(scale):
+        spec = dict(scale)
+        spec.pop("kind")
+        f = spec.pop("acceleration_fraction", LOAD_ACCELERATION_FRACTION)
+        if spec or isinstance(f, bool) or not isinstance(f, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(f) and f > 0):
+            raise ValueError("a load scale dict is {'kind': 'load', 'acceleration_fraction': f} with f finite and "
+                             f"> 0 (a unit action is f g of load acceleration), got {scale!r}")
+        return np.full(3, float(f) * _gravity(model))
     if isinstance(scale, dict):
         spec = dict(scale)
         if spec.pop("kind", "plant") != "plant" or not set(spec) <= {"slewing", "winch_fraction"}:
-            raise ValueError(f"a scale dict is {{'kind': 'plant', 'slewing': N m, 'winch_fraction': -}}, got {scale!r}")
+            raise ValueError(f"a scale dict is {{'kind': 'plant', 'slewing': N m, 'winch_fraction': -}} or "
+                             f"{{'kind': 'load', 'acceleration_fraction': -}}, got {scale!r}")
     elif isinstance(scale, str) and scale == "plant":
         spec = {}
     elif scale is None or (isinstance(scale, str) and scale == "default"):
@@ -166,6 +242,10 @@ def _real_array(name: str, value) -> np.ndarray:
 class ResidualRule:
     """The one residual rule: tau = base(obs, info) + scale(m) * clip(a, -1, 1), for one env or N envs.
 
+    With a load scale (``{"kind": "load"}``) the action is a load acceleration and
+    tau = base(obs, info) + B(info) (s * clip(a, -1, 1)), B the :func:`load_residual_map` of the step's
+    reference: ``action_dim`` is 3, not dof.
+
     It drives the base controller through the protocol (``begin_trial`` on
     each env's reset, ``act``/``act_batch``, ``end_trial`` with the trial log)
     and sizes a unit action per env: a ``"plant"`` scale follows each env's
@@ -178,10 +258,10 @@ class ResidualRule:
     ----------
     base : Controller or None
         None: tau = scale * action.
-    scale : None, "default", "plant", plant dict or (dof,) array
+    scale : None, "default", "plant", plant dict, load dict or (dof,) array
         Resolved by :func:`residual_scale`.
     model : CPMMCModel, optional
-        Gives ``dof``, the load and g of a ``"plant"`` scale.
+        Gives ``dof``, the load and g of a ``"plant"`` scale; required for a load scale.
     dof : int, optional
         Without a model.
     freeze_base : bool
@@ -205,7 +285,12 @@ class ResidualRule:
         self.dof = int(dof)
         self.model = model
         self.scale_spec = scale
-        self.scale = residual_scale(scale, model, dof=dof)  # validated once; (dof,)
+        self.load_space = is_load_scale(scale)
+        if self.load_space and model is None:
+            raise ValueError("a load-space residual (scale kind 'load') needs the env's model")
+        self.scale = residual_scale(scale, model, dof=dof)  # validated once; (action_dim,)
+        #: size of the action: dof, or 3 (a load acceleration) for a load scale
+        self.action_dim = 3 if self.load_space else self.dof
         self._plant = is_plant_scale(scale)
         self._scale_env = self.scale[None].copy()
         self.freeze_base = bool(freeze_base)
@@ -244,17 +329,27 @@ class ResidualRule:
             return np.zeros((n, self.dof))
         return np.asarray(self.base.act_batch(obs, info, indices), dtype=np.float64)
 
-    def torque(self, base_tau, action, index=0) -> np.ndarray:
-        """base_tau + scale * clip(action, -1, 1); ``index`` an env index, or (N,) indices for a batch."""
+    def torque(self, base_tau, action, index=0, info=None) -> np.ndarray:
+        """base_tau + scale * clip(action, -1, 1); ``index`` an env index, or (N,) indices for a batch.
+
+        A load-space rule also needs ``info``, the step's (single env, or the rows of ``index``):
+        base_tau + B(info) (scale * clip(action, -1, 1)).
+        """
         if self._plant:
             self._reserve(int(np.max(index)) + 1)
             scale = self._scale_env[index]
         else:
-            scale = self.scale if np.ndim(index) == 0 else np.broadcast_to(self.scale, (np.size(index), self.dof))
-        return residual_torque(base_tau, action, scale)
+            scale = self.scale if np.ndim(index) == 0 else np.broadcast_to(self.scale, (np.size(index), self.action_dim))
+        if not self.load_space:
+            return residual_torque(base_tau, action, scale)
+        if info is None:
+            raise ValueError("a load-space residual needs the step's info (its reference) to make its torque")
+        accel = residual_torque(np.zeros(np.shape(scale)), action, scale)  # validated s * clip(a): (3,) or (N, 3)
+        B = load_residual_map(self.model, info, single=np.ndim(index) == 0)
+        return base_tau + np.einsum("...ij,...j->...i", B, accel)
 
     def scales(self, indices) -> np.ndarray:
-        """The size of a unit action of the envs ``indices`` now, (N, dof) [N m, N]."""
+        """The size of a unit action of the envs ``indices`` now, (N, action_dim) [N m, N; m/s^2 for a load scale]."""
         idx = np.asarray(indices, dtype=np.int64)
         self._reserve(int(idx.max()) + 1)
         return self._scale_env[idx].copy()
@@ -273,12 +368,12 @@ class ResidualController(Controller):
     base : Controller or None
         PD, ILC, ... (None: the policy acts alone, tau = scale * action).
     policy : object with ``predict(obs, deterministic=True) -> (action, state)``
-        e.g. a stable-baselines3 model; actions in [-1, 1]^dof.
+        e.g. a stable-baselines3 model; actions in [-1, 1]^dof ([-1, 1]^3 for a load scale).
     dof : int
         Number of generalized forces.
-    scale : None, "default", "plant", plant dict or (dof,) array
+    scale : None, "default", "plant", plant dict, load dict or (dof,) array
         Physical size of a unit action, resolved by :func:`residual_scale`
-        (``"plant"`` and plant dicts need ``model``).
+        (``"plant"``, plant and load dicts need ``model``).
     obs_transform : callable, optional
         Applied to the env's observation (one or a batch) before
         ``policy.predict`` (e.g. the training run's
@@ -296,6 +391,9 @@ class ResidualController(Controller):
     def __init__(self, base: Controller | None, policy, dof: int, scale=None, obs_transform=None, deterministic=True,
                  model=None, features=None):
         self.rule = ResidualRule(base, scale, model=model, dof=dof)
+        if features is not None and self.rule.load_space:
+            raise ValueError("policy features are in units of a joint-space action: a load-space residual "
+                             "(scale kind 'load') takes none")
         self.features = features
         self.base = base
         self.policy = policy
@@ -315,14 +413,14 @@ class ResidualController(Controller):
         return np.asarray(action, dtype=np.float64)
 
     def act(self, obs, info, index: int = 0) -> np.ndarray:
-        a = self._policy_action(obs, info, index).reshape(self.dof)
-        return self.rule.torque(self.rule.base_torque(obs, info, index), a, index)
+        a = self._policy_action(obs, info, index).reshape(self.rule.action_dim)
+        return self.rule.torque(self.rule.base_torque(obs, info, index), a, index, info)
 
     def act_batch(self, obs, info, indices=None) -> np.ndarray:
         obs = np.asarray(obs)
         idx = np.arange(obs.shape[0]) if indices is None else np.asarray(indices)
-        a = self._policy_action(obs, info, idx).reshape(obs.shape[0], self.dof)
-        return self.rule.torque(self.rule.base_torque_batch(obs, info, idx), a, idx)
+        a = self._policy_action(obs, info, idx).reshape(obs.shape[0], self.rule.action_dim)
+        return self.rule.torque(self.rule.base_torque_batch(obs, info, idx), a, idx, info)
 
     def end_trial(self, trial_log, index: int = 0) -> None:
         self.rule.end_trial(trial_log, index)
