@@ -1,7 +1,6 @@
-# Issue 9: the runs of ppo_pd_features.yaml without the feedforward feature (no --policy-features), seeds 0-4,
-# to tell the feature's effect from the budget's (validation first, seeds 0-2; then all five on the test suite).
-# Seed 0 ran outside the sweep with the same arguments (training_runs.csv, row ppo_pd_2.4M_nofeature_ablation);
-# in the session that added seeds 3-4, they ran outside the sweep too, with the commands its --dry-run prints.
+# Issue 9, exploration on the validation suite only (no test evaluation): the runs of ppo_pd_features.yaml
+# without the feedforward feature (no --policy-features), to tell the feature's effect from the budget's.
+# Seed 0 ran outside the sweep with the same arguments (training_runs.csv, row ppo_pd_2.4M_nofeature_ablation).
 # Run: python -m training.sweep training/configs/ppo_pd_2.4M_ablation.yaml --allow-few-seeds --out runs/sweeps/ppo_pd_2.4M_ablation
 name: ppo_pd_2.4M_ablation
 base:
@@ -17,7 +16,7 @@ base:
   no-tensorboard: true
   no-progress: true
   reward-weights: {lateral: 1.0}
-seeds: [1, 2, 3, 4]
+seeds: [1, 2]
 stats:
   metric: max_load_error
   task_key: task_index
