@@ -1,7 +1,8 @@
 """Gymnasium wrappers for RL on the CPMMC.
 
 * :class:`ResidualActionWrapper` -- action space [-1, 1]^dof, the env gets
-  tau = base controller + scale * action;
+  tau = base controller + scale * action (a load scale: [-1, 1]^3, a load
+  acceleration mapped to joint forces);
 * :class:`ResidualVectorWrapper` -- the same on a vector env (the native
   ``CPMMCVectorEnv`` or Gymnasium's sync/async vector envs), so that a
   CleanRL-style loop trains a residual without SB3.  Both combine through
@@ -103,6 +104,9 @@ class ResidualActionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 class ResidualVectorWrapper(VectorWrapper):
     """Action space [-1, 1]^(N, dof) on a vector env; env i receives tau_i = base_i + scale_i * a_i (:class:`ResidualRule`).
+
+    With a load scale (``{"kind": "load"}``) the action space is [-1, 1]^(N, 3) and
+    tau_i = base_i + B_i (s a_i), B_i the :func:`~cpmmc_gym.controllers.residual.load_residual_map` of env i's step.
 
     Works on the native ``CPMMCVectorEnv`` and on Gymnasium's sync/async
     vector envs of ``CPMMC-v0`` (``NEXT_STEP`` autoreset): the base's

@@ -33,9 +33,12 @@ def test_map_accelerates_the_load_by_the_action_along_the_inverse_kinematics(luf
     env = gym.make("CPMMC-v0", luffing=luffing, payload_mass=7000.0)
     _, info = env.reset(seed=0)
     model = env.unwrapped.model
+    # the map reads the load of info (a task's nominal load), not the model's own: use another one
+    info = {**info, "payload_mass": 4200.0}
     B = load_residual_map(model, info)
     assert B.shape == (model.dof, 3)
     q, P, m = info["q_desired"], info["load_reference"], info["payload_mass"]
+    assert m != model.payload_mass
     rest = np.zeros_like(q)
     rng = np.random.default_rng(3)
     for a in rng.uniform(-3.0, 3.0, (4, 3)):
@@ -46,6 +49,7 @@ def test_map_accelerates_the_load_by_the_action_along_the_inverse_kinematics(luf
     # linear in the load: M = m J^T J + the cranes' inertias, so B(m) is affine in m
     B2 = load_residual_map(model, {**info, "payload_mass": 2 * m})
     B3 = load_residual_map(model, {**info, "payload_mass": 3 * m})
+    assert np.abs(B2 - B).max() > 1.0  # the load's inertia is in the map
     np.testing.assert_allclose(B3 - B2, B2 - B, rtol=1e-10, atol=1e-6)
 
 
@@ -53,11 +57,19 @@ def test_map_of_a_batch_is_the_map_of_each_env():
     venv = gym.make_vec("CPMMC-v0", num_envs=3, vectorization_mode="vector_entry_point",
                         payload_masses=[3000.0, 5000.0, 10000.0])
     _, info = venv.reset(seed=1)
-    B = load_residual_map(venv.unwrapped.model, info)
+    model = venv.unwrapped.model
+    B = load_residual_map(model, info)
     assert B.shape == (3, 6, 3)
+    a = np.array([0.2, -0.1, 0.3])
     for i in range(3):
         one = {k: np.asarray(info[k])[i] for k in ("q_desired", "load_reference", "payload_mass")}
-        np.testing.assert_array_equal(load_residual_map(venv.unwrapped.model, one), B[i])
+        np.testing.assert_array_equal(load_residual_map(model, one), B[i])
+        q, m = one["q_desired"], one["payload_mass"]  # each row at its own load
+        qdd = model.forward_dynamics(q, np.zeros(6), model.gravity_vector(q, payload_mass=m) + B[i] @ a,
+                                     payload_mass=m)
+        np.testing.assert_allclose(model.load_acceleration(q, np.zeros(6), qdd), a, rtol=1e-10, atol=1e-12)
+    with pytest.raises(ValueError, match="one env's info"):
+        load_residual_map(model, info, single=True)
 
 
 def test_wrappers_apply_the_mapped_residual_and_have_a_three_dimensional_action():
@@ -67,9 +79,12 @@ def test_wrappers_apply_the_mapped_residual_and_have_a_three_dimensional_action(
     _, info = w.reset(seed=0)
     s = LOAD_ACCELERATION_FRACTION * env.unwrapped.model.params.gravity
     a = np.array([0.4, -2.0, 0.1])  # the second entry is clipped to -1
-    expected = w.base_torque() + load_residual_map(env.unwrapped.model, info) @ (s * np.clip(a, -1, 1))
-    _, _, _, _, info2 = w.step(a)
-    np.testing.assert_allclose(info2["tau_applied"], expected, rtol=1e-12, atol=1e-9)
+    for k in range(5):  # the map of the step acted on, not of the reset
+        expected = w.base_torque() + load_residual_map(env.unwrapped.model, info) @ (s * np.clip(a, -1, 1))
+        _, _, _, _, info2 = w.step(a)
+        np.testing.assert_allclose(info2["tau_applied"], expected, rtol=1e-12, atol=1e-9)
+        assert info2["k"] == k + 1
+        info = info2
 
     venv = gym.make_vec("CPMMC-v0", num_envs=2, vectorization_mode="vector_entry_point", terminate_on_slack=False)
     vw = ResidualVectorWrapper(venv, make_controller("pd", venv), scale=LOAD)

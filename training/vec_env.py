@@ -6,6 +6,8 @@
 
     tau_i = base_i(obs_i, info_i) + scale(m_i) * a_i
 
+(a load scale: tau_i = base_i + B_i(info_i) (s a_i), a_i a load acceleration)
+
 with the base any controller of the registry (``pd``, ``ct``, ``ilc:PATH``,
 ``none``, ``package.module:Class``...), acting for all N envs in one
 ``act_batch`` call.  The adapter adds what SB3 needs and the native env does

@@ -143,6 +143,10 @@ def build_residual_controller(policy, config: dict, env, base: str | None = None
             "(cpmmc_gym.controllers.policy.policy_env_kwargs)")
     ctrl = ResidualController(base_ctrl, policy, ctx.dof, scale=cfg.get("scale", "plant"), obs_transform=scaler,
                               model=ctx.model, features=features)
+    act_shape = getattr(getattr(policy, "action_space", None), "shape", None)
+    if act_shape is not None and tuple(act_shape) != (ctrl.rule.action_dim,):
+        raise ValueError(f"the policy acts in {tuple(act_shape)} but its scale {cfg.get('scale', 'plant')!r} on this "
+                         f"env takes actions of shape ({ctrl.rule.action_dim},)")
     if hasattr(base_ctrl, "frozen"):
         base_ctrl.frozen = True
     ctrl.rule.freeze_base = True

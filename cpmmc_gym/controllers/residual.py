@@ -14,8 +14,9 @@ Two ways to size a unit residual action (``scale``) in joint space:
 And one in load space (the scale dict ``{"kind": "load"}``,
 :func:`load_residual_map`, docs/model.md s. 12.6): the action is a load
 acceleration, a (3,) vector, and the joint forces that give it move the
-cranes along the inverse kinematics (eqs. 32-35), so that the booms stay in
-the cables' planes and the residual adds no lateral boom force of its own.
+cranes along the inverse kinematics (eqs. 32-35), so that on the nominal
+model, at the reference, the booms stay in the cables' planes and the
+residual has no lateral-force direction of its own.
 """
 
 from __future__ import annotations
@@ -144,12 +145,22 @@ def load_residual_map(model, info, single: bool | None = None) -> np.ndarray:
                          f"missing {missing}")
     d = int(model.dof)
     P = np.asarray(info["load_reference"], dtype=np.float64)
+    q = np.asarray(info["q_desired"], dtype=np.float64)
     if single is None:
         single = P.ndim == 1
+    if P.shape[-1:] != (3,) or P.ndim > 2:
+        raise ValueError(f"info['load_reference'] must have shape (3,) or (N, 3), got {P.shape}")
     P = P.reshape(-1, 3)
-    q = np.asarray(info["q_desired"], dtype=np.float64).reshape(-1, d)
     n = P.shape[0]
-    m = np.broadcast_to(np.asarray(info["payload_mass"], dtype=np.float64), (n,))
+    if q.shape[-1:] != (d,) or q.size != n * d:
+        raise ValueError(f"info['q_desired'] must have shape ({d},) or ({n}, {d}) like load_reference, got {q.shape}")
+    if single and n != 1:
+        raise ValueError(f"single=True needs one env's info, got {n} rows of load_reference")
+    q = q.reshape(n, d)
+    m = np.asarray(info["payload_mass"], dtype=np.float64)
+    if m.size not in (1, n):
+        raise ValueError(f"info['payload_mass'] must be a scalar or (N,) with N = {n}, got shape {m.shape}")
+    m = np.broadcast_to(m.reshape(-1), (n,))
     # J_IK column j = q_dot of the IK for a unit load velocity along axis j (exact derivatives of eqs. 32-35)
     _, qdot, _ = model.joint_trajectory(np.repeat(P, 3, axis=0), np.tile(np.eye(3), (n, 1)))
     J_ik = np.reshape(qdot, (n, 3, d)).transpose(0, 2, 1)
@@ -189,10 +200,12 @@ def residual_scale(scale, model=None, *, dof: int | None = None, payload_mass=No
         spec = dict(scale)
         spec.pop("kind")
         f = spec.pop("acceleration_fraction", LOAD_ACCELERATION_FRACTION)
-        if spec or isinstance(f, bool) or not isinstance(f, (int, float, np.integer, np.floating)) \
-                or not (np.isfinite(f) and f > 0):
-            raise ValueError("a load scale dict is {'kind': 'load', 'acceleration_fraction': f} with f finite and "
-                             f"> 0 (a unit action is f g of load acceleration), got {scale!r}")
+        if spec:
+            raise ValueError(f"a load scale dict has the one entry 'acceleration_fraction'; unknown entries "
+                             f"{sorted(spec)} in {scale!r}")
+        if isinstance(f, bool) or not isinstance(f, (int, float, np.integer, np.floating)) or not (np.isfinite(f) and f > 0):
+            raise ValueError("a load scale's acceleration_fraction must be finite and > 0 (a unit action is f g of "
+                             f"load acceleration), got {f!r}")
         return np.full(3, float(f) * _gravity(model))
     if isinstance(scale, dict):
         spec = dict(scale)
@@ -204,7 +217,8 @@ def residual_scale(scale, model=None, *, dof: int | None = None, payload_mass=No
     elif scale is None or (isinstance(scale, str) and scale == "default"):
         return default_residual_scale(dof)
     elif isinstance(scale, str):
-        raise ValueError(f"scale must be 'default', 'plant', a plant dict or an array of shape ({dof},), got {scale!r}")
+        raise ValueError(f"scale must be 'default', 'plant', a plant dict, a load dict {{'kind': 'load'}} or an array "
+                         f"of shape ({dof},), got {scale!r}")
     else:
         s = np.broadcast_to(np.asarray(scale, dtype=float), (dof,)).copy()
         if not (np.isfinite(s).all() and (s >= 0).all()):
@@ -344,6 +358,8 @@ class ResidualRule:
             return residual_torque(base_tau, action, scale)
         if info is None:
             raise ValueError("a load-space residual needs the step's info (its reference) to make its torque")
+        if np.shape(action) != np.shape(scale):
+            raise ValueError(f"a load-space residual action must have shape {np.shape(scale)}, got {np.shape(action)}")
         accel = residual_torque(np.zeros(np.shape(scale)), action, scale)  # validated s * clip(a): (3,) or (N, 3)
         B = load_residual_map(self.model, info, single=np.ndim(index) == 0)
         return base_tau + np.einsum("...ij,...j->...i", B, accel)
