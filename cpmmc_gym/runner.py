@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controllers.base import env_info
+from .controllers.base import env_info, info_rows
 
 __all__ = ["TrialResult", "run_trial", "run_trials", "run_vector_trials"]
 
@@ -145,7 +145,7 @@ def run_vector_trials(env, controller, n_trials: int, seed: int | None = None, p
             tau[:] = controller.act_batch(obs, info, all_envs)
         elif acting.any():
             idx = np.flatnonzero(acting)
-            sub = {key: value[idx] for key, value in info.items()}
+            sub = info_rows(info, idx)
             tau[idx] = controller.act_batch(obs[idx], sub, idx)
         obs, reward, terminated, truncated, info = env.step(tau)
         totals += np.where(acting, np.asarray(reward, dtype=np.float64), 0.0)

@@ -21,7 +21,7 @@ from gymnasium import spaces
 
 from gymnasium.vector import VectorWrapper
 
-from .controllers.base import Controller, EnvContext
+from .controllers.base import Controller, EnvContext, info_rows
 from .controllers.observation import OBSERVATION_SCALES, ObservationScaler
 from .controllers.residual import ResidualRule
 
@@ -153,7 +153,7 @@ class ResidualVectorWrapper(VectorWrapper):
         tau = np.zeros((self.num_envs, self.rule.dof))
         run = np.flatnonzero(~self._pending)
         if run.size:
-            sub = {key: value[run] for key, value in self._info.items()}
+            sub = info_rows(self._info, run)
             tau[run] = self.rule.base_torque_batch(self._obs[run], sub, run)
         return tau
 

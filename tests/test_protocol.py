@@ -102,3 +102,27 @@ def test_toy_controller_serves_as_a_residual_training_base(tmp_path):
                    "--batch-size", "32", "--n-epochs", "1", "--net-arch", "8", "--eval-freq", "1000000",
                    "--out", str(tmp_path / "run"), "--no-progress", "--no-tensorboard", "--verbose", "0"])
     assert result["base"] == SPEC and result["timesteps"] >= 64
+
+
+def test_gymnasium_sync_vector_env_of_task_envs_runs_when_episodes_end_apart():
+    """Gymnasium stacks the dict entries of ``info`` (``task``, ``trial_metrics``) key by key: the runner and
+    the residual vector wrapper must slice them per env, also on the steps where only some envs act."""
+    from cpmmc_gym.controllers.base import env_info
+    from cpmmc_gym.wrappers import ResidualVectorWrapper
+
+    venv = gym.make_vec("CPMMC-v0", num_envs=2, vectorization_mode="sync", task="train", terminate_on_slack=False)
+    results = run_vector_trials(venv, make_controller("pd", venv), 2, seed=3)
+    durations = [[r.log["t"][-1] for r in per] for per in results]
+    assert durations[0][0] != durations[1][0]  # the two envs' first trials end apart
+    for per in results:
+        assert len(per) == 2 and all(np.isfinite(r.metrics["max_load_error"]) for r in per)
+    _, info = venv.reset(seed=3)
+    one = gym.make("CPMMC-v0", task="train")
+    assert set(env_info(info, 1)["task"]) == set(one.reset(seed=0)[1]["task"])
+    w = ResidualVectorWrapper(venv, make_controller("pd", venv), scale="plant")
+    w.reset(seed=3)
+    ends = 0
+    for _ in range(int(max(d[0] for d in durations) / 0.01) + 5):
+        _, _, term, trunc, _ = w.step(np.zeros((2, 6)))
+        ends += int(np.sum(term | trunc))
+    assert ends >= 2

@@ -27,7 +27,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["Controller", "EnvContext", "gain_vector", "joint_errors", "check_layout", "env_info", "batch_info"]
+__all__ = ["Controller", "EnvContext", "gain_vector", "joint_errors", "check_layout", "env_info", "info_rows", "batch_info"]
 
 
 def env_info(info: Mapping[str, Any], i: int) -> dict:
@@ -43,8 +43,18 @@ def env_info(info: Mapping[str, Any], i: int) -> dict:
         mask = info.get("_" + key)
         if mask is not None and not bool(mask[i]):
             continue
-        out[key] = value[i]
+        # Gymnasium's sync/async vector envs stack a dict entry (``task``, ``trial_metrics``) key by key
+        out[key] = env_info(value, i) if isinstance(value, Mapping) else value[i]
     return out
+
+
+def info_rows(info: Mapping[str, Any], idx) -> dict:
+    """The vector env's ``info`` of the envs ``idx`` only: every per-env entry indexed by ``idx``.
+
+    Entries that Gymnasium's sync/async vector envs stack key by key (a dict of per-env arrays) are
+    indexed key by key, so the result is again a vector env's ``info``, of ``len(idx)`` envs.
+    """
+    return {key: info_rows(value, idx) if isinstance(value, Mapping) else value[idx] for key, value in info.items()}
 
 
 def batch_info(info: Mapping[str, Any]) -> dict:
