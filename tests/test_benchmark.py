@@ -186,3 +186,23 @@ def test_suite_flag_runs_every_task_and_trial(tmp_path, capsys):
     lines = (tmp_path / "bench.csv").read_text().strip().splitlines()
     assert lines[0].startswith("controller,task_index,trial") and len(lines) == 9
     assert json.loads((tmp_path / "bench.json").read_text())["meta"]["suite"] == "two"
+
+
+def test_widened_distribution_check_runs_and_rejects_a_bad_task_count(capsys):
+    from baselines.widened import WIDENED_RANGES, main, widened_distribution, widened_tasks
+    from cpmmc_gym.tasks import TaskDistribution
+
+    train = TaskDistribution()
+    for name, (lo, hi) in WIDENED_RANGES.items():  # every range reaches beyond the training one
+        t_lo, t_hi = getattr(train, name)
+        assert hi > t_hi, name
+        assert lo < t_lo or name in ("duration", "amplitude_scale", "slewing_lag", "winch_lag"), name
+    assert widened_distribution().duration == WIDENED_RANGES["duration"]
+    tasks = widened_tasks(2, seed=5)
+    assert all(6.0 <= t.duration <= 8.0 for t in tasks)
+    table = main(["pd", "ct", "--tasks", "2", "--seed", "5"])
+    assert [t["controller"] for t in table] == ["pd", "ct"] and table[0]["median_error_ratio"] == 1.0
+    assert table[1]["tasks"] == 2
+    with pytest.raises(SystemExit):
+        main(["pd", "--tasks", "0"])
+    assert "--tasks" in capsys.readouterr().err
