@@ -137,9 +137,7 @@ class ResidualVecEnv(VecEnv):
         self.margin_penalty = float(margin_penalty)
         self.tension_margin = float(tension_margin)
         self.features = PolicyFeatures(policy_features, self.model) if policy_features else None
-        if self.features is not None and self.residual.rule.load_space:
-            raise ValueError("policy_features are in units of a joint-space action: a load-space residual "
-                             "(scale kind 'load') takes none")
+        self.residual.rule.check_features(self.features)
         n_obs = u.single_observation_space.shape[0]
         if self.features is not None:
             if obs_scaler is None:

@@ -364,6 +364,12 @@ class ResidualRule:
         B = load_residual_map(self.model, info, single=np.ndim(index) == 0)
         return base_tau + np.einsum("...ij,...j->...i", B, accel)
 
+    def check_features(self, features) -> None:
+        """Refuse policy features with a load scale: they are in units of a joint-space action."""
+        if features is not None and self.load_space:
+            raise ValueError("policy features are in units of a joint-space action: a load-space residual "
+                             "(scale kind 'load') takes none")
+
     def scales(self, indices) -> np.ndarray:
         """The size of a unit action of the envs ``indices`` now, (N, action_dim) [N m, N; m/s^2 for a load scale]."""
         idx = np.asarray(indices, dtype=np.int64)
@@ -407,9 +413,7 @@ class ResidualController(Controller):
     def __init__(self, base: Controller | None, policy, dof: int, scale=None, obs_transform=None, deterministic=True,
                  model=None, features=None):
         self.rule = ResidualRule(base, scale, model=model, dof=dof)
-        if features is not None and self.rule.load_space:
-            raise ValueError("policy features are in units of a joint-space action: a load-space residual "
-                             "(scale kind 'load') takes none")
+        self.rule.check_features(features)
         self.features = features
         self.base = base
         self.policy = policy
