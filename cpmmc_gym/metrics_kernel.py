@@ -11,7 +11,7 @@ values, so the results equal the plain numpy formulas bit for bit.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ._jit import JIT_OPTIONS
 
@@ -219,7 +219,7 @@ def _rope_metrics(p64, p32, ref, cols, steps, qs_scale, dt, of, oi, o):
     of[o + 13] = daf_max if any_finite else np.nan
 
 
-@njit(**JIT_OPTIONS)
+@njit(parallel=True, **JIT_OPTIONS)
 def batch_trial_metrics(envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof,
                         elastic, dt, out_f, out_i):
     """The trial metrics of the trials ``envs`` of a batch of log buffers, one row of outputs each.
@@ -253,7 +253,8 @@ def batch_trial_metrics(envs, n_state, n_step, log_state, log64, log32, ref, ref
     out_i : (M, sum(INT_METRIC_WIDTHS)) int64
         Filled with the :data:`INT_METRICS` (zeros off the elastic plant for the rope counts).
     """
-    for j in range(envs.size):
+    # threads over the trials: each writes its own output rows, so the results do not depend on the thread count
+    for j in prange(envs.size):
         i = envs[j]
         rt = ref[ref_index[i]]
         of, oi = out_f[j], out_i[j]
