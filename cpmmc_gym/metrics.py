@@ -17,7 +17,8 @@ from typing import Callable
 import numpy as np
 
 from .metrics_kernel import (
-    COLUMNS, FLOAT_METRICS, INT_METRIC_WIDTHS, INT_METRICS, batch_trial_metrics, float_metric_widths,
+    COLUMNS, FLOAT_METRICS, INT_METRIC_WIDTHS, INT_METRICS, batch_trial_metrics, batch_trial_metrics_threaded,
+    float_metric_widths,
 )
 
 __all__ = ["trial_metrics", "rope_metrics", "headline", "batch_metrics", "log_columns", "LogColumns"]
@@ -65,7 +66,7 @@ def log_columns(state: Mapping[str, slice], step64: Mapping[str, slice], step32:
 
 def batch_metrics(columns: LogColumns, dt: float, envs: np.ndarray, n_state: np.ndarray, n_step: np.ndarray,
                   log_state: np.ndarray, log64: np.ndarray, log32: np.ndarray, ref: np.ndarray,
-                  ref_index: np.ndarray, qs_scale: np.ndarray) -> list[dict]:
+                  ref_index: np.ndarray, qs_scale: np.ndarray, threaded: bool = False) -> list[dict]:
     """The :func:`trial_metrics` of the trials in rows ``envs`` of a batch of log buffers, in one compiled call.
 
     Parameters
@@ -88,6 +89,9 @@ def batch_metrics(columns: LogColumns, dt: float, envs: np.ndarray, n_state: np.
     qs_scale : (M,) float
         Each trial's plant load [kg]: the quasi-static tensions are the reference's ``tension_per_kg`` times
         it (elastic plant).
+    threaded : bool
+        Spread the trials over numba's threads (the native vector env; the same results).  Off by default:
+        numba's thread pool is not fork-safe, and forked workers (Gymnasium's ``AsyncVectorEnv``) run this.
 
     Returns
     -------
@@ -98,10 +102,10 @@ def batch_metrics(columns: LogColumns, dt: float, envs: np.ndarray, n_state: np.
     m, dof = envs.size, columns.dof
     out_f = np.empty((m, sum(float_metric_widths(dof))))
     out_i = np.empty((m, sum(INT_METRIC_WIDTHS)), dtype=np.int64)
-    batch_trial_metrics(envs, np.asarray(n_state, dtype=np.int64), np.asarray(n_step, dtype=np.int64), log_state,
-                        log64, log32, ref, np.asarray(ref_index, dtype=np.int64),
-                        np.asarray(qs_scale, dtype=np.float64), columns.cols, dof, columns.elastic, float(dt),
-                        out_f, out_i)
+    kernel = batch_trial_metrics_threaded if threaded else batch_trial_metrics
+    kernel(envs, np.asarray(n_state, dtype=np.int64), np.asarray(n_step, dtype=np.int64), log_state, log64, log32,
+           ref, np.asarray(ref_index, dtype=np.int64), np.asarray(qs_scale, dtype=np.float64), columns.cols, dof,
+           columns.elastic, float(dt), out_f, out_i)
     return _metric_dicts(out_f, out_i, dof, columns.elastic)
 
 

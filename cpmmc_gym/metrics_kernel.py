@@ -15,7 +15,8 @@ from numba import njit, prange
 
 from ._jit import JIT_OPTIONS
 
-__all__ = ["FLOAT_METRICS", "INT_METRICS", "INT_METRIC_WIDTHS", "COLUMNS", "float_metric_widths", "batch_trial_metrics"]
+__all__ = ["FLOAT_METRICS", "INT_METRICS", "INT_METRIC_WIDTHS", "COLUMNS", "float_metric_widths", "batch_trial_metrics",
+           "batch_trial_metrics_threaded"]
 
 #: The float64 outputs of one trial, in order (a row of ``out_f``); the rope ones stay 0 off the elastic plant.
 FLOAT_METRICS = (
@@ -219,7 +220,21 @@ def _rope_metrics(p64, p32, ref, cols, steps, qs_scale, dt, of, oi, o):
     of[o + 13] = daf_max if any_finite else np.nan
 
 
-@njit(parallel=True, **JIT_OPTIONS)
+@njit(**JIT_OPTIONS)
+def _one_trial(j, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic, dt,
+               out_f, out_i):
+    """Trial ``envs[j]`` of :func:`batch_trial_metrics` into output row j."""
+    i = envs[j]
+    rt = ref[ref_index[i]]
+    of, oi = out_f[j], out_i[j]
+    of[:] = 0.0
+    oi[:] = 0
+    _trial_metrics(log_state[:, i], log64[:, i], log32[:, i], rt, cols, n_state[j], n_step[j], dof, dt, of, oi)
+    if elastic:
+        _rope_metrics(log64[:, i], log32[:, i], rt, cols, n_step[j], qs_scale[j], dt, of, oi, 3 * dof + 12)
+
+
+@njit(**JIT_OPTIONS)
 def batch_trial_metrics(envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof,
                         elastic, dt, out_f, out_i):
     """The trial metrics of the trials ``envs`` of a batch of log buffers, one row of outputs each.
@@ -253,13 +268,20 @@ def batch_trial_metrics(envs, n_state, n_step, log_state, log64, log32, ref, ref
     out_i : (M, sum(INT_METRIC_WIDTHS)) int64
         Filled with the :data:`INT_METRICS` (zeros off the elastic plant for the rope counts).
     """
-    # threads over the trials: each writes its own output rows, so the results do not depend on the thread count
+    for j in range(envs.size):
+        _one_trial(j, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic,
+                   dt, out_f, out_i)
+
+
+@njit(parallel=True, **JIT_OPTIONS)
+def batch_trial_metrics_threaded(envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof,
+                                 elastic, dt, out_f, out_i):
+    """:func:`batch_trial_metrics` with numba's threads over the trials (the native vector env's many trials).
+
+    Each trial writes only its own output rows, so the results equal the serial kernel's whatever the
+    thread count.  The single env keeps the serial kernel: numba's thread pool is not fork-safe, and
+    Gymnasium's ``AsyncVectorEnv`` forks workers that run single envs.
+    """
     for j in prange(envs.size):
-        i = envs[j]
-        rt = ref[ref_index[i]]
-        of, oi = out_f[j], out_i[j]
-        of[:] = 0.0
-        oi[:] = 0
-        _trial_metrics(log_state[:, i], log64[:, i], log32[:, i], rt, cols, n_state[j], n_step[j], dof, dt, of, oi)
-        if elastic:
-            _rope_metrics(log64[:, i], log32[:, i], rt, cols, n_step[j], qs_scale[j], dt, of, oi, 3 * dof + 12)
+        _one_trial(j, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic,
+                   dt, out_f, out_i)

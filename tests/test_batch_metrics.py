@@ -144,6 +144,36 @@ def test_vector_env_metrics_match_numpy(case):
         assert_same_metrics(trial_metrics(dict(log), dt), reference_metrics(dict(log), dt))
 
 
+@pytest.mark.parametrize("case", ["rigid", "elastic"])
+def test_threaded_metrics_equal_the_serial_kernel_bit_for_bit(case):
+    """The vector env's threaded kernel gives the serial kernel's metrics exactly, trials of different lengths."""
+    import numba
+
+    from cpmmc_gym.metrics import batch_metrics
+
+    n = 12
+    env = gym.make_vec("CPMMC-v0", num_envs=n, vectorization_mode="vector_entry_point", duration=0.6,
+                       payload_masses=np.linspace(2000.0, 4000.0, n), **CASES[case])
+    env.reset(seed=0)
+    u = env.unwrapped
+    actions = gravity_actions(env, n, np.linspace(0.5, 1.5, n))
+    for s in range(25):
+        env.step(actions)
+        if s in (5, 11):  # staggered trials: some envs restart
+            u.reset_envs(np.arange(n) % 3 == s % 3)
+    assert len(set(u._k.tolist())) >= 2
+    args = (u.setup.log_columns, u.dt, np.arange(n)[::-1].copy(), u._k + 1, u._k.copy(), u._log_state, u._log64,
+            u._log32, u._ref, u._ref_index, u._mass)
+    serial = batch_metrics(*args)
+    before = numba.get_num_threads()
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)  # every thread (an earlier test may have set fewer)
+    try:
+        threaded = batch_metrics(*args, threaded=True)
+    finally:
+        numba.set_num_threads(before)
+    assert repr(threaded) == repr(serial)  # repr: NaN entries compare equal too
+
+
 def test_task_vector_env_metrics_match_numpy():
     env = gym.make_vec("CPMMCTasks-v0", num_envs=3, vectorization_mode="vector_entry_point", task="validation",
                        max_episode_steps=40)

@@ -52,25 +52,30 @@ def apply_action(actions, i, action_limit, actuated):
     Returns (tau, clipped): tau a 9-tuple (zeros beyond dof), clipped whether
     an entry was clipped.  The caller has checked that the row is finite.
     """
-    dof = 9 if actuated else 6
-    u0 = min(max(float(actions[i, 0]), -action_limit[0]), action_limit[0])
-    u1 = min(max(float(actions[i, 1]), -action_limit[1]), action_limit[1])
-    u2 = min(max(float(actions[i, 2]), -action_limit[2]), action_limit[2])
-    u3 = min(max(float(actions[i, 3]), -action_limit[3]), action_limit[3])
-    u4 = min(max(float(actions[i, 4]), -action_limit[4]), action_limit[4])
-    u5 = min(max(float(actions[i, 5]), -action_limit[5]), action_limit[5])
+    u0, c0 = _clip(actions, i, 0, action_limit)
+    u1, c1 = _clip(actions, i, 1, action_limit)
+    u2, c2 = _clip(actions, i, 2, action_limit)
+    u3, c3 = _clip(actions, i, 3, action_limit)
+    u4, c4 = _clip(actions, i, 4, action_limit)
+    u5, c5 = _clip(actions, i, 5, action_limit)
+    clipped = c0 | c1 | c2 | c3 | c4 | c5
     u6 = 0.0
     u7 = 0.0
     u8 = 0.0
     if actuated:
-        u6 = min(max(float(actions[i, 6]), -action_limit[6]), action_limit[6])
-        u7 = min(max(float(actions[i, 7]), -action_limit[7]), action_limit[7])
-        u8 = min(max(float(actions[i, 8]), -action_limit[8]), action_limit[8])
-    tau = (u0, u1, u2, u3, u4, u5, u6, u7, u8)
-    clipped = False
-    for j in range(dof):
-        clipped |= tau[j] != float(actions[i, j])
-    return tau, clipped
+        u6, c6 = _clip(actions, i, 6, action_limit)
+        u7, c7 = _clip(actions, i, 7, action_limit)
+        u8, c8 = _clip(actions, i, 8, action_limit)
+        clipped |= c6 | c7 | c8
+    return (u0, u1, u2, u3, u4, u5, u6, u7, u8), clipped
+
+
+@njit(**ENV_INLINE_OPTIONS)
+def _clip(actions, i, j, action_limit):
+    """Entry j of action row i clipped to +-action_limit[j], and whether it was clipped."""
+    a = float(actions[i, j])
+    u = min(max(a, -action_limit[j]), action_limit[j])
+    return u, u != a
 
 
 @njit(**ENV_INLINE_OPTIONS)
@@ -83,6 +88,16 @@ def _put(obs, i, col, val, obs_low, obs_high, clip) -> bool:
     hi = obs_high[col]
     obs[i, col] = min(max(val, lo), hi) if is_finite(val) else 0.0
     return not ((lo <= val) & (val <= hi))
+
+
+@njit(**ENV_INLINE_OPTIONS)
+def _observe_joint(obs, i, j, xj, vj, ref, r, kk, dof, obs_low, obs_high, clip) -> bool:
+    """Joint j's four observation entries (e = q_d - q, e_dot, q, q_dot); True if one is out of bounds."""
+    oob = _put(obs, i, j, ref[r, kk, j] - xj, obs_low, obs_high, clip)
+    oob |= _put(obs, i, dof + j, ref[r, kk, dof + j] - vj, obs_low, obs_high, clip)
+    oob |= _put(obs, i, 2 * dof + j, xj, obs_low, obs_high, clip)
+    oob |= _put(obs, i, 3 * dof + j, vj, obs_low, obs_high, clip)
+    return oob
 
 
 @njit(**ENV_JIT_OPTIONS)
@@ -98,12 +113,17 @@ def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     o_P = ow[0] + ow[1] + ow[2] + ow[3]
     rw = reference_widths(dof)
     r_P = rw[0] + rw[1] + rw[2]
-    oob = False
-    for j in range(dof):
-        oob |= _put(obs, i, j, ref[r, kk, j] - x[j], obs_low, obs_high, clip)  # e = q_d - q
-        oob |= _put(obs, i, dof + j, ref[r, kk, dof + j] - v[j], obs_low, obs_high, clip)  # e_dot
-        oob |= _put(obs, i, 2 * dof + j, x[j], obs_low, obs_high, clip)
-        oob |= _put(obs, i, 3 * dof + j, v[j], obs_low, obs_high, clip)
+    # joint by joint, written out: a constant index into the tuples x, v (tuples.py)
+    oob = _observe_joint(obs, i, 0, x[0], v[0], ref, r, kk, dof, obs_low, obs_high, clip)
+    oob |= _observe_joint(obs, i, 1, x[1], v[1], ref, r, kk, dof, obs_low, obs_high, clip)
+    oob |= _observe_joint(obs, i, 2, x[2], v[2], ref, r, kk, dof, obs_low, obs_high, clip)
+    oob |= _observe_joint(obs, i, 3, x[3], v[3], ref, r, kk, dof, obs_low, obs_high, clip)
+    oob |= _observe_joint(obs, i, 4, x[4], v[4], ref, r, kk, dof, obs_low, obs_high, clip)
+    oob |= _observe_joint(obs, i, 5, x[5], v[5], ref, r, kk, dof, obs_low, obs_high, clip)
+    if actuated:
+        oob |= _observe_joint(obs, i, 6, x[6], v[6], ref, r, kk, dof, obs_low, obs_high, clip)
+        oob |= _observe_joint(obs, i, 7, x[7], v[7], ref, r, kk, dof, obs_low, obs_high, clip)
+        oob |= _observe_joint(obs, i, 8, x[8], v[8], ref, r, kk, dof, obs_low, obs_high, clip)
     e2 = 0.0
     for c in range(3):
         ec = ref[r, kk, r_P + c] - P[c]
@@ -112,6 +132,13 @@ def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
         oob |= _put(obs, i, o_P + 3 + c, ref[r, kk, r_P + 3 + c] - Pd[c], obs_low, obs_high, clip)
     oob |= _put(obs, i, o_P + 6, ref[r, kk, r_P + 6], obs_low, obs_high, clip)  # phase t / T
     return math.sqrt(e2), oob
+
+
+@njit(**ENV_INLINE_OPTIONS)
+def _effort_term(tau_j, action_limit, j, total):
+    """``total + (tau_j / action_limit[j])^2``."""
+    a = tau_j / action_limit[j]
+    return total + a * a
 
 
 @njit(**ENV_JIT_OPTIONS)
@@ -142,10 +169,17 @@ def terminate_and_reward(code, err, slew_err, out_of_bounds, P, tau, lateral, mi
     task_code = STATE_OUT_OF_BOUNDS if out_of_bounds else task_code
     code = task_code if code == OK else code
     # reward: no tracking reward for a state outside the model's validity
-    effort = 0.0
-    for j in range(dof):
-        a = tau[j] / action_limit[j]
-        effort += a * a
+    # sum of (tau_j / limit_j)^2 in the order j = 0 .. dof - 1, written out (tuples.py)
+    effort = _effort_term(tau[0], action_limit, 0, 0.0)
+    effort = _effort_term(tau[1], action_limit, 1, effort)
+    effort = _effort_term(tau[2], action_limit, 2, effort)
+    effort = _effort_term(tau[3], action_limit, 3, effort)
+    effort = _effort_term(tau[4], action_limit, 4, effort)
+    effort = _effort_term(tau[5], action_limit, 5, effort)
+    if actuated:
+        effort = _effort_term(tau[6], action_limit, 6, effort)
+        effort = _effort_term(tau[7], action_limit, 7, effort)
+        effort = _effort_term(tau[8], action_limit, 8, effort)
     effort /= dof
     lat_sum = abs(lateral[0]) + abs(lateral[1]) + abs(lateral[2])
     valid = code == OK or code >= FIRST_TASK_CODE

@@ -67,6 +67,7 @@ from .plant import (
     rigid_plant_report, rigid_report,
 )
 from .task import action_is_finite, apply_action, observe, terminate_and_reward
+from .tuples import mul9, put_column, put_column2, put_row, put_row3
 
 #: envs per chunk of the vector kernels: one thread's unit of work, integrated together by the chunk kernel
 CHUNK = 64
@@ -92,9 +93,8 @@ def _load_column(state, row, i, dof):
 @njit(**ENV_INLINE_OPTIONS)
 def _store_state(state, i, x, v, P, Pd, dof, elastic):
     """Write env i's state (and on the elastic plant its load) into ``state`` (2, W, N)."""
-    for j in range(dof):
-        state[0, j, i] = x[j]
-        state[1, j, i] = v[j]
+    put_column(state, 0, i, x, dof == 9)
+    put_column(state, 1, i, v, dof == 9)
     if elastic:
         for c in range(3):
             state[0, dof + c, i] = P[c]
@@ -111,9 +111,8 @@ def info_offsets(dof):
 @njit(**ENV_INLINE_OPTIONS)
 def _write_state_record(info, i, x, v, P, dof):
     """The state record (q, q_dot, P) at the start of env i's info record."""
-    for j in range(dof):
-        info[i, j] = x[j]
-        info[i, dof + j] = v[j]
+    put_row(info, i, 0, x, dof == 9)
+    put_row(info, i, dof, v, dof == 9)
     for c in range(3):
         info[i, 2 * dof + c] = P[c]
 
@@ -247,10 +246,10 @@ def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, s
     _, o_step, _, o_extra, o_rope = info_offsets(dof)
     _write_state_record(info, i, x1, v1, P1, dof)
     o_sc = o_step + 3 * dof + 6
-    for j in range(dof):
-        info[i, o_step + j] = tau[j]
-        info[i, o_step + dof + j] = d0[j]
-        info[i, o_step + 2 * dof + 6 + j] = tau[j] * v[j]  # actuator power at the step's start
+    power = mul9(tau, v)  # actuator power at the step's start
+    put_row(info, i, o_step, tau, actuated)
+    put_row(info, i, o_step + dof, d0, actuated)
+    put_row(info, i, o_step + 2 * dof + 6, power, actuated)
     for c in range(3):
         info[i, o_step + 2 * dof + c] = tension[c]
         info[i, o_step + 2 * dof + 3 + c] = lateral[c]
@@ -280,10 +279,9 @@ def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, s
     if record:
         for j in range(2 * dof + 3):
             log_state[kk, i, j] = info[i, j]
-        for j in range(dof):
-            log64[ki, i, j] = tau[j]
-            log64[ki, i, dof + j] = d0[j]
-            log64[ki, i, 2 * dof + 3 + j] = tau[j] * v[j]
+        put_row3(log64, ki, i, 0, tau, actuated)
+        put_row3(log64, ki, i, dof, d0, actuated)
+        put_row3(log64, ki, i, 2 * dof + 3, power, actuated)
         for c in range(3):
             log64[ki, i, 2 * dof + c] = tension[c]
             log32[ki, i, c] = lateral[c]
@@ -486,11 +484,11 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
             uc = np.uint64(col)
             t_d = np.uint64(dist_index[i])
             row0 = rows * k[i]
+            put_column2(taus, uc, tau, actuated)
             for j in range(dof):
                 uj = np.uint64(j)
                 xs[uj, uc] = state[np.uint64(0), uj, ui]
                 vs[uj, uc] = state[np.uint64(1), uj, ui]
-                taus[uj, uc] = tau[j]
                 for s_ in range(rows + 1):
                     ds[np.uint64(s_), uj, uc] = dist[t_d, np.uint64(row0 + s_), uj]
             ms[uc] = mass[ui]

@@ -465,7 +465,7 @@ class CPMMCVectorEnv(VectorEnv):
             extras=None if tasks is None else [{"task": t.task.to_dict(), "task_index": t.index} for t in tasks],
         )
         metrics = batch_metrics(s.log_columns, self.dt, idx, k + 1, k, self._log_state, self._log64, self._log32,
-                                self._ref, self._ref_index, self._mass[idx])
+                                self._ref, self._ref_index, self._mass[idx], threaded=True)
         log_arr = np.empty(self.num_envs, dtype=object)  # all None (np.full is slower)
         met_arr = np.empty(self.num_envs, dtype=object)
         for i, log, met in zip(idx.tolist(), logs, metrics):
