@@ -90,16 +90,6 @@ def _put(obs, i, col, val, obs_low, obs_high, clip) -> bool:
     return not ((lo <= val) & (val <= hi))
 
 
-@njit(**ENV_INLINE_OPTIONS)
-def _observe_joint(obs, i, j, xj, vj, ref, r, kk, dof, obs_low, obs_high, clip) -> bool:
-    """Joint j's four observation entries (e = q_d - q, e_dot, q, q_dot); True if one is out of bounds."""
-    oob = _put(obs, i, j, ref[r, kk, j] - xj, obs_low, obs_high, clip)
-    oob |= _put(obs, i, dof + j, ref[r, kk, dof + j] - vj, obs_low, obs_high, clip)
-    oob |= _put(obs, i, 2 * dof + j, xj, obs_low, obs_high, clip)
-    oob |= _put(obs, i, 3 * dof + j, vj, obs_low, obs_high, clip)
-    return oob
-
-
 @njit(**ENV_JIT_OPTIONS)
 def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     """Write env i's observation (:func:`layouts.observation_layout`) against row ``kk`` of reference table ``r``.
@@ -113,17 +103,12 @@ def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     o_P = ow[0] + ow[1] + ow[2] + ow[3]
     rw = reference_widths(dof)
     r_P = rw[0] + rw[1] + rw[2]
-    # joint by joint, written out: a constant index into the tuples x, v (tuples.py)
-    oob = _observe_joint(obs, i, 0, x[0], v[0], ref, r, kk, dof, obs_low, obs_high, clip)
-    oob |= _observe_joint(obs, i, 1, x[1], v[1], ref, r, kk, dof, obs_low, obs_high, clip)
-    oob |= _observe_joint(obs, i, 2, x[2], v[2], ref, r, kk, dof, obs_low, obs_high, clip)
-    oob |= _observe_joint(obs, i, 3, x[3], v[3], ref, r, kk, dof, obs_low, obs_high, clip)
-    oob |= _observe_joint(obs, i, 4, x[4], v[4], ref, r, kk, dof, obs_low, obs_high, clip)
-    oob |= _observe_joint(obs, i, 5, x[5], v[5], ref, r, kk, dof, obs_low, obs_high, clip)
-    if actuated:
-        oob |= _observe_joint(obs, i, 6, x[6], v[6], ref, r, kk, dof, obs_low, obs_high, clip)
-        oob |= _observe_joint(obs, i, 7, x[7], v[7], ref, r, kk, dof, obs_low, obs_high, clip)
-        oob |= _observe_joint(obs, i, 8, x[8], v[8], ref, r, kk, dof, obs_low, obs_high, clip)
+    oob = False
+    for j in range(dof):
+        oob |= _put(obs, i, j, ref[r, kk, j] - x[j], obs_low, obs_high, clip)  # e = q_d - q
+        oob |= _put(obs, i, dof + j, ref[r, kk, dof + j] - v[j], obs_low, obs_high, clip)  # e_dot
+        oob |= _put(obs, i, 2 * dof + j, x[j], obs_low, obs_high, clip)
+        oob |= _put(obs, i, 3 * dof + j, v[j], obs_low, obs_high, clip)
     e2 = 0.0
     for c in range(3):
         ec = ref[r, kk, r_P + c] - P[c]
