@@ -51,7 +51,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..closed_form import N_CONST, plant_constants
+from ..closed_form import N_CONST, plant_constants, store_column
 from ..elastic import rope_constants
 from ..integrator import N_MOTION, fill_constants, load_motion_chunk, rk4_chunk
 from ..params import IDX_ROPE_EA
@@ -67,7 +67,7 @@ from .plant import (
     rigid_plant_report, rigid_report,
 )
 from .task import action_is_finite, apply_action, observe, terminate_and_reward
-from .tuples import mul9, put_column, put_column2, put_row, put_row3
+from .tuples import mul9, put_column, put_row, put_row3
 
 #: envs per chunk of the vector kernels: one thread's unit of work, integrated together by the chunk kernel
 CHUNK = 64
@@ -484,7 +484,7 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
             uc = np.uint64(col)
             t_d = np.uint64(dist_index[i])
             row0 = rows * k[i]
-            put_column2(taus, uc, tau, actuated)
+            store_column(taus, uc, tau, actuated)
             for j in range(dof):
                 uj = np.uint64(j)
                 xs[uj, uc] = state[np.uint64(0), uj, ui]

@@ -7,7 +7,8 @@ numba indexes a tuple with a run-time index (``x[j]`` in
 table, one indirect branch per access, and LLVM cannot turn such a loop
 into straight-line stores.  These helpers write the entries out one by
 one, so every tuple index is a constant.  They are inlined by numba
-(:data:`layouts.ENV_INLINE_OPTIONS`): no call, no reference count.
+(:data:`layouts.ENV_INLINE_OPTIONS`): no call, no reference count.  The
+(dof, N) structure-of-arrays form is :func:`cpmmc_gym.closed_form.store_column`.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from numba import njit
 
 from .layouts import ENV_INLINE_OPTIONS
 
-__all__ = ["put_row", "put_row3", "put_column", "put_column2", "mul9"]
+__all__ = ["put_row", "put_row3", "put_column", "mul9"]
 
 
 @njit(**ENV_INLINE_OPTIONS)
@@ -62,21 +63,6 @@ def put_column(a, row, i, x, actuated):
         a[row, 6, i] = x[6]
         a[row, 7, i] = x[7]
         a[row, 8, i] = x[8]
-
-
-@njit(**ENV_INLINE_OPTIONS)
-def put_column2(a, col, x, actuated):
-    """``a[j, col] = x[j]`` for j < dof; ``a`` (9, C), a chunk's structure-of-arrays rows."""
-    a[0, col] = x[0]
-    a[1, col] = x[1]
-    a[2, col] = x[2]
-    a[3, col] = x[3]
-    a[4, col] = x[4]
-    a[5, col] = x[5]
-    if actuated:
-        a[6, col] = x[6]
-        a[7, col] = x[7]
-        a[8, col] = x[8]
 
 
 @njit(**ENV_INLINE_OPTIONS)
