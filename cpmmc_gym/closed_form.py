@@ -581,7 +581,8 @@ B_K = 99  # N_CONST rows: the plant constants per state
 B_MASS = B_K + N_CONST  # payload mass per state
 B_CODE = B_MASS + 1  # status code per state as a float (exact): the one array, so no alias check
 B_COEF = B_CODE + 1  # one row, not per state: per stage s, entry 2 s the weight of the sums, 2 s + 1 c
-BLOCK_ROWS = B_COEF + 1
+B_SHARED = B_COEF + 1  # entry 0: 1.0 if every state of the block has the constants of column 0 (one plant)
+BLOCK_ROWS = B_SHARED + 1
 
 
 @njit(**_LLVM_INLINE)
@@ -600,7 +601,7 @@ def _stage_update(b, i, j, a, weight, c):
 
 
 @njit(**_LLVM_INLINE)
-def _block_loop(b, actuated, stage):
+def _block_loop(b, actuated, shared, stage):
     """The loop of :func:`block_rk4_stage`: one :func:`accelerations` body and its stage update per state,
     inlined by LLVM.
 
@@ -614,10 +615,24 @@ def _block_loop(b, actuated, stage):
     caller) and enter as plain factors, no select: a select on a stage flag
     would let LLVM unswitch the loop, one copy of the inlined body per flag
     value.
+
+    ``shared`` (compile-time, like ``actuated``): every state of the block
+    has the plant of column 0 (row B_SHARED), so the constants are read
+    once before the loop; otherwise per state (envs with their own plants).
     """
     w = SIMD_WIDTH
     weight = b[B_COEF * w + 2 * stage]
     c = b[B_COEF * w + 2 * stage + 1]
+    # one plant for the block (``shared``): its constants read once, before the loop, so that LLVM keeps
+    # them in registers and folds what depends on them alone (inside the loop a read from the block
+    # could alias its stores, and LLVM would not vectorise)
+    k_block = PlantConstants(
+        b[(B_K + 0) * w], b[(B_K + 1) * w], b[(B_K + 2) * w], b[(B_K + 3) * w], b[(B_K + 4) * w], b[(B_K + 5) * w],
+        b[(B_K + 6) * w], b[(B_K + 7) * w], b[(B_K + 8) * w], b[(B_K + 9) * w], b[(B_K + 10) * w], b[(B_K + 11) * w],
+        b[(B_K + 12) * w], b[(B_K + 13) * w], b[(B_K + 14) * w], b[(B_K + 15) * w], b[(B_K + 16) * w],
+        b[(B_K + 17) * w], b[(B_K + 18) * w], b[(B_K + 19) * w], b[(B_K + 20) * w], b[(B_K + 21) * w],
+        b[(B_K + 22) * w], b[(B_K + 23) * w]
+    )
     for i in range(w):
         q = (
             b[B_XS * w + i], b[(B_XS + 1) * w + i], b[(B_XS + 2) * w + i], b[(B_XS + 3) * w + i],
@@ -634,7 +649,7 @@ def _block_loop(b, actuated, stage):
             b[(B_FS + 4) * w + i], b[(B_FS + 5) * w + i], b[(B_FS + 6) * w + i], b[(B_FS + 7) * w + i],
             b[(B_FS + 8) * w + i],
         )
-        k = PlantConstants(
+        k = k_block if shared else PlantConstants(
             b[B_K * w + i], b[(B_K + 1) * w + i], b[(B_K + 2) * w + i], b[(B_K + 3) * w + i], b[(B_K + 4) * w + i],
             b[(B_K + 5) * w + i], b[(B_K + 6) * w + i], b[(B_K + 7) * w + i], b[(B_K + 8) * w + i],
             b[(B_K + 9) * w + i], b[(B_K + 10) * w + i], b[(B_K + 11) * w + i], b[(B_K + 12) * w + i],
@@ -671,16 +686,24 @@ def block_rk4_stage(b, actuated, stage):
     each stage reads and writes the scratch once (separate loops over the
     rows after the evaluation cost about half as much as the evaluation).  One loop per
     variant, each holding one inlined :func:`accelerations` body and no
-    branch on per-state data.  Inlined where it is called, so call it in one
+    branch on per-state data; a block whose states share one plant (row
+    B_SHARED) runs the variant that reads its constants once (about a tenth
+    faster).  Inlined where it is called, so call it in one
     place (:func:`cpmmc_gym.integrator._block_stage`, one C callable).
     """
     # bool(1), bool(0): values that numba types as plain bool (a literal True
     # or False would make it compile accelerations once more per value) and
     # that LLVM folds into the inlined body
+    shared = b[B_SHARED * SIMD_WIDTH] != 0.0
     if actuated:
-        _block_loop(b, bool(1), stage)
+        if shared:
+            _block_loop(b, bool(1), bool(1), stage)
+        else:
+            _block_loop(b, bool(1), bool(0), stage)
+    elif shared:
+        _block_loop(b, bool(0), bool(1), stage)
     else:
-        _block_loop(b, bool(0), stage)
+        _block_loop(b, bool(0), bool(0), stage)
 
 
 # ------------------------------------------------------------ array <-> tuple

@@ -64,6 +64,7 @@ from .closed_form import (
     B_TAU,
     B_V,
     B_VS,
+    B_SHARED,
     B_X,
     B_XS,
     BLOCK_ROWS,
@@ -162,7 +163,7 @@ def _block_stage(ptr, actuated, stage):
 
 _STAGE_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean, types.intp)
 _block_stage_c = cfunc(_STAGE_SIGNATURE, **FAST_CFUNC_OPTIONS)(_block_stage)
-_STAGE_SYMBOL = "cpmmc_gym_integrator_block_rk4_stage_v1"
+_STAGE_SYMBOL = "cpmmc_gym_integrator_block_rk4_stage_v2"
 add_symbol(_STAGE_SYMBOL, _block_stage_c.address)
 block_stage_call = types.ExternalFunction(_STAGE_SYMBOL, _STAGE_SIGNATURE)
 
@@ -238,7 +239,7 @@ def _block_rk4_step(ptr, h, actuated, width):
 # a call by symbol links nothing, and cached callers stay valid.
 _BLOCK_STEP_SIGNATURE = types.void(types.CPointer(types.float64), types.float64, types.boolean, types.intp)
 _block_rk4_step_c = cfunc(_BLOCK_STEP_SIGNATURE, **FAST_CFUNC_OPTIONS)(_block_rk4_step)
-_BLOCK_STEP_SYMBOL = "cpmmc_gym_integrator_block_rk4_step_v2"
+_BLOCK_STEP_SYMBOL = "cpmmc_gym_integrator_block_rk4_step_v3"
 add_symbol(_BLOCK_STEP_SYMBOL, _block_rk4_step_c.address)
 
 #: ``block_rk4_step(b.ctypes, h, actuated, SIMD_WIDTH)`` in numba code: :func:`_block_rk4_step` on the scratch ``b``
@@ -421,6 +422,7 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
         for i in range(n):
             b[B_MASS * w + i] = mass[c0 + i]
             b[B_CODE * w + i] = float(status[c0 + i])
+        b[B_SHARED * w] = 1.0 if kc.shape[1] == 1 else 0.0
         for s in range(n_substeps):
             if dist is not None:
                 _gather_rows(dist[2 * s], dof, b, B_D0, c0, n, w)

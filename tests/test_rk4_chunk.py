@@ -250,3 +250,33 @@ def test_chunk_equals_itself_on_arrays_whose_rows_are_not_contiguous(model, conf
         for a, b in zip(got, contiguous):
             np.testing.assert_array_equal(a, b)
     assert np.abs(contiguous[0] - _soa9(q, dof)[:dof]).max() > 1e-6  # the states did move
+
+
+@pytest.mark.parametrize("disturbed", [False, True])
+def test_one_shared_plant_column_equals_the_plant_repeated_per_state(model, configs, rng, disturbed):
+    """kc of one column (the block's constants read once, before its loop) gives bit for bit what the same
+    plant repeated per state gives (read per state), failed states and their codes included."""
+    q, qd, tau, mass = random_states(model, configs, rng)
+    q[3] = np.nan  # a state that fails on input
+    q[5, 3] = -1.0  # a cable length <= 0
+    n, dof = q.shape
+    act = model.params.luffing == "actuated"
+    dist = rng.standard_normal((n, 3, dof)) * 300.0 if disturbed else None
+    p = model.params.vector()
+    out = []
+    for kc in (np.empty((N_CONST, 1)), np.empty((N_CONST, n))):
+        for col in range(kc.shape[1]):
+            fill_constants(p, kc, col)
+        x, v, t = _soa9(q, dof), _soa9(qd, dof), _soa9(tau, dof)
+        d = None
+        if dist is not None:
+            d = np.zeros((3, 9, n))
+            d[:, :dof] = dist.transpose(1, 2, 0)
+        st = np.zeros(n, dtype=np.int64)
+        rk4_chunk(x, v, t, d, mass.copy(), kc, st, act, 0.01, 1)
+        out.append((x[:dof], v[:dof], st))
+    (x1, v1, s1), (x2, v2, s2) = out
+    assert s1[3] != OK and s1[5] != OK and (s1 == OK).sum() >= n - 2
+    np.testing.assert_array_equal(s1, s2)
+    np.testing.assert_array_equal(x1, x2)  # NaN where NaN: assert_array_equal treats NaNs as equal
+    np.testing.assert_array_equal(v1, v2)
