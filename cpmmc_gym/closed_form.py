@@ -664,9 +664,10 @@ def _block_loop(b, actuated, shared, stage):
         _stage_update(b, i, 3, acc[3], weight, c)
         _stage_update(b, i, 4, acc[4], weight, c)
         _stage_update(b, i, 5, acc[5], weight, c)
-        _stage_update(b, i, 6, acc[6], weight, c)
-        _stage_update(b, i, 7, acc[7], weight, c)
-        _stage_update(b, i, 8, acc[8], weight, c)
+        if actuated:  # rows 6-8 of the 6-input model stay zero: no update
+            _stage_update(b, i, 6, acc[6], weight, c)
+            _stage_update(b, i, 7, acc[7], weight, c)
+            _stage_update(b, i, 8, acc[8], weight, c)
         old = b[B_CODE * w + i]
         b[B_CODE * w + i] = _where(old == 0.0, float(code), old)
 
