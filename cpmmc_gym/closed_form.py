@@ -619,6 +619,9 @@ def _block_loop(b, actuated, shared, stage):
     ``shared`` (compile-time, like ``actuated``): every state of the block
     has the plant of column 0 (row B_SHARED), so the constants are read
     once before the loop; otherwise per state (envs with their own plants).
+    The two variants are the same arithmetic, but under the 'reassoc'
+    fastmath flag LLVM may regroup them differently; that they agree bit
+    for bit is checked by ``tests/test_rk4_chunk.py``, not guaranteed.
     """
     w = SIMD_WIDTH
     weight = b[B_COEF * w + 2 * stage]

@@ -162,8 +162,9 @@ def test_threaded_metrics_equal_the_serial_kernel_bit_for_bit(case):
         if s in (5, 11):  # staggered trials: some envs restart
             u.reset_envs(np.arange(n) % 3 == s % 3)
     assert len(set(u._k.tolist())) >= 2
-    args = (u.setup.log_columns, u.dt, np.arange(n)[::-1].copy(), u._k + 1, u._k.copy(), u._log_state, u._log64,
-            u._log32, u._ref, u._ref_index, u._mass)
+    envs = np.arange(n)[::-1].copy()  # row j of n_state, n_step and the masses belongs to trial envs[j]
+    args = (u.setup.log_columns, u.dt, envs, u._k[envs] + 1, u._k[envs], u._log_state, u._log64, u._log32, u._ref,
+            u._ref_index, u._mass[envs])
     serial = batch_metrics(*args)
     before = numba.get_num_threads()
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)  # every thread (an earlier test may have set fewer)

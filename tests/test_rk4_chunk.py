@@ -12,6 +12,7 @@ kernel rk4_step_kernel, state by state, both variants:
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 
 import numpy as np
@@ -280,3 +281,39 @@ def test_one_shared_plant_column_equals_the_plant_repeated_per_state(model, conf
     np.testing.assert_array_equal(s1, s2)
     np.testing.assert_array_equal(x1, x2)  # NaN where NaN: assert_array_equal treats NaNs as equal
     np.testing.assert_array_equal(v1, v2)
+
+
+def test_a_block_marked_shared_takes_every_state_s_constants_from_column_0(model, configs, rng):
+    """The block step with B_SHARED = 1 integrates every state with column 0's plant, whatever the other
+    columns hold (so the shared variant really runs), and with B_SHARED = 0 with each state's own."""
+    from cpmmc_gym.closed_form import B_CODE, B_K, B_MASS, B_SHARED, B_TAU, B_V, B_X, BLOCK_ROWS, SIMD_WIDTH
+    from cpmmc_gym.integrator import _block_rk4_step_c
+
+    q, qd, tau, mass = random_states(model, configs, rng)
+    w, dof = SIMD_WIDTH, model.dof
+    n = min(len(q), w)
+    act = model.params.luffing == "actuated"
+    plants = _plants(model, n, rng)
+
+    def run(shared, own_plants):
+        b = np.zeros((BLOCK_ROWS, w))
+        b[B_X:B_X + dof, :n] = q[:n].T
+        b[B_V:B_V + dof, :n] = qd[:n].T
+        b[B_TAU:B_TAU + dof, :n] = tau[:n].T
+        kc = np.empty((N_CONST, w))
+        for col in range(w):
+            fill_constants(plants[col % n] if own_plants else plants[0], kc, col)
+        b[B_K:B_K + N_CONST] = kc
+        b[B_MASS, :n] = mass[:n]
+        b[B_MASS, n:] = mass[0]
+        b[B_CODE] = 0.0
+        b[B_SHARED, 0] = 1.0 if shared else 0.0
+        flat = np.ascontiguousarray(b.ravel())
+        _block_rk4_step_c.ctypes(flat.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), 0.01, act, w)
+        return flat.reshape(BLOCK_ROWS, w)[B_X:B_X + dof, :n].copy()
+
+    one_plant = run(False, own_plants=False)
+    np.testing.assert_array_equal(run(True, own_plants=True), one_plant)  # columns 1.. ignored when shared
+    own = run(False, own_plants=True)
+    assert np.abs(own[:, 1:] - one_plant[:, 1:]).max() > 1e-9  # per state, the plants do differ
+    np.testing.assert_array_equal(own[:, 0], one_plant[:, 0])

@@ -52,7 +52,11 @@ def put_row3(a, k, i, c0, x, actuated):
 
 @njit(**ENV_INLINE_OPTIONS)
 def put_column(a, row, i, x, actuated):
-    """``a[row, j, i] = x[j]`` for j < dof; ``a`` (2, W, N), the structure-of-arrays state."""
+    """``a[row, j, i] = x[j]`` for j < dof; ``a`` (2, W, N), the structure-of-arrays state.
+
+    :func:`cpmmc_gym.closed_form.store_column` on ``a[row]`` without making that view: in numba a
+    view costs a reference-count increment and decrement, twice per env and step here.
+    """
     a[row, 0, i] = x[0]
     a[row, 1, i] = x[1]
     a[row, 2, i] = x[2]
