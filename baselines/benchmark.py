@@ -54,7 +54,7 @@ from cpmmc_gym.controllers.registry import load_class  # noqa: F401  (re-exporte
 from cpmmc_gym.metrics import headline
 from cpmmc_gym.runner import run_trials
 
-from .generalisation import suite_argument
+from .generalisation import git_metadata, suite_argument
 
 __all__ = ["make_controller", "run_benchmark", "run_suite_benchmark", "format_table", "format_suite_table",
            "write_results", "plot_results", "main"]
@@ -305,7 +305,7 @@ def main(argv=None) -> list[dict]:
     if args.out:
         meta = {"command": "python -m baselines.benchmark " + " ".join(sys.argv[1:] if argv is None else argv),
                 "controllers": dict(specs), "episodes": args.episodes, "payload_mass": args.mass, "seed": args.seed,
-                "env_kwargs": args.env_kwargs, "total_wall_time": time.perf_counter() - t0}
+                "env_kwargs": args.env_kwargs, "total_wall_time": time.perf_counter() - t0, **git_metadata()}
         files = write_results(rows, args.out, meta)
         if not args.no_plot:
             files.append(plot_results(rows, Path(args.out).with_name(Path(args.out).name + ".png"),
@@ -323,7 +323,8 @@ def _main_suite(args, specs, width, argv) -> list[dict]:
     if args.out:
         meta = {"command": "python -m baselines.benchmark " + " ".join(sys.argv[1:] if argv is None else argv),
                 "controllers": dict(specs), "suite": suite.name, "n_tasks": len(suite), "episodes": args.episodes,
-                "seed": args.seed, "env_kwargs": args.env_kwargs, "total_wall_time": time.perf_counter() - t0}
+                "seed": args.seed, "env_kwargs": args.env_kwargs, "total_wall_time": time.perf_counter() - t0,
+                **git_metadata()}
         files = write_results(rows, args.out, meta, columns=SUITE_COLUMNS)
         if not args.no_plot:
             try:

@@ -424,8 +424,8 @@ def plot_outputs(rows: list[dict], summary: dict, out, suite_name: str) -> list[
     return files
 
 
-def _git() -> dict:
-    """The commit of the code that made the table (:func:`training.train_residual.git_commit`, the one lookup)."""
+def git_metadata() -> dict:
+    """The commit of the code that made a results file (:func:`training.train_residual.git_commit`, the one lookup)."""
     from training.train_residual import git_commit
 
     commit = git_commit()
@@ -486,7 +486,7 @@ def main(argv=None) -> dict:
             "ilc_trials": sorted(set(args.ilc_trials)), "policies": policies,
             "policy_seeds": {k: [r["seed"] for r in rows if r["controller"] == k and r["trial"] == 0
                                  and r["task_index"] == 0] for k in policies},
-            **_git(), "wall_time_s": time.perf_counter() - t0}
+            **git_metadata(), "wall_time_s": time.perf_counter() - t0}
     files = write_outputs(rows, summary, args.out, suite.name, meta)
     if not args.no_plot:
         pngs = plot_outputs(rows, summary, args.out, suite.name)
