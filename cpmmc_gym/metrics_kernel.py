@@ -105,48 +105,59 @@ def _pairwise_sum(a):
     return vals[0]
 
 
-# Column by column, with scalar accumulators and a NaN flag beside each maximum (branch-free selects): a
-# NaN-faithful maximum cannot be vectorised over rows without fastmath, but this way it runs at about a
-# cycle a value.
+# One pass over a trial's rows, every column of a row at once: a trial's rows lie a whole log row of all
+# the envs apart (time-major buffers), so a pass per column would fetch each row's cache lines once per
+# column.  Maxima and minima keep a NaN flag beside each accumulator (branch-free selects; a NaN-faithful
+# maximum cannot be vectorised without fastmath); the sums store their terms in row-major order and add
+# them pairwise afterwards, as numpy does.
 
 
 @njit(**JIT_OPTIONS)
-def _abs_diff_max(a, ca, b, cb, rows):
-    """``np.abs(a[:rows, ca] - b[:rows, cb]).max()`` (NaN propagates), ``rows >= 1``."""
-    m = -np.inf
-    nan = False
-    for r in range(rows):
-        e = abs(a[r, ca] - b[r, cb])
-        m = e if e > m else m
-        nan |= e != e
-    return np.nan if nan else m
+def _update_max(hi, nan, j, x):
+    """``hi[j] = max(hi[j], x)``, with ``nan[j]`` set if ``x`` is NaN (``ndarray.max``'s propagation)."""
+    hi[j] = x if x > hi[j] else hi[j]
+    nan[j] |= x != x
 
 
 @njit(**JIT_OPTIONS)
-def _extrema(a, col, rows, absolute, scale):
-    """(max, min) of the column ``a[:rows, col]`` (of its absolute values if ``absolute``) times ``scale``,
-    NaN propagating as in ``ndarray.max``; (0, 0) if ``rows == 0`` (the metrics' value for a trial without
-    steps)."""
+def _update_min(lo, j, x):
+    lo[j] = x if x < lo[j] else lo[j]
+
+
+@njit(**JIT_OPTIONS)
+def _finish_max(hi, nan, j, rows):
+    """The maximum of accumulator j: NaN if a value was, 0 for no rows (the metrics' value without steps)."""
     if rows == 0:
-        return 0.0, 0.0
-    hi, lo = -np.inf, np.inf
-    nan = False
-    for r in range(rows):
-        x = np.float64(a[r, col])
-        x = (abs(x) if absolute else x) * scale
-        hi = x if x > hi else hi
-        lo = x if x < lo else lo
-        nan |= x != x
-    return (np.nan, np.nan) if nan else (hi, lo)
+        return 0.0
+    return np.nan if nan[j] else hi[j]
 
 
 @njit(**JIT_OPTIONS)
-def _load_errors(st, cp, ref, crp, rows):
-    """(nanmax, sqrt(nanmean(square)), count of non-NaN) of the load errors |P_d - P| of ``rows`` instants."""
+def _finish_min(lo, nan, j, rows):
+    """The minimum of accumulator j, as :func:`_finish_max`."""
+    if rows == 0:
+        return 0.0
+    return np.nan if nan[j] else lo[j]
+
+
+@njit(**JIT_OPTIONS)
+def _trial_metrics(st, p64, p32, ref, cols, rows, steps, dof, dt, of, oi):
+    """The metrics of one trial (no rope ones) into the output rows ``of`` and ``oi``.
+
+    Instants (``rows`` >= 1): the joint and joint-velocity errors (dof each) and the load error.  Steps
+    (``steps``): the lateral forces (3, absolute), the cable tensions (3, max and min), the actuator powers
+    (dof, absolute; their sum, the energy), the slack count.
+    """
+    cq, cqd, cp, crq, crqd, crp = cols[_Q], cols[_QD], cols[_P], cols[_RQ], cols[_RQD], cols[_RP]
+    hi = np.full(2 * dof, -np.inf)  # joint errors, then joint-velocity errors
+    nan = np.zeros(2 * dof, dtype=np.bool_)
     sq = np.empty(rows)
     m = -np.inf
     n = 0
     for r in range(rows):
+        for c in range(dof):
+            _update_max(hi, nan, c, abs(ref[r, crq + c] - st[r, cq + c]))
+            _update_max(hi, nan, dof + c, abs(ref[r, crqd + c] - st[r, cqd + c]))
         d0 = ref[r, crp] - st[r, cp]
         d1 = ref[r, crp + 1] - st[r, cp + 1]
         d2 = ref[r, crp + 2] - st[r, cp + 2]
@@ -155,36 +166,37 @@ def _load_errors(st, cp, ref, crp, rows):
         m = e if (valid and e > m) else m
         n += valid
         sq[r] = e * e if valid else 0.0
-    return (m if n > 0 else np.nan), np.sqrt(_pairwise_sum(sq) / n), n
-
-
-@njit(**JIT_OPTIONS)
-def _energy(p64, cpow, steps, dof, dt):
-    """``np.abs(powers).sum() * dt`` of the (steps, dof) powers, summed in numpy's row-major order."""
-    flat = np.empty(steps * dof)
-    for r in range(steps):
-        for c in range(dof):
-            flat[r * dof + c] = abs(p64[r, cpow + c])
-    return _pairwise_sum(flat) * dt
-
-
-@njit(**JIT_OPTIONS)
-def _trial_metrics(st, p64, p32, ref, cols, rows, steps, dof, dt, of, oi):
-    """The metrics of one trial (no rope ones) into the output rows ``of`` and ``oi``."""
-    for c in range(dof):
-        of[c] = _abs_diff_max(ref, cols[_RQ] + c, st, cols[_Q] + c, rows)
-        of[dof + c] = _abs_diff_max(ref, cols[_RQD] + c, st, cols[_QD] + c, rows)
+    for c in range(2 * dof):
+        of[c] = _finish_max(hi, nan, c, rows)
     o = 2 * dof
-    of[o], of[o + 1], oi[6] = _load_errors(st, cols[_P], ref, cols[_RP], rows)
-    for c in range(3):
-        of[o + 2 + c] = _extrema(p32, cols[_LAT] + c, steps, True, 1.0)[0]
-        of[o + 5 + c], of[o + 8 + c] = _extrema(p64, cols[_T] + c, steps, False, 1.0)
-    for c in range(dof):
-        of[o + 11 + c] = _extrema(p64, cols[_POW] + c, steps, True, 1.0)[0]
-    of[3 * dof + 11] = _energy(p64, cols[_POW], steps, dof, dt)
+    of[o] = m if n > 0 else np.nan
+    of[o + 1] = np.sqrt(_pairwise_sum(sq) / n)
+    oi[6] = n
+    clat, ct, cpow, cslack = cols[_LAT], cols[_T], cols[_POW], cols[_SLACK]
+    # step accumulators: lateral (3), tension (3), power (dof); the tension's minimum at the same index
+    shi = np.full(6 + dof, -np.inf)
+    snan = np.zeros(6 + dof, dtype=np.bool_)
+    slo = np.full(6 + dof, np.inf)
+    flat = np.empty(steps * dof)  # |power|, row major: numpy's order of the energy's sum
     n_slack = 0
     for r in range(steps):
-        n_slack += p32[r, cols[_SLACK]] > 0.0
+        for c in range(3):
+            _update_max(shi, snan, c, abs(np.float64(p32[r, clat + c])))
+            t = p64[r, ct + c]
+            _update_max(shi, snan, 3 + c, t)
+            _update_min(slo, 3 + c, t)
+        for c in range(dof):
+            a = abs(p64[r, cpow + c])
+            _update_max(shi, snan, 6 + c, a)
+            flat[r * dof + c] = a
+        n_slack += p32[r, cslack] > 0.0
+    for c in range(3):
+        of[o + 2 + c] = _finish_max(shi, snan, c, steps)
+        of[o + 5 + c] = _finish_max(shi, snan, 3 + c, steps)
+        of[o + 8 + c] = _finish_min(slo, snan, 3 + c, steps)
+    for c in range(dof):
+        of[o + 11 + c] = _finish_max(shi, snan, 6 + c, steps)
+    of[3 * dof + 11] = _pairwise_sum(flat) * dt
     oi[0] = steps
     oi[1] = n_slack
 
@@ -193,17 +205,23 @@ def _trial_metrics(st, p64, p32, ref, cols, rows, steps, dof, dt, of, oi):
 def _rope_metrics(p64, p32, ref, cols, steps, qs_scale, dt, of, oi, o):
     """The elastic plant's rope metrics into ``of[o:o + 14]`` (from ``slack_duration``) and ``oi[2:6]``
     (``snap_events``, ``total_snap_events``), :func:`cpmmc_gym.metrics.rope_metrics`."""
+    cs, cn, cpk, crt = cols[_STRETCH], cols[_SNAPS], cols[_PEAK], cols[_RT]
+    hi = np.full(6, -np.inf)  # peak tension (3), then the quasi-static tension (3)
+    nan = np.zeros(6, dtype=np.bool_)
+    n_slack = np.zeros(3, dtype=np.int64)
+    snaps = np.zeros(3, dtype=np.int64)
+    for r in range(steps):
+        for c in range(3):
+            n_slack[c] += p64[r, cs + c] <= 0.0
+            snaps[c] += np.int64(p32[r, cn + c])
+            _update_max(hi, nan, c, p64[r, cpk + c])
+            # step r's quasi-static tension is reference row r + 1's tension per kg times the load
+            _update_max(hi, nan, 3 + c, ref[r + 1, crt + c] * qs_scale)
     for c in range(3):
-        n_slack = 0
-        snaps = 0
-        for r in range(steps):
-            n_slack += p64[r, cols[_STRETCH] + c] <= 0.0
-            snaps += np.int64(p32[r, cols[_SNAPS] + c])
-        of[o + c] = n_slack * dt
-        oi[2 + c] = snaps
-        of[o + 3 + c] = _extrema(p64, cols[_PEAK] + c, steps, False, 1.0)[0]
-        # step r's quasi-static tension is reference row r + 1's tension per kg times the load
-        of[o + 7 + c] = _extrema(ref[1:], cols[_RT] + c, steps, False, qs_scale)[0]
+        of[o + c] = n_slack[c] * dt
+        oi[2 + c] = snaps[c]
+        of[o + 3 + c] = _finish_max(hi, nan, c, steps)
+        of[o + 7 + c] = _finish_max(hi, nan, 3 + c, steps)
     oi[5] = oi[2] + oi[3] + oi[4]
     peak_max = of[o + 3]
     daf_max = -np.inf
