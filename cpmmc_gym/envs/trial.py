@@ -92,15 +92,28 @@ class TrialLog(Mapping):
     ``AsyncVectorEnv``) merge dict-valued ``info`` entries key by key into
     stacked arrays, which fails for trials of different lengths; any other
     object travels whole, in an object array.  ``dict(log)`` gives a dict.
+
+    The per-step arrays are views of the rows copied for the envs that ended
+    at the same step, made on first access (``_rows``): a vector env ending
+    a thousand trials at once would otherwise spend most of its end-of-trial
+    time making views nobody reads.  Pickling sends the values, not the rows.
     """
 
-    __slots__ = ("_data",)
+    __slots__ = ("_data", "_rows", "_n")
 
-    def __init__(self, data: dict):
+    def __init__(self, data: dict, rows: dict | None = None, n: int = 0):
+        # data: every key in the log's order; a key of ``rows`` holds _FROM_ROWS until first read
         self._data = data
+        self._rows = rows
+        self._n = n
 
     def __getitem__(self, key):
-        return self._data[key]
+        value = self._data[key]
+        if value is _FROM_ROWS:
+            block, column = self._rows[key]
+            value = block[self._n] if column is None else block[self._n, :, column]
+            self._data[key] = value
+        return value
 
     def __iter__(self):
         return iter(self._data)
@@ -113,8 +126,8 @@ class TrialLog(Mapping):
             return NotImplemented
         if set(self) != set(other):
             return False
-        for key, a in self._data.items():
-            b = other[key]
+        for key in self._data:
+            a, b = self[key], other[key]
             if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
                 a, b = np.asarray(a), np.asarray(b)
                 if not np.array_equal(a, b, equal_nan=a.dtype.kind == "f" and b.dtype.kind == "f"):
@@ -126,10 +139,14 @@ class TrialLog(Mapping):
     __hash__ = None
 
     def __repr__(self) -> str:
-        return f"TrialLog(trial={self._data.get('trial')}, steps={len(self._data.get('reward', ()))}, keys={list(self._data)})"
+        return f"TrialLog(trial={self._data.get('trial')}, steps={len(self.get('reward', ()))}, keys={list(self._data)})"
 
     def __reduce__(self):
-        return (TrialLog, (self._data,))
+        return (TrialLog, ({key: self[key] for key in self._data},))
+
+
+#: the placeholder of a :class:`TrialLog` entry still in its rows
+_FROM_ROWS = object()
 
 
 #: Parameters in which the nominal model may differ from the plant (model error, issue 9): the
@@ -550,33 +567,45 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
     for kk, group in groups.items():
         rows = envs[group]
         ls, lp, l32 = (_rows_copy(buf, rows, n) for buf, n in ((log_state, kk + 1), (log64, kk), (log32, kk)))
-        slack_flags = _read_only(l32[:, :, slack] > 0.0)
+        # each log's step arrays: (block, column) of the group's copied rows, viewed on first access
+        from_rows = {"q": (ls, q), "qdot": (ls, qdot), "load_position": (ls, pos), "tau": (lp, tau),
+                     "tau_disturbance": (lp, dist), "cable_tensions": (lp, tension), "lateral_forces": (l32, lateral),
+                     "actuator_powers": (lp, power), "slack": (_read_only(l32[:, :, slack] > 0.0), None),
+                     "reward": (lp, reward.start)}
         ref = None if ref_tables is not None else _ref_views(setup, setup.ref_table, kk)
         if setup.elastic:
             ropes = _rope_rows(setup, lp, l32)
             if ref is not None:  # one table for all: the quasi-static tensions of the whole group at once
                 ropes["quasi_static_tensions"] = _read_only(
                     ref["quasi_static_tensions"][None] * np.array([masses[j] for j in group])[:, None, None])
+            from_rows.update({key: (v, None) for key, v in ropes.items()})
+        template = {key: _FROM_ROWS for key in _LOG_KEYS}  # the log's keys in order
+        template["t"] = times[: kk + 1]
+        if ref is not None:
+            template.update((key, ref[key]) for key in ("q_desired", "qdot_desired", "load_reference"))
+        if setup.elastic:
+            template.update((key, _FROM_ROWS) for key in ropes)
         for n, j in enumerate(group):
+            data = template.copy()
             if ref_tables is not None:
                 ref = _ref_views(setup, ref_tables[j], kk)
-            data = {
-                "t": times[: kk + 1], "q": ls[n, :, q], "qdot": ls[n, :, qdot], "q_desired": ref["q_desired"],
-                "qdot_desired": ref["qdot_desired"], "load_position": ls[n, :, pos],
-                "load_reference": ref["load_reference"], "tau": lp[n, :, tau], "tau_disturbance": lp[n, :, dist],
-                "cable_tensions": lp[n, :, tension], "lateral_forces": l32[n, :, lateral],
-                "actuator_powers": lp[n, :, power], "slack": slack_flags[n], "reward": lp[n, :, reward.start],
-                "termination_reason": termination_reasons[j], "trial": int(trials[j]),
-                "payload_mass": float(payload_masses[j]),
-            }
-            if setup.elastic:
-                data.update({key: v[n] for key, v in ropes.items()})
-                if ref_tables is not None:
+                data["q_desired"], data["qdot_desired"] = ref["q_desired"], ref["qdot_desired"]
+                data["load_reference"] = ref["load_reference"]
+                if setup.elastic and "quasi_static_tensions" not in ropes:
                     data["quasi_static_tensions"] = _read_only(ref["quasi_static_tensions"] * float(masses[j]))
+            data["termination_reason"] = termination_reasons[j]
+            data["trial"] = int(trials[j])
+            data["payload_mass"] = float(payload_masses[j])
             if extras is not None and extras[j]:
                 data.update(extras[j])
-            logs[j] = TrialLog(data)
+            logs[j] = TrialLog(data, from_rows, n)
     return logs
+
+
+#: a trial log's keys in order (the elastic plant's rope keys follow them, then the extras)
+_LOG_KEYS = ("t", "q", "qdot", "q_desired", "qdot_desired", "load_position", "load_reference", "tau",
+             "tau_disturbance", "cable_tensions", "lateral_forces", "actuator_powers", "slack", "reward",
+             "termination_reason", "trial", "payload_mass")
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
