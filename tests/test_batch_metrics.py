@@ -208,6 +208,33 @@ def test_vector_env_logs_are_read_only_and_kept():
                 np.testing.assert_array_equal(v, copy[key], err_msg=key)
 
 
+
+def test_a_log_read_only_after_later_trials_holds_its_trial_and_pickles_alone():
+    """A log's arrays are made on first access (TrialLog): one first read after more trials ran in the
+    same buffers equals its twin of the same step read at once, and pickling it sends its own trial's
+    values, not the rows of every env that ended with it."""
+    import pickle
+
+    n = 64
+    env = gym.make_vec("CPMMC-v0", num_envs=n, vectorization_mode="vector_entry_point", duration=0.2)
+    env.reset(seed=0)
+    actions = gravity_actions(env, n, np.ones(n))
+    infos = {}
+    while "trial_log" not in infos:
+        _, _, _, _, infos = env.step(actions)
+    read_now = {key: np.array(v, copy=True) for key, v in infos["trial_log"][0].items()}
+    untouched = infos["trial_log"][1]
+    for _ in range(30):  # the next trial overwrites the buffers' rows
+        env.step(np.zeros_like(actions))
+    assert list(untouched) == list(read_now)
+    for key in ("q", "tau", "cable_tensions", "slack", "reward"):
+        np.testing.assert_array_equal(untouched[key], read_now[key], err_msg=key)  # the same plant and action
+    assert untouched["trial"] == read_now["trial"]
+    clone = pickle.loads(pickle.dumps(untouched))
+    assert clone == untouched
+    own_bytes = sum(v.nbytes for v in untouched.values() if isinstance(v, np.ndarray))
+    assert len(pickle.dumps(untouched)) < 2 * own_bytes + 10_000
+
 # ------------------------------------------------------------------ single env and dict logs
 @pytest.mark.parametrize("cable", ["rigid", "elastic"])
 def test_single_env_metrics_match_numpy(cable):
