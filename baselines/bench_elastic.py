@@ -15,7 +15,8 @@ import time
 import numpy as np
 
 from cpmmc_gym import CPMMCModel, CPMMCParams
-from cpmmc_gym.elastic import N_ROPE_ROWS, elastic_step_kernel, elastic_step_soa
+from cpmmc_gym.elastic import N_ROPE_ROWS, elastic_step_kernel
+from cpmmc_gym.elastic_batch import elastic_step_soa
 from cpmmc_gym.integrator import rk4_step_kernel, rk4_step_soa
 
 DT = 0.01

@@ -35,9 +35,11 @@ Equations of motion (tau the total generalized force, control + disturbance):
 
 Integration: classical RK4 on (q, P, q_dot, P_dot), zero-order hold on tau,
 the disturbance sampled at every stage time as in :mod:`cpmmc_gym.integrator`.
-:func:`control_step` is the one per-state control step; the single-state
-kernel :func:`elastic_step_kernel` and the structure-of-arrays batch kernel
-:func:`elastic_step_soa` (threads over states with ``prange``) both call it.
+:func:`control_step` is the one per-state control step (the single-state
+kernel :func:`elastic_step_kernel`); its batch form, vectorised over a chunk
+of states with the same per-state physics inlined, is
+:func:`cpmmc_gym.elastic_batch.elastic_chunk` (the vector env, and
+:func:`cpmmc_gym.elastic_batch.elastic_step_soa` threading over chunks).
 
 Sub-steps (docs/model.md s. 10.7): n = ceil(dt omega_max / OMEGA_H_MAX) with
 omega_max the fastest linearised rope mode (:func:`rope_mode_frequencies`)
@@ -84,6 +86,7 @@ from .closed_form import (
     store_column,
     store_state,
 )
+from .fast_trig import sqrt
 from .params import IDX_ROPE_EA, IDX_ROPE_ZETA, IDX_WINCH_MASS
 from .status import NO_INTERSECTION, NON_FINITE, OK, OUTSIDE_WORKSPACE, SINGULAR_MASS_MATRIX
 
@@ -101,13 +104,14 @@ __all__ = [
     "rk4_substep",
     "control_step",
     "elastic_step_kernel",
-    "elastic_step_soa",
     "accelerations_kernel",
     "rope_state_kernel",
     "substeps_for",
 ]
 
 _INLINE = dict(inline="always", **FAST_JIT_OPTIONS)
+# inlined by LLVM, as closed_form's physics (there: why not by numba's IR inliner)
+_LLVM_INLINE = dict(forceinline=True, **FAST_JIT_OPTIONS)
 
 #: sub-step rule: omega_max h <= OMEGA_H_MAX (docs/model.md s. 10.7)
 OMEGA_H_MAX = 0.15
@@ -140,7 +144,7 @@ def _rope(px, py, pz, pdx, pdy, pdz, geo, l, ld, mass, e):
     rx = px - geo[7]
     ry = py - geo[8]
     rz = pz - geo[9]
-    d = math.sqrt(rx * rx + ry * ry + rz * rz)
+    d = sqrt(rx * rx + ry * ry + rz * rz)  # llvm.sqrt: libm's is an opaque call, which keeps a loop scalar
     inv_d = 1.0 / d
     delta = d - l
     ddelta = (rx * (pdx - geo[10]) + ry * (pdy - geo[11]) + rz * (pdz - geo[12])) * inv_d - ld
@@ -148,7 +152,7 @@ def _rope(px, py, pz, pdx, pdy, pdz, geo, l, ld, mass, e):
     taut = delta > 0.0
     te = _where(taut, stiffness * delta, 0.0)
     m_star = mass * e.winch_mass / (mass + e.winch_mass)
-    c = 2.0 * e.zeta * math.sqrt(stiffness * m_star)
+    c = 2.0 * e.zeta * sqrt(stiffness * m_star)
     t = _where(taut, max(0.0, te + c * ddelta), 0.0)
     return t, te * te * e.inv_2ea, delta, rx, ry, rz, d
 
@@ -158,9 +162,13 @@ def _all_finite3(x) -> bool:
     return is_finite(x[0]) & is_finite(x[1]) & is_finite(x[2])
 
 
-@njit(**FAST_JIT_OPTIONS)
-def accelerations(x, v, P, Pd, f, mass, k, e, actuated):
+@njit(**_LLVM_INLINE)
+def accelerations_inline(x, v, P, Pd, f, mass, k, e, actuated):
     """Accelerations of one elastic state (module docstring).
+
+    Inlined by LLVM wherever it is called: into the vectorised loop over a
+    block of states (:mod:`cpmmc_gym.elastic_batch`); the scalar kernels call
+    the one out-of-line copy :func:`accelerations`.
 
     Parameters
     ----------
@@ -216,6 +224,13 @@ def accelerations(x, v, P, Pd, f, mass, k, e, actuated):
     code = _where((x[3] > 0.0) & (x[4] > 0.0) & (x[5] > 0.0), code, NO_INTERSECTION)
     code = _where(_all_finite9(x) & _all_finite9(v) & _all_finite3(P) & _all_finite3(Pd), code, NON_FINITE)
     return acc, pacc, (t0, t1, t2), (dl0, dl1, dl2), code
+
+
+@njit(**FAST_JIT_OPTIONS)
+def accelerations(x, v, P, Pd, f, mass, k, e, actuated):
+    """:func:`accelerations_inline` as one out-of-line compiled function, for the scalar kernels (the
+    single-state RK4 step calls it four times and would otherwise hold four copies)."""
+    return accelerations_inline(x, v, P, Pd, f, mass, k, e, actuated)
 
 
 @njit(**FAST_JIT_OPTIONS)
@@ -317,8 +332,8 @@ def control_step(x, v, P, Pd, tau, dist, col, mass, h, n_substeps, k, e, actuate
     """One control step of one state: ``n_substeps`` RK4 sub-steps and the rope report.
 
     The one per-state implementation of the elastic plant's step, called by
-    :func:`elastic_step_kernel` and :func:`elastic_step_soa` (and the
-    env's compiled kernels).
+    :func:`elastic_step_kernel` and the single env's compiled kernels; the
+    chunk of states is :func:`cpmmc_gym.elastic_batch.elastic_chunk`.
 
     Parameters
     ----------
@@ -422,43 +437,6 @@ def elastic_step_kernel(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, dt, n
         ropes[ROPE_PEAK_TENSION, c] = peak[c]
         ropes[ROPE_SNAPS, c] = snaps[c]
     return code
-
-
-# ---------------------------------------------------------------- batch
-@njit(parallel=True, **FAST_JIT_OPTIONS)
-def elastic_step_soa(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, dt, n_substeps,
-                     q_out, qdot_out, P_out, Pdot_out, ropes, status):
-    """:func:`elastic_step_kernel` on a structure-of-arrays batch, threads over states.
-
-    q, qdot, tau: (dof, N); P, Pdot: (3, N); dist: (2 n_substeps + 1, dof, N)
-    or (2 n_substeps + 1, dof, 1) for one disturbance shared by all states;
-    mass: (N,); outputs of the same layouts (may alias the inputs); ropes:
-    (N_ROPE_ROWS, 3, N); status: (N,) int64.
-    """
-    h = dt / n_substeps
-    n = q.shape[1]
-    shared = dist.shape[2] == 1
-    n_chunks = (n + SOA_CHUNK - 1) // SOA_CHUNK
-    for c in prange(n_chunks):
-        k = plant_constants(p)  # per chunk: parfor bodies cannot receive the namedtuples
-        ec = rope_constants(e)
-        for i in range(c * SOA_CHUNK, min(n, (c + 1) * SOA_CHUNK)):
-            col = 0 if shared else i
-            x, v, Pn, Pdn, code, t, dl, peak, snaps = control_step(
-                load_column(q, i, actuated), load_column(qdot, i, actuated), _load3_column(P, i),
-                _load3_column(Pdot, i), load_column(tau, i, actuated), dist, col, mass[i], h, n_substeps,
-                k, ec, actuated,
-            )
-            store_column(q_out, i, x, actuated)
-            store_column(qdot_out, i, v, actuated)
-            for r in range(3):
-                P_out[r, i] = Pn[r]
-                Pdot_out[r, i] = Pdn[r]
-                ropes[ROPE_TENSION, r, i] = t[r]
-                ropes[ROPE_STRETCH, r, i] = dl[r]
-                ropes[ROPE_PEAK_TENSION, r, i] = peak[r]
-                ropes[ROPE_SNAPS, r, i] = snaps[r]
-            status[i] = code
 
 
 # ------------------------------------------------------- single evaluations

@@ -26,10 +26,10 @@ from .elastic import (
     ROPE_TENSION,
     accelerations_kernel,
     elastic_step_kernel,
-    elastic_step_soa,
     rope_state_kernel,
     substeps_for,
 )
+from .elastic_batch import elastic_step_soa
 from .kinematics import luffing_angle_from_cylinder
 from .model import CPMMCModel, _as_batch, _check_status, _soa
 from .status import OK

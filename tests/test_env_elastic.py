@@ -221,6 +221,20 @@ def test_pd_and_ilc_run_on_the_elastic_plant_and_the_ilc_learns():
     assert errs[-1] < 0.5 * errs[0], errs
 
 
+def assert_close_logs(a, b):
+    """Two trial logs or metric dicts of the same trial: the same keys, integers and flags equal, floats to
+    1e-9 (the vector env integrates a chunk of envs in vectorised code, the single env one state in scalar
+    code: the same formulas, rounded differently in the last bits under fastmath regrouping, as on the rigid
+    plant, tests/test_vector_env.py)."""
+    assert list(a) == list(b)
+    for key in b:
+        x, y = np.asarray(a[key]), np.asarray(b[key])
+        if x.dtype.kind == "f" or y.dtype.kind == "f":
+            np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=key)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=key)
+
+
 def test_vector_env_equals_single_envs_on_the_elastic_plant():
     masses = np.array([3000.0, 7000.0, 10000.0])
     venv = CPMMCVectorEnv(num_envs=3, cable="elastic", duration=0.5, payload_masses=masses)
@@ -231,6 +245,7 @@ def test_vector_env_equals_single_envs_on_the_elastic_plant():
     obs_s = [s.reset(seed=0)[0] for s in singles]
     acts = [slack_policy(s, t0=0.1) for s in singles]
     ends = 0
+    snapped = False
     for k in range(2 * singles[0].n_steps + 3):  # across a NEXT_STEP autoreset
         a = np.stack([acts[i](obs_s[i], singles[i]._k if not singles[i]._done else 0) for i in range(3)])
         obs_v, r_v, term_v, trunc_v, inf_v = venv.step(a)
@@ -242,17 +257,23 @@ def test_vector_env_equals_single_envs_on_the_elastic_plant():
                 continue
             o, r, term, trunc, inf = s.step(a[i])
             obs_s[i] = o
-            np.testing.assert_array_equal(obs_v[i], o)
-            assert r_v[i] == r and term_v[i] == term and trunc_v[i] == trunc
-            for key in ("q", "load_position", "cable_tensions", "rope_stretch", "rope_peak_tension", "rope_snaps",
-                        "rope_slack", "cost"):
+            np.testing.assert_allclose(obs_v[i], o, rtol=1e-6, atol=1e-9)  # float32
+            assert r_v[i] == pytest.approx(r, rel=1e-12, abs=1e-12)
+            assert term_v[i] == term and trunc_v[i] == trunc
+            for key in ("q", "load_position"):
+                np.testing.assert_allclose(inf_v[key][i], inf[key], rtol=1e-12, atol=1e-12, err_msg=key)
+            for key in ("cable_tensions", "rope_stretch", "rope_peak_tension", "cost"):
+                np.testing.assert_allclose(inf_v[key][i], inf[key], rtol=1e-9, atol=1e-9, err_msg=key)
+            for key in ("rope_snaps", "rope_slack"):  # events: exactly the same
                 np.testing.assert_array_equal(inf_v[key][i], inf[key], err_msg=key)
+            snapped |= bool(np.any(inf["rope_snaps"] > 0))
             if "trial_metrics" in inf:
                 ends += 1
                 assert inf_v["_trial_metrics"][i]
-                assert inf_v["trial_metrics"][i] == inf["trial_metrics"]
-                assert inf_v["trial_log"][i] == inf["trial_log"]
+                assert_close_logs(inf_v["trial_metrics"][i], inf["trial_metrics"])
+                assert_close_logs(inf_v["trial_log"][i], inf["trial_log"])
     assert ends == 6  # two trials each
+    assert snapped  # the comparison covered slack ropes snapping taut
     assert venv.unwrapped.states[0].shape == (3, 6)
 
 
@@ -266,9 +287,9 @@ def test_vector_env_runs_pd_and_ilc_on_the_elastic_plant_as_single_envs(name):
     single = run_trials(env, make(env, gains="plant"), 3, seed=0)
     for per_env in vec:
         for a, b in zip(per_env, single):
-            assert a.termination_reason is None and a.metrics == b.metrics
-            for key in ("q", "tau", "load_position", "cable_tensions", "rope_snaps", "rope_peak_tension"):
-                np.testing.assert_array_equal(a.log[key], b.log[key], err_msg=key)
+            assert a.termination_reason is None
+            assert_close_logs(a.metrics, b.metrics)
+            assert_close_logs(a.log, b.log)
     if name == "ilc":
         errs = [r.metrics["max_load_error"] for r in single]
         assert errs[2] < errs[1] < errs[0], errs

@@ -173,7 +173,45 @@ def elastic_plant_step(x, v, P, Pd, tau, dist_k, mass, h, n_substeps, k, e, actu
 
     ``x, v, tau`` 9-tuples, ``P, Pd`` 3-tuples, ``dist_k`` the step's
     disturbance at its stage times as a (2 n_substeps + 1, dof, 1) array;
-    ``e`` the rope constants.  Returns the :func:`rigid_plant_report` tuple.
+    ``e`` the rope constants.  Returns the :func:`rigid_plant_report` tuple
+    (:func:`elastic_report`).  The vector env integrates a chunk of envs at
+    once (:func:`cpmmc_gym.elastic_batch.elastic_chunk`) and calls
+    :func:`elastic_restore` and :func:`elastic_report` itself.
+    """
+    d0 = (dist_k[0, 0, 0], dist_k[0, 1, 0], dist_k[0, 2, 0], dist_k[0, 3, 0], dist_k[0, 4, 0], dist_k[0, 5, 0],
+          0.0, 0.0, 0.0)
+    if actuated:
+        d0 = d0[:6] + (dist_k[0, 6, 0], dist_k[0, 7, 0], dist_k[0, 8, 0])
+    step = elastic_restore(
+        x, v, P, Pd, control_step(x, v, P, Pd, tau, dist_k, 0, mass, h, n_substeps, k, e, actuated), mass, k, e,
+        actuated,
+    )
+    _, _, tips, headings, _ = load_motion(step[0], step[1], k, actuated)
+    return elastic_report(d0, step, tips, headings)
+
+
+@njit(**ENV_JIT_OPTIONS)
+def elastic_restore(x, v, P, Pd, step, mass, k, e, actuated):
+    """The control step's result (the tuple of :func:`cpmmc_gym.elastic.control_step`), or, if it failed
+    (a non-finite state, a paid-out length <= 0, a cylinder out of range), the step's start (x, v, P, Pd)
+    with that state's rope tensions and stretches, no snaps, peaks the tensions: back to the last valid
+    state."""
+    x1, v1, P1, Pd1, code, tn, dl, peak, snaps = step
+    if code != OK:
+        x1, v1, P1, Pd1 = x, v, P, Pd
+        tn, dl = rope_state(x1, v1, P1, Pd1, mass, k, e, actuated)
+        snaps = ZERO3
+        peak = tn
+    return x1, v1, P1, Pd1, code, tn, dl, peak, snaps
+
+
+@njit(**ENV_JIT_OPTIONS)
+def elastic_report(d0, step, tips, headings):
+    """The elastic plant's :func:`rigid_plant_report` tuple of a step (:func:`elastic_restore`'s ``step``).
+
+    ``d0`` is the disturbance at the step's start (9-tuple), ``tips`` and
+    ``headings`` those of :func:`cpmmc_gym.closed_form.load_motion` at the
+    step's final state.
 
     Choices: the tensions, stretches and lateral forces are those of the
     state at the step's *end* (a rope's tension is a function of the state,
@@ -181,21 +219,9 @@ def elastic_plant_step(x, v, P, Pd, tau, dist_k, mass, h, n_substeps, k, e, actu
     the step's sub-step grid.  ``min_tension`` is the smallest end tension,
     0 if a rope snapped taut during the step (it was slack at a grid point);
     ``rope_slack`` is 1 if a rope is slack at the end or snapped during the
-    step.  A step that fails (a non-finite state, a paid-out length <= 0, a
-    cylinder out of range) restores the state to its start.
+    step.
     """
-    d0 = (dist_k[0, 0, 0], dist_k[0, 1, 0], dist_k[0, 2, 0], dist_k[0, 3, 0], dist_k[0, 4, 0], dist_k[0, 5, 0],
-          0.0, 0.0, 0.0)
-    if actuated:
-        d0 = d0[:6] + (dist_k[0, 6, 0], dist_k[0, 7, 0], dist_k[0, 8, 0])
-    x1, v1, P1, Pd1, code, tn, dl, peak, snaps = control_step(
-        x, v, P, Pd, tau, dist_k, 0, mass, h, n_substeps, k, e, actuated,
-    )
-    if code != OK:  # back to the last valid state, the start of the step
-        x1, v1, P1, Pd1 = x, v, P, Pd
-        tn, dl = rope_state(x1, v1, P1, Pd1, mass, k, e, actuated)
-        snaps = ZERO3
-        peak = tn
+    x1, v1, P1, Pd1, code, tn, dl, peak, snaps = step
     tmin = math.inf
     slack = False
     for c in range(3):
@@ -204,7 +230,6 @@ def elastic_plant_step(x, v, P, Pd, tau, dist_k, mass, h, n_substeps, k, e, actu
         if snaps[c] > 0.0:
             tmin = 0.0
     # lateral forces at the end, with the tip-to-load distances d_i = l_i + delta_i
-    _, _, tips, headings, _ = load_motion(x1, v1, k, actuated)
     reach = (x1[0], x1[1], x1[2], x1[3] + dl[0], x1[4] + dl[1], x1[5] + dl[2])
     lateral = _lateral_forces(reach, P1, tips, headings, tn)
     lat_max = max(abs(lateral[0]), max(abs(lateral[1]), abs(lateral[2])))
@@ -233,4 +258,5 @@ def elastic_initial_stretch(l, ld, tension_per_kg, mass, ea):
 
 
 __all__ = ["dist_sample", "rigid_load_state", "rigid_integrate", "rigid_plant_report", "rigid_report", "elastic_plant_step",
+           "elastic_restore", "elastic_report",
            "elastic_load_state", "elastic_initial_stretch"]

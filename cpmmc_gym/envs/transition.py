@@ -52,7 +52,8 @@ import numpy as np
 from numba import njit, prange
 
 from ..closed_form import N_CONST, plant_constants, store_column
-from ..elastic import rope_constants
+from ..elastic import N_ROPE_ROWS, ROPE_PEAK_TENSION, ROPE_SNAPS, ROPE_STRETCH, ROPE_TENSION, rope_constants
+from ..elastic_batch import elastic_chunk
 from ..integrator import N_MOTION, fill_constants, load_motion_chunk, rk4_chunk
 from ..params import IDX_ROPE_EA
 from ..finite import is_finite
@@ -63,8 +64,8 @@ from .layouts import (
     S_R_LATERAL, S_R_SLEWING, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK, info_record_widths, reference_widths,
 )
 from .plant import (
-    elastic_initial_stretch, elastic_load_state, elastic_plant_step, rigid_integrate, rigid_load_state,
-    rigid_plant_report, rigid_report,
+    dist_sample, elastic_initial_stretch, elastic_load_state, elastic_plant_step, elastic_report, elastic_restore,
+    rigid_integrate, rigid_load_state, rigid_plant_report, rigid_report,
 )
 from .task import action_is_finite, apply_action, observe, terminate_and_reward
 from .tuples import mul9, put_column, put_row, put_row3
@@ -433,9 +434,12 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
     motion at the step's start and end the same way
     (:func:`cpmmc_gym.integrator.load_motion_chunk`), between the per-env
     action and the per-env report (:func:`plant.rigid_report`,
-    :func:`env_report_one`); the elastic plant steps each env
-    (:func:`env_step_one`).  Each env's plant constants come from its row of
-    ``p`` (once per chunk when the envs share one).
+    :func:`env_report_one`).  The elastic plant integrates them together in
+    the same way (:func:`cpmmc_gym.elastic_batch.elastic_chunk`), then takes
+    the tips at each env's final state (``load_motion_chunk``) for the report
+    (:func:`plant.elastic_restore`, :func:`plant.elastic_report`).  Each env's
+    plant constants come from its row of ``p`` (once per chunk when the envs
+    share one).
     """
     dof = 9 if actuated else 6
     m = c1 - c0
@@ -462,48 +466,64 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
             truncated[i] = False
             slack[i] = False
             clipped[i] = False
+    # --- the chunk's states as structure of arrays, integrated together (both plants)
+    xs = np.zeros((9, m))
+    vs = np.zeros((9, m))
+    taus = np.zeros((9, m))
+    ds = np.zeros((rows + 1, 9, m))
+    ms = np.empty(m)
+    kcs = np.empty((N_CONST, 1 if shared else m))  # one plant: one column, broadcast by the chunk kernels
+    status = np.empty(m, dtype=np.int64)
+    Ps = np.zeros((3, 1 if rope is None else m))  # the elastic plant's load position and velocity
+    Pds = np.zeros((3, 1 if rope is None else m))
+    if shared:
+        fill_constants(p_c, kcs, 0)
+    for i in range(c0, c1):
+        col = i - c0
+        status[col] = -1  # not stepped: carried unchanged
+        if pending[i]:
+            continue
+        tau, _ = apply_action(actions, i, action_limit, actuated)
+        # unsigned indices: numba wraps negative signed indices around, a select per access
+        ui = np.uint64(i)
+        uc = np.uint64(col)
+        t_d = np.uint64(dist_index[i])
+        row0 = rows * k[i]
+        store_column(taus, uc, tau, actuated)
+        for j in range(dof):
+            uj = np.uint64(j)
+            xs[uj, uc] = state[np.uint64(0), uj, ui]
+            vs[uj, uc] = state[np.uint64(1), uj, ui]
+            for s_ in range(rows + 1):
+                ds[np.uint64(s_), uj, uc] = dist[t_d, np.uint64(row0 + s_), uj]
+        if rope is not None:
+            for c in range(3):
+                uj = np.uint64(dof + c)
+                Ps[np.uint64(c), uc] = state[np.uint64(0), uj, ui]
+                Pds[np.uint64(c), uc] = state[np.uint64(1), uj, ui]
+        ms[uc] = mass[ui]
+        if not shared:
+            _copy_row(p, p_index[i], p_c)
+            fill_constants(p_c, kcs, col)
+        status[col] = OK
+    start = np.empty((N_MOTION, m))
+    end = np.empty((N_MOTION, m))
     if rope is None:
-        # --- rigid plant: the chunk's states as structure of arrays, integrated together
-        xs = np.zeros((9, m))
-        vs = np.zeros((9, m))
-        taus = np.zeros((9, m))
-        ds = np.zeros((rows + 1, 9, m))
-        ms = np.empty(m)
-        kcs = np.empty((N_CONST, 1 if shared else m))  # one plant: one column, broadcast by the chunk kernels
-        status = np.empty(m, dtype=np.int64)
-        if shared:
-            fill_constants(p_c, kcs, 0)
-        for i in range(c0, c1):
-            col = i - c0
-            status[col] = -1  # not stepped: carried unchanged
-            if pending[i]:
-                continue
-            tau, _ = apply_action(actions, i, action_limit, actuated)
-            # unsigned indices: numba wraps negative signed indices around, a select per access
-            ui = np.uint64(i)
-            uc = np.uint64(col)
-            t_d = np.uint64(dist_index[i])
-            row0 = rows * k[i]
-            store_column(taus, uc, tau, actuated)
-            for j in range(dof):
-                uj = np.uint64(j)
-                xs[uj, uc] = state[np.uint64(0), uj, ui]
-                vs[uj, uc] = state[np.uint64(1), uj, ui]
-                for s_ in range(rows + 1):
-                    ds[np.uint64(s_), uj, uc] = dist[t_d, np.uint64(row0 + s_), uj]
-            ms[uc] = mass[ui]
-            if not shared:
-                _copy_row(p, p_index[i], p_c)
-                fill_constants(p_c, kcs, col)
-            status[col] = OK
         # the load's motion at the step's start and end, for the report: vectorised over the chunk as well
-        start = np.empty((N_MOTION, m))
-        end = np.empty((N_MOTION, m))
         load_motion_chunk(xs, vs, kcs, actuated, start)
         rk4_chunk(xs, vs, taus, ds, ms, kcs, status, actuated, h, n_sub)
         load_motion_chunk(xs, vs, kcs, actuated, end)
     else:
-        dist_k = _working_dist(settings, dof)
+        ropes = np.empty((N_ROPE_ROWS, 3, m))
+        elastic_chunk(xs, vs, Ps, Pds, taus, ds, ms, kcs, rope, status, actuated, h, n_sub, ropes)
+        for i in range(c0, c1):  # a failed step goes back to its start (elastic_restore): the tips there
+            col = i - c0
+            if status[col] > 0:
+                for j in range(dof):
+                    xs[j, col] = state[0, j, i]
+                    vs[j, col] = state[1, j, i]
+        load_motion_chunk(xs, vs, kcs, actuated, end)  # the tips and headings of the report
+        e_c = rope_constants(rope)
     # --- per env: the report (rigid), or the whole step (elastic)
     n_ended = 0
     for i in range(c0, c1):
@@ -526,11 +546,27 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
                                   action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state,
                                   log64, log32, False)
         else:
-            code = env_step_one(
-                i, actions, state, ki, dist, dist_index[i], ref, ref_index[i], mass[i], kc, actuated, settings,
-                action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state, log64, log32,
-                dist_k, rope,
+            col = i - c0
+            x = _state_column(state, 0, i, actuated)
+            v = _state_column(state, 1, i, actuated)
+            tau, clip = apply_action(actions, i, action_limit, actuated)
+            step = (
+                _column9(xs, col), _column9(vs, col), (Ps[0, col], Ps[1, col], Ps[2, col]),
+                (Pds[0, col], Pds[1, col], Pds[2, col]), status[col],
+                (ropes[ROPE_TENSION, 0, col], ropes[ROPE_TENSION, 1, col], ropes[ROPE_TENSION, 2, col]),
+                (ropes[ROPE_STRETCH, 0, col], ropes[ROPE_STRETCH, 1, col], ropes[ROPE_STRETCH, 2, col]),
+                (ropes[ROPE_PEAK_TENSION, 0, col], ropes[ROPE_PEAK_TENSION, 1, col],
+                 ropes[ROPE_PEAK_TENSION, 2, col]),
+                (ropes[ROPE_SNAPS, 0, col], ropes[ROPE_SNAPS, 1, col], ropes[ROPE_SNAPS, 2, col]),
             )
+            restored = elastic_restore(x, v, _load_column(state, 0, i, dof), _load_column(state, 1, i, dof), step,
+                                       mass[i], kc, e_c, actuated)
+            motion = _motion_column(end, col)
+            res = elastic_report(dist_sample(dist, dist_index[i], rows * ki, actuated), restored, motion[2],
+                                 motion[3])
+            code = env_report_one(i, res, v, tau, clip, state, ki, ref, ref_index[i], mass[i], actuated, settings,
+                                  action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state,
+                                  log64, log32, True)
         k[i] = ki + 1
         o_sc = info_offsets(dof)[1] + 3 * dof + 6
         rewards[i] = info[i, o_sc + S_REWARD]

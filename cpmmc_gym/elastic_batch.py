@@ -1,0 +1,411 @@
+"""The elastic plant on a chunk of states, vectorised over the states (docs/model.md s. 10, issue 11).
+
+The batch form of :func:`cpmmc_gym.elastic.control_step`, built as the rigid
+plant's (:mod:`cpmmc_gym.integrator`, "SIMD block of states" in
+:mod:`cpmmc_gym.closed_form`): the states of a chunk run in blocks of
+SIMD_WIDTH in one flat float64 scratch, rows at compile-time constant
+offsets, and one RK4 stage is one loop over the block whose body is the one
+per-state :func:`cpmmc_gym.elastic.accelerations_inline`, inlined by LLVM,
+with the stage's update fused into it.  No call and no branch on per-state
+data inside that loop, so LLVM vectorises it (4 states per AVX2 instruction).
+
+State per column: 12 coordinates, q (9; the last three zero in the 6-input
+model) then P (3), and their 12 rates.  The control step's rope report is
+kept as :func:`~cpmmc_gym.elastic.control_step` keeps it: the tensions and
+stretches at each sub-step's start (its first stage's evaluation) update the
+peak tension and the slack -> taut count; after the last sub-step one more
+evaluation at the final state gives the end tensions and stretches.  A state
+that fails keeps its last valid sub-step's state and its first failure's
+code (the status codes of :mod:`cpmmc_gym.elastic`).
+
+The stage and the sub-step are compiled once each, as C callables called by
+symbol name, for the reason given in :mod:`cpmmc_gym.integrator`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from llvmlite.binding import add_symbol
+from numba import carray, cfunc, njit, prange, types
+
+from ._jit import FAST_CFUNC_OPTIONS, FAST_JIT_OPTIONS
+from .closed_form import N_CONST, SIMD_WIDTH, SOA_CHUNK, PlantConstants, _where
+from .elastic import (
+    N_ROPE_ROWS,
+    ROPE_PEAK_TENSION,
+    ROPE_SNAPS,
+    ROPE_STRETCH,
+    ROPE_TENSION,
+    RopeConstants,
+    accelerations_inline,
+    rope_constants,
+)
+from .finite import is_finite
+from .integrator import _copy_columns, _gather_constants, _gather_rows, _scatter_rows, fill_constants
+from .status import NON_FINITE
+
+__all__ = ["elastic_chunk", "elastic_step_soa", "E_ROWS"]
+
+_LLVM_INLINE = dict(forceinline=True, **FAST_JIT_OPTIONS)
+
+#: rope constants per block: the fields of :class:`~cpmmc_gym.elastic.RopeConstants`
+N_ROPE_CONST = len(RopeConstants._fields)
+
+# rows of the elastic block scratch (SIMD_WIDTH entries each).  12-row groups: q (9) then P (3).
+E_X = 0  # state at the start of the sub-step (after it: its result)
+E_V = 12
+E_TAU = 24  # control (9 rows), held over the step
+E_D0 = 33  # disturbance at t, t + h/2, t + h of the sub-step (9 rows each)
+E_DM = 42
+E_D1 = 51
+E_XS = 60  # a stage's input, then the next stage's
+E_VS = 72
+E_FS = 84  # a stage's force tau + disturbance (9 rows)
+E_KX = 93  # RK4 weighted sums of the stage rates and accelerations
+E_KV = 105
+E_K = 117  # N_CONST rows: plant constants per state
+E_E = E_K + N_CONST  # N_ROPE_CONST rows: rope constants per state
+E_MASS = E_E + N_ROPE_CONST
+E_CODE = E_MASS + 1  # status per state as a float (exact)
+E_COEF = E_CODE + 1  # one row: per stage s, entry 2 s the sums' weight, 2 s + 1 the next stage's c
+E_T = E_COEF + 1  # the last evaluation's rope tensions (3) and stretches (3)
+E_DL = E_T + 3
+E_PEAK = E_DL + 3  # the step's peak tension (3), slack -> taut count (3), slack flag at the last grid point (3)
+E_SNAPS = E_PEAK + 3
+E_SLACK = E_SNAPS + 3
+E_ROWS = E_SLACK + 3
+
+#: the stage slot of the evaluation at the step's end (weight 0, c 0: no update of any sum)
+_END_STAGE = 4
+
+
+@njit(**_LLVM_INLINE)
+def _update(b, i, j, a, weight, c):
+    """Coordinate j (of 12) of state i after a stage whose rate of change of its rate is ``a``."""
+    w = SIMD_WIDTH
+    vs = b[(E_VS + j) * w + i]
+    b[(E_KX + j) * w + i] = b[(E_KX + j) * w + i] + weight * vs
+    b[(E_KV + j) * w + i] = b[(E_KV + j) * w + i] + weight * a
+    b[(E_XS + j) * w + i] = b[(E_X + j) * w + i] + c * vs
+    b[(E_VS + j) * w + i] = b[(E_V + j) * w + i] + c * a
+
+
+@njit(**_LLVM_INLINE)
+def _row12(b, row0, i):
+    """(q 9-tuple, P 3-tuple) of column i of a 12-row group."""
+    w = SIMD_WIDTH
+    return (
+        (b[row0 * w + i], b[(row0 + 1) * w + i], b[(row0 + 2) * w + i], b[(row0 + 3) * w + i],
+         b[(row0 + 4) * w + i], b[(row0 + 5) * w + i], b[(row0 + 6) * w + i], b[(row0 + 7) * w + i],
+         b[(row0 + 8) * w + i]),
+        (b[(row0 + 9) * w + i], b[(row0 + 10) * w + i], b[(row0 + 11) * w + i]),
+    )
+
+
+@njit(**_LLVM_INLINE)
+def _stage_loop(b, actuated, stage):
+    """One RK4 stage of every state of the block: :func:`~cpmmc_gym.elastic.accelerations_inline` and its update.
+
+    As :func:`cpmmc_gym.closed_form._block_loop`: the stage's coefficients
+    come from row E_COEF as plain factors; all SIMD_WIDTH columns run; rows
+    6-8 of the 12-row groups hold zeros in the 6-input model and are not
+    updated there.  Also writes the evaluation's tensions and stretches
+    (rows E_T, E_DL) and folds its code into row E_CODE (an earlier failure
+    is kept).
+    """
+    w = SIMD_WIDTH
+    weight = b[E_COEF * w + 2 * stage]
+    c = b[E_COEF * w + 2 * stage + 1]
+    for i in range(w):
+        q, P = _row12(b, E_XS, i)
+        v, Pd = _row12(b, E_VS, i)
+        f = (
+            b[E_FS * w + i], b[(E_FS + 1) * w + i], b[(E_FS + 2) * w + i], b[(E_FS + 3) * w + i],
+            b[(E_FS + 4) * w + i], b[(E_FS + 5) * w + i], b[(E_FS + 6) * w + i], b[(E_FS + 7) * w + i],
+            b[(E_FS + 8) * w + i],
+        )
+        k = PlantConstants(
+            b[E_K * w + i], b[(E_K + 1) * w + i], b[(E_K + 2) * w + i], b[(E_K + 3) * w + i], b[(E_K + 4) * w + i],
+            b[(E_K + 5) * w + i], b[(E_K + 6) * w + i], b[(E_K + 7) * w + i], b[(E_K + 8) * w + i],
+            b[(E_K + 9) * w + i], b[(E_K + 10) * w + i], b[(E_K + 11) * w + i], b[(E_K + 12) * w + i],
+            b[(E_K + 13) * w + i], b[(E_K + 14) * w + i], b[(E_K + 15) * w + i], b[(E_K + 16) * w + i],
+            b[(E_K + 17) * w + i], b[(E_K + 18) * w + i], b[(E_K + 19) * w + i], b[(E_K + 20) * w + i],
+            b[(E_K + 21) * w + i], b[(E_K + 22) * w + i], b[(E_K + 23) * w + i],
+        )
+        e = RopeConstants(b[E_E * w + i], b[(E_E + 1) * w + i], b[(E_E + 2) * w + i], b[(E_E + 3) * w + i],
+                          b[(E_E + 4) * w + i])
+        acc, pacc, t, dl, code = accelerations_inline(q, v, P, Pd, f, b[E_MASS * w + i], k, e, actuated)
+        _update(b, i, 0, acc[0], weight, c)
+        _update(b, i, 1, acc[1], weight, c)
+        _update(b, i, 2, acc[2], weight, c)
+        _update(b, i, 3, acc[3], weight, c)
+        _update(b, i, 4, acc[4], weight, c)
+        _update(b, i, 5, acc[5], weight, c)
+        if actuated:  # rows 6-8 of the 6-input model stay zero: no update
+            _update(b, i, 6, acc[6], weight, c)
+            _update(b, i, 7, acc[7], weight, c)
+            _update(b, i, 8, acc[8], weight, c)
+        _update(b, i, 9, pacc[0], weight, c)
+        _update(b, i, 10, pacc[1], weight, c)
+        _update(b, i, 11, pacc[2], weight, c)
+        b[E_T * w + i] = t[0]
+        b[(E_T + 1) * w + i] = t[1]
+        b[(E_T + 2) * w + i] = t[2]
+        b[E_DL * w + i] = dl[0]
+        b[(E_DL + 1) * w + i] = dl[1]
+        b[(E_DL + 2) * w + i] = dl[2]
+        old = b[E_CODE * w + i]
+        b[E_CODE * w + i] = _where(old == 0.0, float(code), old)
+
+
+def _stage(ptr, actuated, stage):
+    """:func:`_stage_loop` on the block scratch at ``ptr``, one loop per variant (6 or 9 inputs)."""
+    b = carray(ptr, (E_ROWS * SIMD_WIDTH,))
+    if actuated:  # bool(1), bool(0): see closed_form.block_rk4_stage
+        _stage_loop(b, bool(1), stage)
+    else:
+        _stage_loop(b, bool(0), stage)
+
+
+_STAGE_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean, types.intp)
+_stage_c = cfunc(_STAGE_SIGNATURE, **FAST_CFUNC_OPTIONS)(_stage)
+_STAGE_SYMBOL = "cpmmc_gym_elastic_batch_stage_v1"
+add_symbol(_STAGE_SYMBOL, _stage_c.address)
+_stage_call = types.ExternalFunction(_STAGE_SYMBOL, _STAGE_SIGNATURE)
+
+
+@njit(**_LLVM_INLINE)
+def _grid_point(b, first):
+    """Peaks and slack -> taut counts from the tensions and stretches of rows E_T, E_DL at a grid point.
+
+    :func:`cpmmc_gym.elastic.control_step`'s bookkeeping: peak = max(peak, T);
+    a rope slack at the previous grid point and taut now snaps (not at the
+    step's first point, ``first``); slack = (stretch <= 0).
+    """
+    w = SIMD_WIDTH
+    m = 3 * w  # the three ropes' rows are contiguous
+    for i in range(m):
+        b[E_PEAK * w + i] = max(b[E_PEAK * w + i], b[E_T * w + i])
+        dl = b[E_DL * w + i]
+        snap = (b[E_SLACK * w + i] != 0.0) & (dl > 0.0) & (not first)
+        b[E_SNAPS * w + i] = b[E_SNAPS * w + i] + _where(snap, 1.0, 0.0)
+        b[E_SLACK * w + i] = _where(dl <= 0.0, 1.0, 0.0)
+
+
+def _substep(ptr, h, actuated, first):
+    """One RK4 sub-step of length h of every state of the block: :func:`cpmmc_gym.elastic.rk4_substep`.
+
+    Four stages (:func:`_stage`), weights 1, 2, 2, 1 and c = h/2, h/2, h, the
+    force tau + d(t), tau + d(t + h/2) (stages 2, 3), tau + d(t + h); the
+    first stage's tensions update the grid-point bookkeeping
+    (:func:`_grid_point`; ``first``: the step's first sub-step).  A state
+    whose code is not 0, before or after, keeps (E_X, E_V).
+    """
+    b = carray(ptr, (E_ROWS * SIMD_WIDTH,))
+    w = SIMD_WIDTH
+    m = 12 * w  # a 12-row group's rows are contiguous: one flat loop
+    m9 = 9 * w
+    for i in range(m):
+        b[E_XS * w + i] = b[E_X * w + i]
+        b[E_VS * w + i] = b[E_V * w + i]
+        b[E_KX * w + i] = 0.0
+        b[E_KV * w + i] = 0.0
+    for i in range(m9):
+        b[E_FS * w + i] = b[E_TAU * w + i] + b[E_D0 * w + i]
+    o = E_COEF * w
+    for stage in range(4):
+        b[o + 2 * stage] = 2.0 if (stage == 1) | (stage == 2) else 1.0
+        b[o + 2 * stage + 1] = h if stage == 2 else 0.5 * h
+    for stage in range(4):
+        _stage_call(ptr, actuated, stage)
+        if stage == 0:
+            _grid_point(b, first)
+            for i in range(m9):
+                b[E_FS * w + i] = b[E_TAU * w + i] + b[E_DM * w + i]
+        elif stage == 2:
+            for i in range(m9):
+                b[E_FS * w + i] = b[E_TAU * w + i] + b[E_D1 * w + i]
+    h6 = h / 6.0
+    for i in range(m):
+        b[E_XS * w + i] = b[E_X * w + i] + h6 * b[E_KX * w + i]
+        b[E_VS * w + i] = b[E_V * w + i] + h6 * b[E_KV * w + i]
+    for i in range(SIMD_WIDTH):
+        finite = True
+        for j in range(12):
+            finite = finite & is_finite(b[(E_XS + j) * w + i]) & is_finite(b[(E_VS + j) * w + i])
+        old = b[E_CODE * w + i]
+        code = old if old != 0.0 else (0.0 if finite else float(NON_FINITE))
+        b[E_CODE * w + i] = code
+        ok = code == 0.0
+        for j in range(12):
+            b[(E_X + j) * w + i] = b[(E_XS + j) * w + i] if ok else b[(E_X + j) * w + i]
+            b[(E_V + j) * w + i] = b[(E_VS + j) * w + i] if ok else b[(E_V + j) * w + i]
+
+
+def _step_end(ptr, actuated):
+    """The step's end: one evaluation at the final state (E_X, E_V) for its tensions and stretches (rows
+    E_T, E_DL), without touching the codes, then the last grid point's bookkeeping."""
+    b = carray(ptr, (E_ROWS * SIMD_WIDTH,))
+    w = SIMD_WIDTH
+    m = 12 * w
+    for i in range(m):
+        b[E_XS * w + i] = b[E_X * w + i]
+        b[E_VS * w + i] = b[E_V * w + i]
+    saved = np.empty(w)  # the evaluation's own code is not the step's (control_step reads no code here)
+    for i in range(w):
+        saved[i] = b[E_CODE * w + i]
+    b[E_COEF * w + 2 * _END_STAGE] = 0.0
+    b[E_COEF * w + 2 * _END_STAGE + 1] = 0.0
+    _stage_call(ptr, actuated, _END_STAGE)
+    for i in range(w):
+        b[E_CODE * w + i] = saved[i]
+    _grid_point(b, False)
+
+
+_SUBSTEP_SIGNATURE = types.void(types.CPointer(types.float64), types.float64, types.boolean, types.boolean)
+_substep_c = cfunc(_SUBSTEP_SIGNATURE, **FAST_CFUNC_OPTIONS)(_substep)
+_SUBSTEP_SYMBOL = "cpmmc_gym_elastic_batch_substep_v1"
+add_symbol(_SUBSTEP_SYMBOL, _substep_c.address)
+_substep_call = types.ExternalFunction(_SUBSTEP_SYMBOL, _SUBSTEP_SIGNATURE)
+
+_END_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean)
+_step_end_c = cfunc(_END_SIGNATURE, **FAST_CFUNC_OPTIONS)(_step_end)
+_END_SYMBOL = "cpmmc_gym_elastic_batch_step_end_v1"
+add_symbol(_END_SYMBOL, _step_end_c.address)
+_step_end_call = types.ExternalFunction(_END_SYMBOL, _END_SIGNATURE)
+
+
+@njit(**FAST_JIT_OPTIONS)
+def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n_substeps, ropes) -> None:
+    """One control step of ``n_substeps`` RK4 sub-steps of a chunk of elastic states, vectorised over them.
+
+    The batch form of :func:`cpmmc_gym.elastic.control_step`, callable from
+    numba kernels (a thread of the vector env runs one chunk).
+
+    Parameters
+    ----------
+    x, v : (9, C) float64 arrays
+        q and q_dot (rows 6-8 unused in the 6-input model), updated in place.
+    P, Pd : (3, C) float64 arrays
+        Load position and velocity, updated in place.
+    tau : (9, C) float64 array
+        Generalized force per state, held over the step.
+    dist : (2 n_substeps + 1, 9, C) float64 array
+        Disturbance per state at the stage times.
+    mass : (C,) float64 array
+        Payload mass per state [kg].
+    kc : (N_CONST, C) or (N_CONST, 1) float64 array
+        Plant constants (:func:`cpmmc_gym.integrator.fill_constants`) per state, or one plant for all.
+    rope : array
+        :meth:`CPMMCParams.rope_vector`, one rope for every state.
+    status : (C,) int64 array
+        In: a state with status != 0 is carried unchanged.  Out: 0 or the first failure's code.
+    actuated : bool
+    h : float
+        Sub-step [s].
+    n_substeps : int
+    ropes : (N_ROPE_ROWS, 3, C) float64 array
+        Receives :func:`~cpmmc_gym.elastic.control_step`'s rope report: the
+        end tensions and stretches, the peak tensions and the snap counts
+        (rows ``ROPE_*``).
+    """
+    w = SIMD_WIDTH
+    n_cols = x.shape[1]
+    dof = 9 if actuated else 6
+    b = np.zeros(E_ROWS * w)  # zeros: the l_c rows of the 6-input model, finite values in unused columns
+    rc = rope_constants(rope)
+    for c0 in range(0, n_cols, w):
+        n = min(w, n_cols - c0)
+        _gather_rows(x, dof, b, E_X, c0, n, w)
+        _gather_rows(P, 3, b, E_X + 9, c0, n, w)
+        _gather_rows(v, dof, b, E_V, c0, n, w)
+        _gather_rows(Pd, 3, b, E_V + 9, c0, n, w)
+        _gather_rows(tau, dof, b, E_TAU, c0, n, w)
+        _gather_constants(kc, b, E_K, c0, n, w)
+        for i in range(w):
+            for r in range(N_ROPE_CONST):
+                b[(E_E + r) * w + i] = rc[r]
+            b[E_MASS * w + i] = mass[c0 + i] if i < n else 1.0
+            b[E_CODE * w + i] = float(status[c0 + i]) if i < n else 0.0
+        for r in range(3 * 3):  # peaks, snaps and slack flags start at 0
+            for i in range(w):
+                b[(E_PEAK + r) * w + i] = 0.0
+        for s in range(n_substeps):
+            _gather_rows(dist[2 * s], dof, b, E_D0, c0, n, w)
+            _gather_rows(dist[2 * s + 1], dof, b, E_DM, c0, n, w)
+            _gather_rows(dist[2 * s + 2], dof, b, E_D1, c0, n, w)
+            _substep_call(b.ctypes, h, actuated, s == 0)
+        _step_end_call(b.ctypes, actuated)
+        _scatter_rows(b, E_X, w, x, dof, c0, n)
+        _scatter_rows(b, E_X + 9, w, P, 3, c0, n)
+        _scatter_rows(b, E_V, w, v, dof, c0, n)
+        _scatter_rows(b, E_V + 9, w, Pd, 3, c0, n)
+        for i in range(n):
+            status[c0 + i] = int(b[E_CODE * w + i])
+            for r in range(3):
+                ropes[ROPE_TENSION, r, c0 + i] = b[(E_T + r) * w + i]
+                ropes[ROPE_STRETCH, r, c0 + i] = b[(E_DL + r) * w + i]
+                ropes[ROPE_PEAK_TENSION, r, c0 + i] = b[(E_PEAK + r) * w + i]
+                ropes[ROPE_SNAPS, r, c0 + i] = b[(E_SNAPS + r) * w + i]
+
+
+# ---------------------------------------------------------------- batch
+@njit(**FAST_JIT_OPTIONS)
+def _soa_chunk_step(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, h, n_substeps, q_out, qdot_out, P_out,
+                    Pdot_out, ropes, status, c0, m):
+    """States c0 .. c0 + m of :func:`elastic_step_soa`: copied into chunk arrays, :func:`elastic_chunk`, back."""
+    dof = q.shape[0]
+    x = np.zeros((9, m))
+    v = np.zeros((9, m))
+    t = np.zeros((9, m))
+    Pc = np.empty((3, m))
+    Pdc = np.empty((3, m))
+    kc = np.empty((N_CONST, 1))
+    st = np.zeros(m, dtype=np.int64)
+    ms = np.empty(m)
+    rp = np.empty((N_ROPE_ROWS, 3, m))
+    d = np.zeros((dist.shape[0], 9, m))
+    _copy_columns(x, 0, q, c0, dof, m)
+    _copy_columns(v, 0, qdot, c0, dof, m)
+    _copy_columns(t, 0, tau, c0, dof, m)
+    _copy_columns(Pc, 0, P, c0, 3, m)
+    _copy_columns(Pdc, 0, Pdot, c0, 3, m)
+    fill_constants(p, kc, 0)  # one plant for the whole batch: one column
+    for i in range(m):
+        ms[i] = mass[c0 + i]
+    shared = dist.shape[2] == 1
+    for r in range(dist.shape[0]):
+        for j in range(dof):
+            for i in range(m):
+                d[r, j, i] = dist[r, j, 0] if shared else dist[r, j, c0 + i]
+    elastic_chunk(x, v, Pc, Pdc, t, d, ms, kc, e, st, actuated, h, n_substeps, rp)
+    _copy_columns(q_out, c0, x, 0, dof, m)
+    _copy_columns(qdot_out, c0, v, 0, dof, m)
+    _copy_columns(P_out, c0, Pc, 0, 3, m)
+    _copy_columns(Pdot_out, c0, Pdc, 0, 3, m)
+    for r in range(N_ROPE_ROWS):
+        for c in range(3):
+            for i in range(m):
+                ropes[r, c, c0 + i] = rp[r, c, i]
+    for i in range(m):
+        status[c0 + i] = st[i]
+
+
+@njit(parallel=True, **FAST_JIT_OPTIONS)
+def elastic_step_soa(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, dt, n_substeps,
+                     q_out, qdot_out, P_out, Pdot_out, ropes, status):
+    """:func:`cpmmc_gym.elastic.elastic_step_kernel` on a structure-of-arrays batch: threads over chunks of
+    states, :func:`elastic_chunk` on each.
+
+    q, qdot, tau: (dof, N); P, Pdot: (3, N); dist: (2 n_substeps + 1, dof, N)
+    or (2 n_substeps + 1, dof, 1) for one disturbance shared by all states;
+    mass: (N,); outputs of the same layouts (may alias the inputs); ropes:
+    (N_ROPE_ROWS, 3, N); status: (N,) int64.
+    """
+    h = dt / n_substeps
+    n = q.shape[1]
+    n_chunks = (n + SOA_CHUNK - 1) // SOA_CHUNK
+    for c in prange(n_chunks):
+        c0 = c * SOA_CHUNK
+        _soa_chunk_step(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, h, n_substeps, q_out, qdot_out, P_out,
+                        Pdot_out, ropes, status, c0, min(n, c0 + SOA_CHUNK) - c0)
