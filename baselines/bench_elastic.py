@@ -16,7 +16,7 @@ import numpy as np
 
 from cpmmc_gym import CPMMCModel, CPMMCParams
 from cpmmc_gym.elastic import N_ROPE_ROWS, elastic_step_kernel
-from cpmmc_gym.elastic_batch import elastic_step_soa
+from cpmmc_gym.elastic_batch import elastic_step_soa, prepare_block_kernels
 from cpmmc_gym.integrator import rk4_step_kernel, rk4_step_soa
 
 DT = 0.01
@@ -34,6 +34,7 @@ def _best(fn, repeat: int, number: int) -> float:
 
 
 def main(n_batch: int = 1024) -> dict:
+    prepare_block_kernels()  # elastic_step_soa's C callables (made on first use)
     rigid = CPMMCModel(CPMMCParams())
     el = CPMMCModel(CPMMCParams(cable="elastic"))
     P0 = np.array([10.0, 5.0 / np.sin(np.pi / 3), 6.0])

@@ -18,8 +18,10 @@ evaluation at the final state gives the end tensions and stretches.  A state
 that fails keeps its last valid sub-step's state and its first failure's
 code (the status codes of :mod:`cpmmc_gym.elastic`).
 
-The stage and the sub-step are compiled once each, as C callables called by
-symbol name, for the reason given in :mod:`cpmmc_gym.integrator`.
+The stage, the sub-step and the step's end are compiled once each, as C
+callables called by symbol name, for the reason given in
+:mod:`cpmmc_gym.integrator`; on first use, not at import
+(:func:`prepare_block_kernels`).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from .finite import is_finite
 from .integrator import _copy_columns, _gather_constants, _gather_rows, _scatter_rows, fill_constants
 from .status import NON_FINITE
 
-__all__ = ["elastic_chunk", "elastic_step_soa", "E_ROWS"]
+__all__ = ["elastic_chunk", "elastic_step_soa", "prepare_block_kernels", "E_ROWS"]
 
 _LLVM_INLINE = dict(forceinline=True, **FAST_JIT_OPTIONS)
 
@@ -168,9 +170,7 @@ def _stage(ptr, actuated, stage):
 
 
 _STAGE_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean, types.intp)
-_stage_c = cfunc(_STAGE_SIGNATURE, **FAST_CFUNC_OPTIONS)(_stage)
 _STAGE_SYMBOL = "cpmmc_gym_elastic_batch_stage_v1"
-add_symbol(_STAGE_SYMBOL, _stage_c.address)
 _stage_call = types.ExternalFunction(_STAGE_SYMBOL, _STAGE_SIGNATURE)
 
 
@@ -263,16 +263,37 @@ def _step_end(ptr, actuated):
 
 
 _SUBSTEP_SIGNATURE = types.void(types.CPointer(types.float64), types.float64, types.boolean, types.boolean)
-_substep_c = cfunc(_SUBSTEP_SIGNATURE, **FAST_CFUNC_OPTIONS)(_substep)
 _SUBSTEP_SYMBOL = "cpmmc_gym_elastic_batch_substep_v1"
-add_symbol(_SUBSTEP_SYMBOL, _substep_c.address)
 _substep_call = types.ExternalFunction(_SUBSTEP_SYMBOL, _SUBSTEP_SIGNATURE)
 
 _END_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean)
-_step_end_c = cfunc(_END_SIGNATURE, **FAST_CFUNC_OPTIONS)(_step_end)
 _END_SYMBOL = "cpmmc_gym_elastic_batch_step_end_v1"
-add_symbol(_END_SYMBOL, _step_end_c.address)
 _step_end_call = types.ExternalFunction(_END_SYMBOL, _END_SIGNATURE)
+
+#: the C callables once made (kept alive: their code must outlive every kernel that calls it)
+_CALLABLES: list = []
+
+
+def prepare_block_kernels() -> None:
+    """Compile (or load from numba's cache) the block C callables and register their symbols; idempotent.
+
+    Lazy on purpose: a cold compile of these costs several seconds, which
+    ``import cpmmc_gym`` would otherwise pay for every rigid-plant user.  The
+    symbols must be registered before any kernel that calls
+    :func:`elastic_chunk` is compiled or loaded from the cache, so the
+    elastic plant's batch users call this first: :class:`CPMMCVectorEnv`
+    with ``cable="elastic"`` and :class:`~cpmmc_gym.elastic_model.ElasticCPMMCModel`
+    (and a numba kernel of your own that calls :func:`elastic_chunk`).
+    """
+    if _CALLABLES:
+        return
+    # in dependency order: the sub-step and the step's end call the stage by its symbol
+    for fn, signature, symbol in ((_stage, _STAGE_SIGNATURE, _STAGE_SYMBOL),
+                                  (_substep, _SUBSTEP_SIGNATURE, _SUBSTEP_SYMBOL),
+                                  (_step_end, _END_SIGNATURE, _END_SYMBOL)):
+        c = cfunc(signature, **FAST_CFUNC_OPTIONS)(fn)
+        add_symbol(symbol, c.address)
+        _CALLABLES.append(c)
 
 
 @njit(**FAST_JIT_OPTIONS)

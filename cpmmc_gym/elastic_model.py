@@ -29,7 +29,7 @@ from .elastic import (
     rope_state_kernel,
     substeps_for,
 )
-from .elastic_batch import elastic_step_soa
+from .elastic_batch import elastic_step_soa, prepare_block_kernels
 from .kinematics import luffing_angle_from_cylinder
 from .model import CPMMCModel, _as_batch, _check_status, _soa
 from .status import OK
@@ -289,6 +289,7 @@ class ElasticCPMMCModel(CPMMCModel):
             Po, Pdo = np.empty((3, n)), np.empty((3, n))
             ropes3 = np.empty((N_ROPE_ROWS, 3, n))
             st = np.empty(n, dtype=np.int64)
+            prepare_block_kernels()
             elastic_step_soa(_soa(q), _soa(v), _soa(P), _soa(Pd), _soa(t2), dist, np.ascontiguousarray(m),
                              self._p, self._e, self._actuated, float(dt), int(n_substeps),
                              qo, vo, Po, Pdo, ropes3, st)

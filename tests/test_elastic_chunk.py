@@ -15,13 +15,15 @@ from numba import njit
 
 from cpmmc_gym.closed_form import N_CONST
 from cpmmc_gym.elastic import N_ROPE_ROWS, ROPE_SNAPS, ROPE_STRETCH, elastic_step_kernel
-from cpmmc_gym.elastic_batch import elastic_chunk, elastic_step_soa
+from cpmmc_gym.elastic_batch import elastic_chunk, elastic_step_soa, prepare_block_kernels
 from cpmmc_gym.elastic_model import ElasticCPMMCModel
 from cpmmc_gym.integrator import fill_constants
 from cpmmc_gym.params import CPMMCParams
 from cpmmc_gym.status import NO_INTERSECTION, NON_FINITE, OK
 
 N = 150  # three blocks of 64, the last one partial
+
+prepare_block_kernels()  # the chunk's C callables: made on first use (called directly here, not through an env)
 N_SUB = 4
 DT = 0.01
 

@@ -9,6 +9,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ..elastic_batch import prepare_block_kernels
 from ..metrics import batch_metrics
 from ..params import CPMMCParams
 from ..status import termination_reason
@@ -209,6 +210,8 @@ class CPMMCVectorEnv(VectorEnv):
         #: the nominal load over the true load: controllers are told the nominal mass (issue 9 model error)
         self._nominal_mass_ratio = float(self.model.payload_mass / s.params.payload_mass)
         self._actuated = self.model.params.luffing == "actuated"
+        if s.elastic:
+            prepare_block_kernels()  # the elastic plant's vectorised chunk (compiled on first use, not at import)
         N, d = self.num_envs, self.dof
         # tasks (docs/model.md s. 12.6): one per env and trial, its tables in row i of the per-env tables below
         self.task_source = TaskSource(task, s.params) if task is not None else None
