@@ -26,6 +26,8 @@ callables called by symbol name, for the reason given in
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from llvmlite.binding import add_symbol
 from numba import carray, cfunc, njit, prange, types
@@ -54,6 +56,8 @@ _LLVM_INLINE = dict(forceinline=True, **FAST_JIT_OPTIONS)
 N_ROPE_CONST = len(RopeConstants._fields)
 
 # rows of the elastic block scratch (SIMD_WIDTH entries each).  12-row groups: q (9) then P (3).
+# The C callables below are cached by numba apart from the kernels that fill their scratch: when this
+# layout changes, bump the version of every ``_*_SYMBOL`` name, so that no cached caller meets a new layout.
 E_X = 0  # state at the start of the sub-step (after it: its result)
 E_V = 12
 E_TAU = 24  # control (9 rows), held over the step
@@ -75,10 +79,12 @@ E_DL = E_T + 3
 E_PEAK = E_DL + 3  # the step's peak tension (3), slack -> taut count (3), slack flag at the last grid point (3)
 E_SNAPS = E_PEAK + 3
 E_SLACK = E_SNAPS + 3
-E_ROWS = E_SLACK + 3
+E_SAVED = E_SLACK + 3  # the step's codes, kept aside over the end evaluation
+E_ROWS = E_SAVED + 1
 
 #: the stage slot of the evaluation at the step's end (weight 0, c 0: no update of any sum)
 _END_STAGE = 4
+assert 2 * _END_STAGE + 1 < SIMD_WIDTH  # the slots fit in row E_COEF
 
 
 @njit(**_LLVM_INLINE)
@@ -170,7 +176,7 @@ def _stage(ptr, actuated, stage):
 
 
 _STAGE_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean, types.intp)
-_STAGE_SYMBOL = "cpmmc_gym_elastic_batch_stage_v1"
+_STAGE_SYMBOL = "cpmmc_gym_elastic_batch_stage_v2"
 _stage_call = types.ExternalFunction(_STAGE_SYMBOL, _STAGE_SIGNATURE)
 
 
@@ -251,27 +257,27 @@ def _step_end(ptr, actuated):
     for i in range(m):
         b[E_XS * w + i] = b[E_X * w + i]
         b[E_VS * w + i] = b[E_V * w + i]
-    saved = np.empty(w)  # the evaluation's own code is not the step's (control_step reads no code here)
-    for i in range(w):
-        saved[i] = b[E_CODE * w + i]
+    for i in range(w):  # the evaluation's own code is not the step's (control_step reads no code here)
+        b[E_SAVED * w + i] = b[E_CODE * w + i]
     b[E_COEF * w + 2 * _END_STAGE] = 0.0
     b[E_COEF * w + 2 * _END_STAGE + 1] = 0.0
     _stage_call(ptr, actuated, _END_STAGE)
     for i in range(w):
-        b[E_CODE * w + i] = saved[i]
+        b[E_CODE * w + i] = b[E_SAVED * w + i]
     _grid_point(b, False)
 
 
 _SUBSTEP_SIGNATURE = types.void(types.CPointer(types.float64), types.float64, types.boolean, types.boolean)
-_SUBSTEP_SYMBOL = "cpmmc_gym_elastic_batch_substep_v1"
+_SUBSTEP_SYMBOL = "cpmmc_gym_elastic_batch_substep_v2"
 _substep_call = types.ExternalFunction(_SUBSTEP_SYMBOL, _SUBSTEP_SIGNATURE)
 
 _END_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean)
-_END_SYMBOL = "cpmmc_gym_elastic_batch_step_end_v1"
+_END_SYMBOL = "cpmmc_gym_elastic_batch_step_end_v2"
 _step_end_call = types.ExternalFunction(_END_SYMBOL, _END_SIGNATURE)
 
 #: the C callables once made (kept alive: their code must outlive every kernel that calls it)
 _CALLABLES: list = []
+_PREPARE_LOCK = threading.Lock()
 
 
 def prepare_block_kernels() -> None:
@@ -285,15 +291,20 @@ def prepare_block_kernels() -> None:
     with ``cable="elastic"`` and :class:`~cpmmc_gym.elastic_model.ElasticCPMMCModel`
     (and a numba kernel of your own that calls :func:`elastic_chunk`).
     """
-    if _CALLABLES:
+    if len(_CALLABLES) == 3:
         return
-    # in dependency order: the sub-step and the step's end call the stage by its symbol
-    for fn, signature, symbol in ((_stage, _STAGE_SIGNATURE, _STAGE_SYMBOL),
-                                  (_substep, _SUBSTEP_SIGNATURE, _SUBSTEP_SYMBOL),
-                                  (_step_end, _END_SIGNATURE, _END_SYMBOL)):
-        c = cfunc(signature, **FAST_CFUNC_OPTIONS)(fn)
-        add_symbol(symbol, c.address)
-        _CALLABLES.append(c)
+    with _PREPARE_LOCK:  # all three or none seen as made: a failed or concurrent first call is redone
+        if len(_CALLABLES) == 3:
+            return
+        made = []
+        # in dependency order: the sub-step and the step's end call the stage by its symbol
+        for fn, signature, symbol in ((_stage, _STAGE_SIGNATURE, _STAGE_SYMBOL),
+                                      (_substep, _SUBSTEP_SIGNATURE, _SUBSTEP_SYMBOL),
+                                      (_step_end, _END_SIGNATURE, _END_SYMBOL)):
+            c = cfunc(signature, **FAST_CFUNC_OPTIONS)(fn)
+            add_symbol(symbol, c.address)
+            made.append(c)
+        _CALLABLES[:] = made
 
 
 @njit(**FAST_JIT_OPTIONS)

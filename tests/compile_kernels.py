@@ -30,13 +30,13 @@ def _hold(env) -> np.ndarray:
 
 
 def compile_single() -> None:
-    """Single envs (rigid 6 and 9 inputs, elastic 6 inputs, a task env) and the model's single and batched calls."""
+    """Single envs (rigid and elastic, 6 and 9 inputs, a task env) and the models' single and batched calls."""
     import gymnasium as gym
 
     import cpmmc_gym  # noqa: F401  (registers the envs)
     from cpmmc_gym import CPMMCModel, CPMMCParams
 
-    for kw in ({}, {"luffing": "actuated"}, {"cable": "elastic"}):
+    for kw in ({}, {"luffing": "actuated"}, {"cable": "elastic"}, {"cable": "elastic", "luffing": "actuated"}):
         env = gym.make("CPMMC-v0", **kw)
         env.reset(seed=0)
         a = _hold(env)
@@ -65,20 +65,18 @@ def compile_single() -> None:
         model.step(Q, V, T, 0.02, n_substeps=3, disturbance=np.zeros((4, 7, model.dof)), payload_mass=masses)
         model.step(Q, V, T, 0.02, n_substeps=3, disturbance=np.zeros((7, model.dof)), payload_mass=4000.0)
         model.step(q, v, tau, 0.02, n_substeps=3, disturbance=np.zeros((7, model.dof)), payload_mass=4000.0)
+    # the elastic model's single and batched plant step (the batch runs the elastic chunk: with the elastic
+    # 9-input single env, here rather than in the vector group, which the elastic chunk made the longer)
+    model = CPMMCModel(CPMMCParams(cable="elastic"))
+    s, tau = model.equilibrium_state(np.array([10.0, 5.77, 5.0]))
+    model.plant_step(s, tau, 0.01)
+    model.plant_step(type(s)(*(np.tile(a, (3, 1)) for a in s)), np.tile(tau, (3, 1)), 0.01)
 
 
 def compile_vector() -> None:
-    """Native vector envs (rigid 6 and 9 inputs, elastic, a task env), and the elastic 9-input single env."""
-    import gymnasium as gym
-
+    """Native vector envs (rigid 6 and 9 inputs, elastic, a task env)."""
     import cpmmc_gym  # noqa: F401  (registers the envs)
     from cpmmc_gym.envs import CPMMCVectorEnv
-
-    env = gym.make("CPMMC-v0", cable="elastic", luffing="actuated")
-    env.reset(seed=0)
-    for _ in range(3):
-        env.step(_hold(env))
-    env.close()
 
     task = {"task": "validation", "reference_preview": (0, 10, 25)}
     for kw in ({}, {"luffing": "actuated"}, {"cable": "elastic"}, task):

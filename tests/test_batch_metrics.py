@@ -210,30 +210,42 @@ def test_vector_env_logs_are_read_only_and_kept():
 
 
 def test_a_log_read_only_after_later_trials_holds_its_trial_and_pickles_alone():
-    """A log's arrays are made on first access (TrialLog): one first read after more trials ran in the
-    same buffers equals its twin of the same step read at once, and pickling it sends its own trial's
-    values, not the rows of every env that ended with it."""
+    """A log's arrays are made on first access (TrialLog): each env's log first read after more trials ran
+    in the same buffers equals the same env's log of an identical run read at once (the envs' loads differ,
+    so a log showing another env's rows fails), and pickling it sends its own trial's values, not the rows
+    of every env that ended with it."""
     import pickle
 
     n = 64
-    env = gym.make_vec("CPMMC-v0", num_envs=n, vectorization_mode="vector_entry_point", duration=0.2)
-    env.reset(seed=0)
-    actions = gravity_actions(env, n, np.ones(n))
-    infos = {}
-    while "trial_log" not in infos:
-        _, _, _, _, infos = env.step(actions)
-    read_now = {key: np.array(v, copy=True) for key, v in infos["trial_log"][0].items()}
-    untouched = infos["trial_log"][1]
+    masses = np.linspace(2500.0, 3500.0, n)
+
+    def first_logs():
+        env = gym.make_vec("CPMMC-v0", num_envs=n, vectorization_mode="vector_entry_point", duration=0.2,
+                           payload_masses=masses)
+        env.reset(seed=0)
+        actions = gravity_actions(env, n, np.ones(n))
+        infos = {}
+        while "trial_log" not in infos:
+            _, _, _, _, infos = env.step(actions)
+        return env, actions, infos["trial_log"]
+
+    _, _, now = first_logs()
+    read_now = [{key: np.array(v, copy=True) for key, v in log.items()} for log in now]
+    env, actions, later = first_logs()
     for _ in range(30):  # the next trial overwrites the buffers' rows
         env.step(np.zeros_like(actions))
-    assert list(untouched) == list(read_now)
-    for key in ("q", "tau", "cable_tensions", "slack", "reward"):
-        np.testing.assert_array_equal(untouched[key], read_now[key], err_msg=key)  # the same plant and action
-    assert untouched["trial"] == read_now["trial"]
+    assert not np.array_equal(read_now[0]["q"], read_now[1]["q"])
+    for log, want in zip(later, read_now):
+        assert list(log) == list(want)
+        for key in ("q", "tau", "cable_tensions", "slack", "reward"):
+            np.testing.assert_array_equal(log[key], want[key], err_msg=key)
+        assert log["trial"] == want["trial"] and log["payload_mass"] == want["payload_mass"]
+    untouched = later[1]
     clone = pickle.loads(pickle.dumps(untouched))
     assert clone == untouched
     own_bytes = sum(v.nbytes for v in untouched.values() if isinstance(v, np.ndarray))
     assert len(pickle.dumps(untouched)) < 2 * own_bytes + 10_000
+
 
 # ------------------------------------------------------------------ single env and dict logs
 @pytest.mark.parametrize("cable", ["rigid", "elastic"])

@@ -8,11 +8,13 @@ forces), the **task** (:func:`task.observe`, :func:`task.terminate_and_reward`)
 and what the env reports of it (its info record and its trial-log rows).
 :func:`env_reset_one` starts a trial.  Both work on env ``i`` of the batch
 arrays, in scalars, writing element by element: no per-env view, scratch or
-allocation.  The vector env calls :func:`vector_step_kernel` (and
-:func:`vector_reset_kernel`), which runs them over all N envs in threaded
-chunks; the single env calls :func:`env_step_kernel` and
-:func:`env_reset_kernel`, which run them on a batch of one: one
-implementation.
+allocation.  The single env calls :func:`env_step_kernel` and
+:func:`env_reset_kernel`, which run them on a batch of one.  The vector env
+calls :func:`vector_step_kernel` (and :func:`vector_reset_kernel`), which
+runs over all N envs in threaded chunks: per chunk, the same action, the
+plant's integration vectorised over the chunk's envs (the same per-state
+physics inlined into a loop over states), then per env the same plant
+report and :func:`env_report_one` (see :func:`_step_chunk`).
 
 Data layout (float64 unless said otherwise; ``d`` = dof; the columns are
 named in :mod:`cpmmc_gym.envs.layouts`):
@@ -384,8 +386,9 @@ def vector_step_kernel(
 
     Env i with ``pending[i]`` (it ended on the previous step) starts its next
     trial (:func:`env_reset_one`; trial + 1, k = 0, reward 0, flags False)
-    and ignores its action; every other env takes :func:`env_step_one` with
-    ``actions[i]`` from its step ``k[i]``, is ``terminated`` on a nonzero
+    and ignores its action; every other env takes the step of
+    :func:`env_step_one` with ``actions[i]`` from its step ``k[i]`` (the
+    plant integrated for the whole chunk at once, :func:`_step_chunk`), is ``terminated`` on a nonzero
     code and ``truncated`` at ``episode_steps[i]``; ``pending`` then marks the
     envs that ended.  Per env ``i``: the disturbance table
     ``dist[dist_index[i]]``, the reference table ``ref[ref_index[i]]``, the
@@ -506,7 +509,7 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
             _copy_row(p, p_index[i], p_c)
             fill_constants(p_c, kcs, col)
         status[col] = OK
-    start = np.empty((N_MOTION, m))
+    start = np.empty((N_MOTION, m if rope is None else 1))  # the rigid report's load motion at the step's start
     end = np.empty((N_MOTION, m))
     if rope is None:
         # the load's motion at the step's start and end, for the report: vectorised over the chunk as well
