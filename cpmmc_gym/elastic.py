@@ -352,7 +352,7 @@ def control_step(x, v, P, Pd, tau, dist, col, mass, h, n_substeps, k, e, actuate
         the ropes' tensions and stretches at the end, the peak tensions over
         the sub-step grid and the slack -> taut counts (3-tuples).
     """
-    code = OK
+    code = np.int64(OK)  # np.int64: a literal 0 would compile rk4_substep once more (Literal[int](0))
     peak0 = 0.0
     peak1 = 0.0
     peak2 = 0.0

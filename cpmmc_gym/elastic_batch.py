@@ -264,7 +264,7 @@ def _step_end(ptr, actuated):
     _stage_call(ptr, actuated, _END_STAGE)
     for i in range(w):
         b[E_CODE * w + i] = b[E_SAVED * w + i]
-    _grid_point(b, False)
+    _grid_point(b, np.bool_(False))  # not a literal: _grid_point's one specialization
 
 
 _SUBSTEP_SIGNATURE = types.void(types.CPointer(types.float64), types.float64, types.boolean, types.boolean)
@@ -402,7 +402,7 @@ def _soa_chunk_step(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, h, n_subs
     _copy_columns(t, 0, tau, c0, dof, m)
     _copy_columns(Pc, 0, P, c0, 3, m)
     _copy_columns(Pdc, 0, Pdot, c0, 3, m)
-    fill_constants(p, kc, 0)  # one plant for the whole batch: one column
+    fill_constants(p, kc, np.int64(0))  # one plant for the whole batch: one column
     for i in range(m):
         ms[i] = mass[c0 + i]
     shared = dist.shape[2] == 1

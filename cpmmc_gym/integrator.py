@@ -117,7 +117,7 @@ def rk4_step_kernel(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out
     x = load_state(q, actuated)
     v = load_state(qdot, actuated)
     f = load_state(tau, actuated)
-    code = OK
+    code = np.int64(OK)  # np.int64: a literal 0 would compile rk4_substep once more (numba types it Literal[int](0))
     for s in range(n_substeps):
         x, v, code = rk4_substep(
             x, v, code, f, load_state(dist[2 * s], actuated), load_state(dist[2 * s + 1], actuated),
@@ -449,7 +449,7 @@ def _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out,
     _copy_columns(x, 0, q, c0, dof, m)
     _copy_columns(v, 0, qdot, c0, dof, m)
     _copy_columns(t, 0, tau, c0, dof, m)
-    fill_constants(p, kc, 0)  # one plant for the whole batch: one column
+    fill_constants(p, kc, np.int64(0))  # one plant for the whole batch: one column
     for i in range(m):
         ms[i] = mass[c0 + i]
     if dist is None:

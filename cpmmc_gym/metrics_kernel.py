@@ -301,5 +301,5 @@ def batch_trial_metrics_threaded(envs, n_state, n_step, log_state, log64, log32,
     Gymnasium's ``AsyncVectorEnv`` forks workers that run single envs.
     """
     for j in prange(envs.size):
-        _one_trial(j, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic,
+        _one_trial(np.int64(j), envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic,
                    dt, out_f, out_i)

@@ -42,7 +42,20 @@ def _as_batch(x, name: str, width: int) -> tuple[np.ndarray, bool]:
     if not _all_finite(a):
         bad = np.argwhere(~np.isfinite(a))[0]
         raise ValueError(f"{name} must be finite; got {a[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
-    return np.ascontiguousarray(a), batched
+    return _kernel_input(a), batched
+
+
+def _kernel_input(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous, writable float64 array (copied only if it is not one).
+
+    numba compiles a kernel once per argument type, and a read-only array is
+    another type than a writable one: inputs of both kinds (a user's array, a
+    read-only reference row) would compile every kernel they reach twice.
+    The kernels never write their inputs; one kind is all that matters.
+    """
+    if a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=np.float64, order="C")
 
 
 @njit(cache=True)
@@ -152,7 +165,7 @@ class CPMMCModel:
         m = np.broadcast_to(m, (n,)) if m.ndim == 0 or m.shape == (n,) else None
         if m is None or not (np.isfinite(m).all() and (m > 0).all()):
             raise ValueError(f"payload_mass must be a finite positive scalar or shape ({n},) array [kg]")
-        return np.ascontiguousarray(m, dtype=np.float64)
+        return _kernel_input(m)
 
     def _state_and_force(self, q, qdot, tau):
         """Validated (N, dof) q, qdot, tau of one shape, and the batched flag of q."""
@@ -430,7 +443,7 @@ class CPMMCModel:
                 f"disturbance must be finite with shape ({rows}, {self.dof}) or ({n}, {rows}, {self.dof}), "
                 f"got {dist.shape}"
             )
-        dist = np.ascontiguousarray(dist)
+        dist = _kernel_input(dist)
         m = self._mass(payload_mass, n)
         if not b:
             qo = np.empty(self.dof)
@@ -449,7 +462,7 @@ class CPMMCModel:
         qo = np.empty((self.dof, n))
         vo = np.empty((self.dof, n))
         st = np.empty(n, dtype=np.int64)
-        rk4_step_soa(_soa(q2), _soa(v2), _soa(t2), dist_soa, np.ascontiguousarray(m), self._p, self._actuated,
+        rk4_step_soa(_soa(q2), _soa(v2), _soa(t2), dist_soa, m, self._p, self._actuated,
                      float(dt), int(n_substeps), qo, vo, st)
         _check_status(st, "step", b)
         return qo.T.copy(), vo.T.copy()

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from ..closed_form import load_motion, rk4_substep
@@ -86,7 +87,7 @@ def rigid_integrate(x, v, tau, dist, t, row0, n_substeps, h, mass, k, actuated):
     the step's disturbance is rows row0 .. row0 + 2 n_substeps of table t of
     the (T, rows, dof) array.  Returns (x, v, code).
     """
-    code = OK
+    code = np.int64(OK)  # np.int64: a literal 0 would compile rk4_substep once more (numba types it Literal[int](0))
     for s in range(n_substeps):
         r = row0 + 2 * s
         x, v, code = rk4_substep(

@@ -163,7 +163,8 @@ def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_
         P, Pd, code = elastic_load_state((ref[r, 0, r_P], ref[r, 0, r_P + 1], ref[r, 0, r_P + 2]),
                                          (ref[r, 0, r_P + 3], ref[r, 0, r_P + 4], ref[r, 0, r_P + 5]))
     _store_state(state, i, x, v, P, Pd, dof, rope is not None)
-    err, _ = observe(x, v, P, Pd, ref, r, 0, obs, i, obs_low, obs_high, actuated, False)
+    # np.int64 / np.bool_: literal arguments would compile observe once per value (numba's Literal types)
+    err, _ = observe(x, v, P, Pd, ref, r, np.int64(0), obs, i, obs_low, obs_high, actuated, np.bool_(False))
     o_state, o_step, o_desired, o_extra, o_rope = info_offsets(dof)
     _write_state_record(info, i, x, v, P, dof)
     for j in range(o_step, o_desired):
@@ -238,7 +239,7 @@ def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, s
     x1, v1, P1, Pd1, code, d0, tension, lateral, tmin, lat_max, rope_slack, stretch, peak, snaps = res
     _store_state(state, i, x1, v1, P1, Pd1, dof, elastic)
     kk = ki + 1
-    err, oob = observe(x1, v1, P1, Pd1, ref, r, kk, obs, i, obs_low, obs_high, actuated, True)
+    err, oob = observe(x1, v1, P1, Pd1, ref, r, kk, obs, i, obs_low, obs_high, actuated, np.bool_(True))
     slew2 = 0.0
     for j in range(3):
         slew2 += (ref[r, kk, j] - x1[j]) ** 2
@@ -310,8 +311,10 @@ def env_reset_kernel(state, ref, mass, p, actuated, settings, obs, obs_low, obs_
                      rope=None):
     """:func:`env_reset_one` of one env: ``state`` (2, W), ``ref`` (K + 1, .), ``obs`` (n_obs,) float32,
     ``info_row`` (info record,), ``log_state`` (K + 1, 1, .).  Returns the plant's status."""
+    # env 0 of table 0 as int64, not literal 0s: the vector env's env_reset_one specialization, compiled once
+    zero = np.int64(0)
     return env_reset_one(
-        0, state.reshape((2, state.shape[1], 1)), ref.reshape((1, ref.shape[0], ref.shape[1])), 0, mass, actuated,
+        zero, state.reshape((2, state.shape[1], 1)), ref.reshape((1, ref.shape[0], ref.shape[1])), zero, mass, actuated,
         settings, obs.reshape((1, obs.shape[0])), obs_low, obs_high, info_row.reshape((1, info_row.shape[0])),
         record, log_state, plant_constants(p), rope,
     )
@@ -327,9 +330,10 @@ def env_step_kernel(state, action, k, dist, ref, mass, p, actuated, settings, ac
     the logs (K + 1, 1, .), (K, 1, .).
     """
     dof = 9 if actuated else 6
+    zero = np.int64(0)  # env 0 of tables 0, not literal 0s (as env_reset_kernel)
     return env_step_one(
-        0, action.reshape((1, action.shape[0])), state.reshape((2, state.shape[1], 1)), k,
-        dist.reshape((1, dist.shape[0], dist.shape[1])), 0, ref.reshape((1, ref.shape[0], ref.shape[1])), 0, mass,
+        zero, action.reshape((1, action.shape[0])), state.reshape((2, state.shape[1], 1)), k,
+        dist.reshape((1, dist.shape[0], dist.shape[1])), zero, ref.reshape((1, ref.shape[0], ref.shape[1])), zero, mass,
         plant_constants(p), actuated, settings, action_limit, obs_low, obs_high, obs.reshape((1, obs.shape[0])),
         info_row.reshape((1, info_row.shape[0])), max_load_error_before, record, log_state, log64, log32,
         _working_dist(settings, dof), rope,
@@ -480,7 +484,7 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
     Ps = np.zeros((3, 1 if rope is None else m))  # the elastic plant's load position and velocity
     Pds = np.zeros((3, 1 if rope is None else m))
     if shared:
-        fill_constants(p_c, kcs, 0)
+        fill_constants(p_c, kcs, np.int64(0))  # int64: fill_constants' one specialization
     for i in range(c0, c1):
         col = i - c0
         status[col] = -1  # not stepped: carried unchanged
