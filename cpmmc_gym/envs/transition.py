@@ -354,29 +354,30 @@ def _copy_row(table, r, out):
         out[j] = table[r, j]
 
 
-@njit(parallel=True, **ENV_JIT_OPTIONS)
+@njit(**ENV_JIT_OPTIONS)
 def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, p_index, actuated, settings, obs_low,
                         obs_high, obs, info, record, log_state, rope=None):
     """Start the next trial of the envs with ``mask[i]``: :func:`env_reset_one` per env, trial + 1, k = 0.
 
     Env i's plant parameters are ``p[p_index[i]]`` ((R, n_params)).  Returns
     the number of envs whose initial state is not valid (0 for every
-    reference :class:`~cpmmc_gym.envs.trial.TrialSetup` accepts).
+    reference :class:`~cpmmc_gym.envs.trial.TrialSetup` accepts).  Serial:
+    it runs on ``reset`` and ``reset_envs`` only (the autoreset of ended envs
+    is part of :func:`vector_step_kernel`), and a threaded loop (``prange``)
+    cost several seconds of compilation per plant on a fresh clone.
     """
     n = state.shape[2]
-    n_chunks = (n + CHUNK - 1) // CHUNK
     bad = 0
-    for c in prange(n_chunks):
-        p_c = _thread_copy(p[0])
-        settings_c = _thread_copy(settings)
-        for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-            if mask[i]:
-                _copy_row(p, p_index[i], p_c)
-                code = env_reset_one(i, state, ref, ref_index[i], mass[i], actuated, settings_c, obs, obs_low,
-                                     obs_high, info, record, log_state, plant_constants(p_c), rope)
-                bad += code != OK
-                trial[i] += 1
-                k[i] = 0
+    p_c = p[0].copy()
+    settings_c = settings.copy()  # writable, as the single env's: env_reset_one's one specialization
+    for i in range(n):
+        if mask[i]:
+            _copy_row(p, p_index[i], p_c)
+            code = env_reset_one(i, state, ref, ref_index[i], mass[i], actuated, settings_c, obs, obs_low,
+                                 obs_high, info, record, log_state, plant_constants(p_c), rope)
+            bad += code != OK
+            trial[i] += 1
+            k[i] = 0
     return bad
 
 
@@ -409,7 +410,7 @@ def vector_step_kernel(
     dof = 9 if actuated else 6
     n = state.shape[2]
     n_bad = 0
-    for i in prange(n):
+    for i in range(n):  # serial: a few ns per env, and a second threaded loop costs compile time, not run time
         n_bad += not action_is_finite(actions, i, dof)
     if n_bad > 0:
         return -1
