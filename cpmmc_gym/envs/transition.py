@@ -10,8 +10,9 @@ and what the env reports of it (its info record and its trial-log rows).
 arrays, in scalars, writing element by element: no per-env view, scratch or
 allocation.  The single env calls :func:`env_step_kernel` and
 :func:`env_reset_kernel`, which run them on a batch of one.  The vector env
-calls :func:`vector_step_kernel` (and :func:`vector_reset_kernel`), which
-runs over all N envs in threaded chunks: per chunk, the same action, the
+calls :func:`vector_step_kernel`, which runs over all N envs in threaded
+chunks (and :func:`vector_reset_kernel`, a serial loop of
+:func:`env_reset_one`): per chunk of the step, the same action, the
 plant's integration vectorised over the chunk's envs (the same per-state
 physics inlined into a loop over states), then per env the same plant
 report and :func:`env_report_one` (see :func:`_step_chunk`).
