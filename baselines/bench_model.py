@@ -154,7 +154,8 @@ def _scalar_rk4_step_soa(q, qdot, tau, mass, p, actuated, dt, q_out, qdot_out, s
     for c in prange((n + 63) // 64):
         k = plant_constants(p)
         for i in range(c * 64, min(n, (c + 1) * 64)):
-            x, v, code = rk4_substep(load_column(q, i, actuated), load_column(qdot, i, actuated), OK,
+            # np.int64: a literal OK would compile rk4_substep once more (Literal[int](0))
+            x, v, code = rk4_substep(load_column(q, i, actuated), load_column(qdot, i, actuated), np.int64(OK),
                                      load_column(tau, i, actuated), zero, zero, zero, dt, mass[i], k, actuated)
             store_column(q_out, i, x, actuated)
             store_column(qdot_out, i, v, actuated)

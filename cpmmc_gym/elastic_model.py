@@ -31,7 +31,7 @@ from .elastic import (
 )
 from .elastic_batch import elastic_step_soa, prepare_block_kernels
 from .kinematics import luffing_angle_from_cylinder
-from .model import CPMMCModel, _as_batch, _check_status, _soa
+from .model import CPMMCModel, _as_batch, _check_status, _kernel_input, _soa
 from .status import OK
 
 __all__ = ["ElasticCPMMCModel", "ElasticState", "RopeReport"]
@@ -274,7 +274,7 @@ class ElasticCPMMCModel(CPMMCModel):
                     f"disturbance must be finite with shape ({rows}, {self.dof}) or ({n}, {rows}, {self.dof}), "
                     f"got {d.shape}"
                 )
-            dist = np.ascontiguousarray(d.transpose(1, 2, 0))
+            dist = _kernel_input(d.transpose(1, 2, 0))
         m = self._mass(payload_mass, n)
         if not b:
             qo, vo, Po, Pdo = np.empty(self.dof), np.empty(self.dof), np.empty(3), np.empty(3)
@@ -290,7 +290,7 @@ class ElasticCPMMCModel(CPMMCModel):
             ropes3 = np.empty((N_ROPE_ROWS, 3, n))
             st = np.empty(n, dtype=np.int64)
             prepare_block_kernels()
-            elastic_step_soa(_soa(q), _soa(v), _soa(P), _soa(Pd), _soa(t2), dist, np.ascontiguousarray(m),
+            elastic_step_soa(_soa(q), _soa(v), _soa(P), _soa(Pd), _soa(t2), dist, m,
                              self._p, self._e, self._actuated, float(dt), int(n_substeps),
                              qo, vo, Po, Pdo, ropes3, st)
             _check_status(st, "plant_step", b)

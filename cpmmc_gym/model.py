@@ -53,7 +53,7 @@ def _kernel_input(a: np.ndarray) -> np.ndarray:
     read-only reference row) would compile every kernel they reach twice.
     The kernels never write their inputs; one kind is all that matters.
     """
-    if a.flags.c_contiguous and a.flags.writeable:
+    if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
         return a
     return np.array(a, dtype=np.float64, order="C")
 
@@ -129,7 +129,7 @@ class CPMMCModel:
         self._p = self.params.vector()
         self._actuated = self.params.luffing == "actuated"
         self._default_mass = np.array([self.params.payload_mass])
-        self._zero_disturbance: dict[int, np.ndarray] = {}  # read-only zeros, by sample count
+        self._zero_disturbance: dict[int, np.ndarray] = {}  # zeros, by sample count (never written)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -456,7 +456,8 @@ class CPMMCModel:
         if disturbance is None:
             dist_soa = None
         elif dist.shape[0] == 1:
-            dist_soa = np.ascontiguousarray(np.broadcast_to(dist[0][:, :, None], (rows, self.dof, n)))
+            # broadcast_to is a read-only view when N = 1 (no copy): _kernel_input copies it then
+            dist_soa = _kernel_input(np.broadcast_to(dist[0][:, :, None], (rows, self.dof, n)))
         else:
             dist_soa = np.ascontiguousarray(dist.transpose(1, 2, 0))
         qo = np.empty((self.dof, n))

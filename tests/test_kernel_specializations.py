@@ -7,6 +7,14 @@ type than a writable one, and a constant such as ``0`` or ``False`` is typed
 one compiles the kernel, and everything it calls, once more: seconds per
 kernel on a fresh clone (``tests/compile_kernels.py``).  These tests fail if
 a caller lets one in again.
+
+They read what was compiled from numba's cache index as well as from this
+process (a kernel called only by cached kernels shows no signature here).
+The index holds what every process sharing the cache compiled from the
+current source: a script of one's own that calls these kernels from numba
+code with a literal, or the model's kernels directly with a read-only
+array, fails them until ``make clean-cache``.  Calls from Python cannot make
+a literal, and the suite passes no read-only array to these kernels.
 """
 
 from __future__ import annotations
@@ -16,7 +24,7 @@ import numpy as np
 from numba.core import types
 
 import cpmmc_gym  # noqa: F401  (registers the envs)
-from cpmmc_gym import CPMMCModel, CPMMCParams, batch, closed_form, elastic, integrator, kinematics
+from cpmmc_gym import CPMMCModel, CPMMCParams, batch, closed_form, elastic, elastic_batch, integrator, kinematics
 from cpmmc_gym.envs import CPMMCVectorEnv, task, transition
 
 
@@ -61,6 +69,16 @@ def test_the_model_passes_read_only_inputs_to_its_kernels_as_writable_arrays():
     model.step(q, v, tau, 0.01, disturbance=dist[0])
     model.step(Q, V, T, 0.01, payload_mass=masses)
     model.step(Q, V, T, 0.01, disturbance=dist, payload_mass=masses)
+    model.step(Q[:1], V[:1], T[:1], 0.01, disturbance=dist[0])  # one disturbance broadcast to a batch of one
+    # the elastic model's batch step, read-only state, force and disturbance
+    elastic_model = CPMMCModel(CPMMCParams(cable="elastic"))
+    s, tau_e = elastic_model.equilibrium_state(np.array([10.0, 5.77, 5.0]))
+    S = type(s)(*(np.tile(a, (2, 1)) for a in s))
+    T_e = np.tile(tau_e, (2, 1))
+    d_e = np.zeros((3, elastic_model.dof))
+    for a in (*S, T_e, d_e):
+        a.flags.writeable = False
+    elastic_model.plant_step(S, T_e, 0.01, n_substeps=1, disturbance=d_e)
     # the inputs of each kernel (the parameter vector, read-only by design, is not one)
     for dispatcher, inputs in (
         (batch.dynamics_terms_batch, (0, 1, 2)),
@@ -69,6 +87,7 @@ def test_the_model_passes_read_only_inputs_to_its_kernels_as_writable_arrays():
         (closed_form.forward_dynamics_soa, (0, 1, 2, 3)),
         (integrator.rk4_step_kernel, (0, 1, 2, 3)),
         (integrator.rk4_step_soa, (0, 1, 2, 3, 4)),
+        (elastic_batch.elastic_step_soa, (0, 1, 2, 3, 4, 5, 6)),
     ):
         assert _read_only_at(dispatcher, inputs) == [], dispatcher.py_func.__name__
 
@@ -89,4 +108,5 @@ def test_the_env_kernels_are_compiled_for_values_not_for_literal_constants():
     for dispatcher in (closed_form.rk4_substep, elastic.rk4_substep, task.observe, transition.env_reset_one,
                        transition.env_step_one, integrator.fill_constants):
         assert _compiled_signatures(dispatcher), dispatcher.py_func.__name__  # it ran
-        assert _with_literals(dispatcher) == [], dispatcher.py_func.__name__
+        hint = " (or a script of one's own: see the module docstring)"
+        assert _with_literals(dispatcher) == [], dispatcher.py_func.__name__ + hint

@@ -370,7 +370,7 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, p_index,
     n = state.shape[2]
     bad = 0
     p_c = p[0].copy()
-    settings_c = settings.copy()  # writable, as the single env's: env_reset_one's one specialization
+    settings_c = settings.copy()  # as the step kernel's per-thread copy: the same env_reset_one specialization
     for i in range(n):
         if mask[i]:
             _copy_row(p, p_index[i], p_c)
