@@ -301,5 +301,6 @@ def batch_trial_metrics_threaded(envs, n_state, n_step, log_state, log64, log32,
     Gymnasium's ``AsyncVectorEnv`` forks workers that run single envs.
     """
     for j in prange(envs.size):
-        _one_trial(np.int64(j), envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic,
-                   dt, out_f, out_i)
+        # np.int64: prange's index is unsigned, and a second type compiles _one_trial twice
+        _one_trial(np.int64(j), envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof,
+                   elastic, dt, out_f, out_i)

@@ -456,10 +456,10 @@ class CPMMCModel:
         if disturbance is None:
             dist_soa = None
         elif dist.shape[0] == 1:
-            # broadcast_to is a read-only view when N = 1 (no copy): _kernel_input copies it then
+            # for N = 1 broadcast_to's read-only view is already contiguous: _kernel_input copies it
             dist_soa = _kernel_input(np.broadcast_to(dist[0][:, :, None], (rows, self.dof, n)))
         else:
-            dist_soa = np.ascontiguousarray(dist.transpose(1, 2, 0))
+            dist_soa = _kernel_input(dist.transpose(1, 2, 0))
         qo = np.empty((self.dof, n))
         vo = np.empty((self.dof, n))
         st = np.empty(n, dtype=np.int64)
