@@ -46,16 +46,18 @@ def _as_batch(x, name: str, width: int) -> tuple[np.ndarray, bool]:
 
 
 def _kernel_input(a: np.ndarray) -> np.ndarray:
-    """``a`` as a C-contiguous, writable float64 array (copied only if it is not one).
+    """The float64 array ``a`` as a C-contiguous, writable array (copied only if it is not one).
 
     numba compiles a kernel once per argument type, and a read-only array is
     another type than a writable one: inputs of both kinds (a user's array, a
     read-only reference row) would compile every kernel they reach twice.
     The kernels never write their inputs; one kind is all that matters.
+    Every caller has made ``a`` float64 already (``np.asarray(..., dtype=np.float64)``).
     """
-    if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
+    flags = a.flags
+    if flags.c_contiguous and flags.writeable:
         return a
-    return np.array(a, dtype=np.float64, order="C")
+    return np.array(a, order="C")
 
 
 @njit(cache=True)
