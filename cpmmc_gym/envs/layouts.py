@@ -36,9 +36,19 @@ ENV_JIT_OPTIONS = dict(cache=True, nogil=True, fastmath={"contract", "reassoc", 
 #: arrays they touch are the caller's variables; a call costs an atomic reference-count increment and
 #: decrement per array argument, for a few loads or stores
 ENV_INLINE_OPTIONS = dict(inline="always", **ENV_JIT_OPTIONS)
+#: the per-env functions (one env's step, report and reset on the batch arrays), compiled without numba's
+#: runtime (NRT), so with no reference counting.  With it, numba increments and decrements the count of
+#: every array argument of a call, and of every array argument of an inlined helper, each an atomic
+#: operation on a counter that both threads' chunks share: over a hundred per env and step in the
+#: observation alone (measured: the observation 257 -> 185 ns per env without them).  These functions
+#: allocate no array and return none, which is what a function without the runtime may do: one that
+#: made an array, or received a new one from a callee, would leak it.  (``_nrt`` is numba's own option
+#: for this, a private one: its name starts with an underscore.)
+ENV_NO_REFCOUNT_OPTIONS = dict(_nrt=False, **ENV_JIT_OPTIONS)
 
 __all__ = [
     "ENV_INLINE_OPTIONS",
+    "ENV_NO_REFCOUNT_OPTIONS",
     "packed",
     "width",
     "OBSERVATION_FIELDS",

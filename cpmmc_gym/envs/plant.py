@@ -46,7 +46,7 @@ from ..closed_form import load_motion, rk4_substep
 from ..elastic import control_step, rope_state
 from ..finite import is_finite
 from ..status import NON_FINITE, OK
-from .layouts import ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS
+from .layouts import ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, ENV_NO_REFCOUNT_OPTIONS
 
 NAN3 = (math.nan, math.nan, math.nan)
 ZERO3 = (0.0, 0.0, 0.0)
@@ -78,7 +78,7 @@ def _lateral_forces(x, P, tips, headings, tension):
     return f0, f1, f2
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def rigid_integrate(x, v, tau, dist, t, row0, n_substeps, h, mass, k, actuated):
     """``n_substeps`` RK4 steps of one rigid-plant state (:func:`cpmmc_gym.closed_form.rk4_substep`).
 
@@ -97,7 +97,7 @@ def rigid_integrate(x, v, tau, dist, t, row0, n_substeps, h, mass, k, actuated):
     return x, v, code
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def rigid_plant_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, k, actuated):
     """What the rigid plant reports of a step from (x, v) that integration took to (x1, v1) with ``code``.
 
@@ -114,7 +114,7 @@ def rigid_plant_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, k, ac
     return rigid_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, start, end, actuated)
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def rigid_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, start, end, actuated):
     """The rigid plant's report of a step, given the load's motion at its start and end.
 
@@ -168,7 +168,7 @@ def rigid_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, start, end,
     return (x1, v1, P1, Pd1, code, d0, tension, lateral, tmin, lat_max, 0.0, ZERO3, ZERO3, ZERO3)
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def elastic_plant_step(x, v, P, Pd, tau, dist_k, mass, h, n_substeps, k, e, actuated):
     """Advance the elastic-cable plant by one control step (the per-state step :func:`cpmmc_gym.elastic.control_step`).
 

@@ -30,7 +30,7 @@ from .layouts import (
     C_SLEWING_TRACKING_SCALE,
     C_W_TRACK,
     ENV_INLINE_OPTIONS,
-    ENV_JIT_OPTIONS,
+    ENV_NO_REFCOUNT_OPTIONS,
     observation_widths,
     reference_widths,
 )
@@ -90,7 +90,17 @@ def _put(obs, i, col, val, obs_low, obs_high, clip) -> bool:
     return not ((lo <= val) & (val <= hi))
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_INLINE_OPTIONS)
+def _put_joint(obs, i, j, dof, x_j, v_j, ref, r, kk, obs_low, obs_high, clip) -> bool:
+    """The four observation entries of joint j: e = q_d - q, e_dot, q, q_dot.  True if one is out of bounds."""
+    oob = _put(obs, i, j, ref[r, kk, j] - x_j, obs_low, obs_high, clip)
+    oob |= _put(obs, i, dof + j, ref[r, kk, dof + j] - v_j, obs_low, obs_high, clip)
+    oob |= _put(obs, i, 2 * dof + j, x_j, obs_low, obs_high, clip)
+    oob |= _put(obs, i, 3 * dof + j, v_j, obs_low, obs_high, clip)
+    return oob
+
+
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     """Write env i's observation (:func:`layouts.observation_layout`) against row ``kk`` of reference table ``r``.
 
@@ -103,12 +113,18 @@ def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     o_P = ow[0] + ow[1] + ow[2] + ow[3]
     rw = reference_widths(dof)
     r_P = rw[0] + rw[1] + rw[2]
-    oob = False
-    for j in range(dof):
-        oob |= _put(obs, i, j, ref[r, kk, j] - x[j], obs_low, obs_high, clip)  # e = q_d - q
-        oob |= _put(obs, i, dof + j, ref[r, kk, dof + j] - v[j], obs_low, obs_high, clip)  # e_dot
-        oob |= _put(obs, i, 2 * dof + j, x[j], obs_low, obs_high, clip)
-        oob |= _put(obs, i, 3 * dof + j, v[j], obs_low, obs_high, clip)
+    # the joints written out, not a loop over j < dof: a tuple read x[j] with a run-time j is a jump
+    # table in numba, an indirect branch per entry (the loop cost 0.2 us per env and step)
+    oob = _put_joint(obs, i, 0, dof, x[0], v[0], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, 1, dof, x[1], v[1], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, 2, dof, x[2], v[2], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, 3, dof, x[3], v[3], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, 4, dof, x[4], v[4], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, 5, dof, x[5], v[5], ref, r, kk, obs_low, obs_high, clip)
+    if actuated:
+        oob |= _put_joint(obs, i, 6, dof, x[6], v[6], ref, r, kk, obs_low, obs_high, clip)
+        oob |= _put_joint(obs, i, 7, dof, x[7], v[7], ref, r, kk, obs_low, obs_high, clip)
+        oob |= _put_joint(obs, i, 8, dof, x[8], v[8], ref, r, kk, obs_low, obs_high, clip)
     e2 = 0.0
     for c in range(3):
         ec = ref[r, kk, r_P + c] - P[c]
@@ -126,7 +142,7 @@ def _effort_term(tau_j, action_limit, j, total):
     return total + a * a
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def terminate_and_reward(code, err, slew_err, out_of_bounds, P, tau, lateral, min_tension, rope_slack, settings,
                          action_limit, actuated):
     """Termination and reward of a step the plant has just taken (``docs/model.md`` s. 7-8).

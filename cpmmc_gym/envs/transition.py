@@ -62,8 +62,8 @@ from ..params import IDX_ROPE_EA
 from ..finite import is_finite
 from ..status import INVALID_ACTION, OK
 from .layouts import (
-    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T,
-    I_TENSION_MARGIN, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT,
+    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, ENV_NO_REFCOUNT_OPTIONS,
+    I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T, I_TENSION_MARGIN, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT,
     S_R_LATERAL, S_R_SLEWING, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK, info_record_widths, reference_widths,
 )
 from .plant import (
@@ -130,7 +130,7 @@ def _write_desired(info, i, ref, r, kk, dof):
 
 
 # ------------------------------------------------------------------ one env
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_high, info, record, log_state, k,
                   rope=None):
     """Start env i's trial from row 0 of reference table ``r``.  Returns the plant's status of the initial state.
@@ -184,7 +184,7 @@ def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_
     return code
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def env_step_one(i, actions, state, ki, dist, t, ref, r, mass, k, actuated, settings, action_limit, obs_low,
                  obs_high, obs, info, max_load_error_before, record, log_state, log64, log32, dist_k, rope=None):
     """Step k -> k + 1 of env i and report on it.  Returns the code.
@@ -219,7 +219,7 @@ def env_step_one(i, actions, state, ki, dist, t, ref, r, mass, k, actuated, sett
                           rope is not None)
 
 
-@njit(**ENV_JIT_OPTIONS)
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, settings, action_limit, obs_low,
                    obs_high, obs, info, max_load_error_before, record, log_state, log64, log32, elastic):
     """Everything env i reports of its step k -> k + 1 once its plant has stepped.  Returns the code.
@@ -437,32 +437,77 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
                 truncated, slack, clipped, codes, record, log_state, log64, log32, rope):
     """Envs c0 .. c1 - 1 of :func:`vector_step_kernel` (one thread's chunk).  Returns how many ended.
 
-    Envs that ended on the previous step restart (:func:`env_reset_one`).
-    The rigid plant integrates the others together, vectorised over the
-    chunk (:func:`cpmmc_gym.integrator.rk4_chunk`), and takes the load's
-    motion at the step's start and end the same way
-    (:func:`cpmmc_gym.integrator.load_motion_chunk`), between the per-env
-    action and the per-env report (:func:`plant.rigid_report`,
-    :func:`env_report_one`).  The elastic plant integrates them together in
-    the same way (:func:`cpmmc_gym.elastic_batch.elastic_chunk`), then takes
-    the tips at each env's final state (``load_motion_chunk``) for the report
-    (:func:`plant.elastic_restore`, :func:`plant.elastic_report`).  Each env's
-    plant constants come from its row of ``p`` (once per chunk when the envs
-    share one).
+    Envs that ended on the previous step restart (:func:`_restart_chunk`).
+    The others' states are gathered into structure-of-arrays form
+    (:func:`_gather_chunk`).  The rigid plant integrates them together,
+    vectorised over the chunk (:func:`cpmmc_gym.integrator.rk4_chunk`), and
+    takes the load's motion at the step's start and end the same way
+    (:func:`cpmmc_gym.integrator.load_motion_chunk`).  The elastic plant
+    integrates them together in the same way
+    (:func:`cpmmc_gym.elastic_batch.elastic_chunk`), then takes the tips at
+    each env's final state (``load_motion_chunk``) for the report.  Then each
+    env reports (:func:`_report_chunk`).  Each env's plant constants come
+    from its row of ``p`` (once per chunk when the envs share one).
+
+    This function makes the chunk's arrays; the three per-env loops are
+    functions without reference counting (:data:`~layouts.ENV_NO_REFCOUNT_OPTIONS`).
     """
-    dof = 9 if actuated else 6
     m = c1 - c0
     n_sub = int(settings[C_N_SUBSTEPS])
     rows = 2 * n_sub
     h = settings[C_DT] / n_sub
-    i_max_err = info_offsets(dof)[3] + I_EPISODE_MAX_LOAD_ERROR
-    p_c = _thread_copy(p[0])
-    kc = plant_constants(p_c)
     shared = p.shape[0] == 1
-    # --- the envs that restart
+    p_c = _thread_copy(p[0])
+    _restart_chunk(c0, c1, state, k, trial, pending, ref, ref_index, mass, p, p_index, p_c, actuated, settings,
+                   obs, obs_low, obs_high, info, rewards, terminated, truncated, slack, clipped, codes, record,
+                   log_state, rope)
+    # --- the chunk's states as structure of arrays, integrated together (both plants)
+    xs = np.zeros((9, m))
+    vs = np.zeros((9, m))
+    taus = np.zeros((9, m))
+    ds = np.zeros((rows + 1, 9, m))
+    ms = np.empty(m)
+    kcs = np.empty((N_CONST, 1 if shared else m))  # one plant: one column, broadcast by the chunk kernels
+    status = np.empty(m, dtype=np.int64)
+    Ps = np.zeros((3, 1 if rope is None else m))  # the elastic plant's load position and velocity
+    Pds = np.zeros((3, 1 if rope is None else m))
+    _gather_chunk(c0, c1, actions, state, k, pending, dist, dist_index, mass, p, p_index, p_c, actuated,
+                  action_limit, rows, xs, vs, taus, ds, ms, kcs, status, Ps, Pds, rope is not None)
+    start = np.empty((N_MOTION, m if rope is None else 1))  # the rigid report's load motion at the step's start
+    end = np.empty((N_MOTION, m))
+    ropes = np.empty((N_ROPE_ROWS, 3, 1 if rope is None else m))  # the elastic plant's rope record
+    if rope is None:
+        # the load's motion at the step's start and end, for the report: vectorised over the chunk as well
+        load_motion_chunk(xs, vs, kcs, actuated, start)
+        rk4_chunk(xs, vs, taus, ds, ms, kcs, status, actuated, h, n_sub)
+        load_motion_chunk(xs, vs, kcs, actuated, end)
+    else:
+        elastic_chunk(xs, vs, Ps, Pds, taus, ds, ms, kcs, rope, status, actuated, h, n_sub, ropes)
+        for i in range(c0, c1):  # a failed step goes back to its start (elastic_restore): the tips there
+            col = i - c0
+            if status[col] > 0:
+                for j in range(9 if actuated else 6):
+                    xs[j, col] = state[0, j, i]
+                    vs[j, col] = state[1, j, i]
+        load_motion_chunk(xs, vs, kcs, actuated, end)  # the tips and headings of the report
+    return _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref_index, mass, episode_steps,
+                         p, p_index, p_c, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards,
+                         terminated, truncated, slack, clipped, codes, record, log_state, log64, log32, rows, xs, vs,
+                         status, start, end, Ps, Pds, ropes, rope)
+
+
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
+def _restart_chunk(c0, c1, state, k, trial, pending, ref, ref_index, mass, p, p_index, p_c, actuated, settings, obs,
+                   obs_low, obs_high, info, rewards, terminated, truncated, slack, clipped, codes, record, log_state,
+                   rope):
+    """The envs of c0 .. c1 - 1 that ended on the previous step start their next trial (:func:`env_reset_one`).
+
+    ``p_c`` is the thread's copy of a parameter row (overwritten here when the envs' plants differ).
+    """
+    kc = plant_constants(p_c)
     for i in range(c0, c1):
         if pending[i]:
-            if not shared:
+            if p.shape[0] != 1:
                 _copy_row(p, p_index[i], p_c)
                 kc = plant_constants(p_c)
             env_reset_one(i, state, ref, ref_index[i], mass[i], actuated, settings, obs, obs_low, obs_high, info,
@@ -475,21 +520,24 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
             truncated[i] = False
             slack[i] = False
             clipped[i] = False
-    # --- the chunk's states as structure of arrays, integrated together (both plants)
-    xs = np.zeros((9, m))
-    vs = np.zeros((9, m))
-    taus = np.zeros((9, m))
-    ds = np.zeros((rows + 1, 9, m))
-    ms = np.empty(m)
-    kcs = np.empty((N_CONST, 1 if shared else m))  # one plant: one column, broadcast by the chunk kernels
-    status = np.empty(m, dtype=np.int64)
-    Ps = np.zeros((3, 1 if rope is None else m))  # the elastic plant's load position and velocity
-    Pds = np.zeros((3, 1 if rope is None else m))
+
+
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
+def _gather_chunk(c0, c1, actions, state, k, pending, dist, dist_index, mass, p, p_index, p_c, actuated,
+                  action_limit, rows, xs, vs, taus, ds, ms, kcs, status, Ps, Pds, elastic):
+    """The chunk kernels' inputs of envs c0 .. c1 - 1: state, clipped action, disturbance rows, mass, constants.
+
+    Column ``i - c0`` of the (9, m) ``xs``, ``vs``, ``taus``, the (rows + 1, 9, m) ``ds``, ``ms`` and, when the
+    envs' plants differ, the (N_CONST, m) ``kcs`` (else its one column); the elastic plant's load into ``Ps``,
+    ``Pds``.  ``status`` is -1 (not stepped: carried unchanged) for an env that restarted, else 0.
+    """
+    dof = 9 if actuated else 6
+    shared = p.shape[0] == 1
     if shared:
         fill_constants(p_c, kcs, np.int64(0))  # int64: fill_constants' one specialization
     for i in range(c0, c1):
         col = i - c0
-        status[col] = -1  # not stepped: carried unchanged
+        status[col] = -1
         if pending[i]:
             continue
         tau, _ = apply_action(actions, i, action_limit, actuated)
@@ -505,7 +553,7 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
             vs[uj, uc] = state[np.uint64(1), uj, ui]
             for s_ in range(rows + 1):
                 ds[np.uint64(s_), uj, uc] = dist[t_d, np.uint64(row0 + s_), uj]
-        if rope is not None:
+        if elastic:
             for c in range(3):
                 uj = np.uint64(dof + c)
                 Ps[np.uint64(c), uc] = state[np.uint64(0), uj, ui]
@@ -515,50 +563,48 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
             _copy_row(p, p_index[i], p_c)
             fill_constants(p_c, kcs, col)
         status[col] = OK
-    start = np.empty((N_MOTION, m if rope is None else 1))  # the rigid report's load motion at the step's start
-    end = np.empty((N_MOTION, m))
-    if rope is None:
-        # the load's motion at the step's start and end, for the report: vectorised over the chunk as well
-        load_motion_chunk(xs, vs, kcs, actuated, start)
-        rk4_chunk(xs, vs, taus, ds, ms, kcs, status, actuated, h, n_sub)
-        load_motion_chunk(xs, vs, kcs, actuated, end)
-    else:
-        ropes = np.empty((N_ROPE_ROWS, 3, m))
-        elastic_chunk(xs, vs, Ps, Pds, taus, ds, ms, kcs, rope, status, actuated, h, n_sub, ropes)
-        for i in range(c0, c1):  # a failed step goes back to its start (elastic_restore): the tips there
-            col = i - c0
-            if status[col] > 0:
-                for j in range(dof):
-                    xs[j, col] = state[0, j, i]
-                    vs[j, col] = state[1, j, i]
-        load_motion_chunk(xs, vs, kcs, actuated, end)  # the tips and headings of the report
-        e_c = rope_constants(rope)
-    # --- per env: the report (rigid), or the whole step (elastic)
+
+
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
+def _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p,
+                  p_index, p_c, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
+                  truncated, slack, clipped, codes, record, log_state, log64, log32, rows, xs, vs, status, start, end,
+                  Ps, Pds, ropes, rope):
+    """Each env of c0 .. c1 - 1 reports its step (:func:`env_report_one`) from the chunk kernels' results.
+
+    Rigid: :func:`plant.rigid_report` from the integrated state (``xs``,
+    ``vs``, ``status``) and the load's motion at the step's start and end
+    (``start``, ``end``).  Elastic: :func:`plant.elastic_restore` and
+    :func:`plant.elastic_report` from the integrated state, the load (``Ps``,
+    ``Pds``) and the rope record (``ropes``), with the tips of ``end``.  Then
+    k + 1, the reward, the flags and ``pending`` for the envs that ended;
+    an env that restarted this step only clears its ``pending``.  Returns
+    how many ended.
+    """
+    dof = 9 if actuated else 6
+    n_sub = rows // 2
+    i_max_err = info_offsets(dof)[3] + I_EPISODE_MAX_LOAD_ERROR
+    o_sc = info_offsets(dof)[1] + 3 * dof + 6
+    shared = p.shape[0] == 1
+    kc = plant_constants(p_c)
     n_ended = 0
     for i in range(c0, c1):
         if pending[i]:
             pending[i] = False
             continue
-        if not shared:
-            _copy_row(p, p_index[i], p_c)
-            kc = plant_constants(p_c)
         ki = k[i]
+        col = i - c0
+        x = _state_column(state, 0, i, actuated)
+        v = _state_column(state, 1, i, actuated)
+        tau, clip = apply_action(actions, i, action_limit, actuated)
         if rope is None:
-            col = i - c0
-            x = _state_column(state, 0, i, actuated)
-            v = _state_column(state, 1, i, actuated)
-            tau, clip = apply_action(actions, i, action_limit, actuated)
             res = rigid_report(x, v, tau, dist, dist_index[i], rows * ki, n_sub, _column9(xs, col),
                                _column9(vs, col), status[col], _motion_column(start, col),
                                _motion_column(end, col), actuated)
-            code = env_report_one(i, res, v, tau, clip, state, ki, ref, ref_index[i], mass[i], actuated, settings,
-                                  action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state,
-                                  log64, log32, False)
         else:
-            col = i - c0
-            x = _state_column(state, 0, i, actuated)
-            v = _state_column(state, 1, i, actuated)
-            tau, clip = apply_action(actions, i, action_limit, actuated)
+            if not shared:
+                _copy_row(p, p_index[i], p_c)
+                kc = plant_constants(p_c)
             step = (
                 _column9(xs, col), _column9(vs, col), (Ps[0, col], Ps[1, col], Ps[2, col]),
                 (Pds[0, col], Pds[1, col], Pds[2, col]), status[col],
@@ -569,15 +615,14 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
                 (ropes[ROPE_SNAPS, 0, col], ropes[ROPE_SNAPS, 1, col], ropes[ROPE_SNAPS, 2, col]),
             )
             restored = elastic_restore(x, v, _load_column(state, 0, i, dof), _load_column(state, 1, i, dof), step,
-                                       mass[i], kc, e_c, actuated)
+                                       mass[i], kc, rope_constants(rope), actuated)
             motion = _motion_column(end, col)
             res = elastic_report(dist_sample(dist, dist_index[i], rows * ki, actuated), restored, motion[2],
                                  motion[3])
-            code = env_report_one(i, res, v, tau, clip, state, ki, ref, ref_index[i], mass[i], actuated, settings,
-                                  action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state,
-                                  log64, log32, True)
+        code = env_report_one(i, res, v, tau, clip, state, ki, ref, ref_index[i], mass[i], actuated, settings,
+                              action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state,
+                              log64, log32, rope is not None)
         k[i] = ki + 1
-        o_sc = info_offsets(dof)[1] + 3 * dof + 6
         rewards[i] = info[i, o_sc + S_REWARD]
         codes[i] = code
         term = code != OK
