@@ -48,7 +48,7 @@ from .finite import is_finite
 from .integrator import _copy_columns, _gather_constants, _gather_rows, _scatter_rows, fill_constants
 from .status import NON_FINITE
 
-__all__ = ["elastic_chunk", "elastic_step_soa", "prepare_block_kernels", "E_ROWS"]
+__all__ = ["elastic_chunk", "elastic_step_soa", "prepare_block_kernels", "E_ROWS", "ELASTIC_SCRATCH"]
 
 _LLVM_INLINE = dict(forceinline=True, **FAST_JIT_OPTIONS)
 
@@ -81,6 +81,8 @@ E_SNAPS = E_PEAK + 3
 E_SLACK = E_SNAPS + 3
 E_SAVED = E_SLACK + 3  # the step's codes, kept aside over the end evaluation
 E_ROWS = E_SAVED + 1
+#: size of :func:`elastic_chunk`'s block scratch ``b`` (float64 entries)
+ELASTIC_SCRATCH = E_ROWS * SIMD_WIDTH
 
 #: the stage slot of the evaluation at the step's end (weight 0, c 0: no update of any sum)
 _END_STAGE = 4
@@ -308,7 +310,7 @@ def prepare_block_kernels() -> None:
 
 
 @njit(**FAST_JIT_OPTIONS)
-def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n_substeps, ropes) -> None:
+def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n_substeps, ropes, b) -> None:
     """One control step of ``n_substeps`` RK4 sub-steps of a chunk of elastic states, vectorised over them.
 
     The batch form of :func:`cpmmc_gym.elastic.control_step`, callable from
@@ -340,11 +342,15 @@ def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n
         Receives :func:`~cpmmc_gym.elastic.control_step`'s rope report: the
         end tensions and stretches, the peak tensions and the snap counts
         (rows ``ROPE_*``).
+    b : (ELASTIC_SCRATCH,) float64 array
+        The block scratch, zeros before its first use (``np.zeros(ELASTIC_SCRATCH)``): its zeros
+        are the l_c rows of the 6-input model, which the step never writes, and finite values in
+        the unused columns of a last, partial block.  Reuse it only for calls of one model
+        (``actuated``), as :func:`cpmmc_gym.integrator.rk4_chunk`'s.
     """
     w = SIMD_WIDTH
     n_cols = x.shape[1]
     dof = 9 if actuated else 6
-    b = np.zeros(E_ROWS * w)  # zeros: the l_c rows of the 6-input model, finite values in unused columns
     rc = rope_constants(rope)
     for c0 in range(0, n_cols, w):
         n = min(w, n_cols - c0)
@@ -410,7 +416,7 @@ def _soa_chunk_step(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, h, n_subs
         for j in range(dof):
             for i in range(m):
                 d[r, j, i] = dist[r, j, 0] if shared else dist[r, j, c0 + i]
-    elastic_chunk(x, v, Pc, Pdc, t, d, ms, kc, e, st, actuated, h, n_substeps, rp)
+    elastic_chunk(x, v, Pc, Pdc, t, d, ms, kc, e, st, actuated, h, n_substeps, rp, np.zeros(ELASTIC_SCRATCH))
     _copy_columns(q_out, c0, x, 0, dof, m)
     _copy_columns(qdot_out, c0, v, 0, dof, m)
     _copy_columns(P_out, c0, Pc, 0, 3, m)

@@ -86,7 +86,7 @@ from .closed_form import (
 from .kinematics import NON_FINITE, OK  # noqa: F401  (re-exported status codes)
 
 __all__ = ["rk4_step_kernel", "rk4_step_soa", "rk4_chunk", "load_motion_chunk", "fill_constants", "N_CONST",
-           "N_MOTION", "SOA_CHUNK"]
+           "N_MOTION", "SOA_CHUNK", "RK4_SCRATCH", "MOTION_SCRATCH"]
 
 
 # ------------------------------------------------------------- one state
@@ -337,8 +337,14 @@ def _gather_constants(kc, b, row0, c0, n, w) -> None:
         _gather_rows(kc, N_CONST, b, row0, c0, n, w)
 
 
+#: size of :func:`rk4_chunk`'s block scratch ``b`` (float64 entries): the rows of one block of SIMD_WIDTH states
+RK4_SCRATCH = BLOCK_ROWS * SIMD_WIDTH
+#: size of :func:`load_motion_chunk`'s block scratch ``b``
+MOTION_SCRATCH = M_ROWS * SIMD_WIDTH
+
+
 @njit(**FAST_JIT_OPTIONS)
-def load_motion_chunk(x, v, kc, actuated, out) -> None:
+def load_motion_chunk(x, v, kc, actuated, out, b) -> None:
     """:func:`cpmmc_gym.closed_form.load_motion` of a chunk of states, vectorised over the states.
 
     The batch form of the per-state function, callable from numba kernels
@@ -356,11 +362,14 @@ def load_motion_chunk(x, v, kc, actuated, out) -> None:
         Receives per state P (rows 0-2), P_dot (3-5), the tips A_0, A_1, A_2
         (6-14), the headings' cos and sin (15-20) and the status (row 21,
         as a float), the results of ``load_motion``.
+    b : (MOTION_SCRATCH,) float64 array
+        The block scratch, zeros before its first use (``np.zeros(MOTION_SCRATCH)``).  Only the
+        rows of the model's dof are written, so the rows of l_c stay zero in the 6-input model:
+        reuse a scratch only for calls of one model (``actuated``), as :func:`rk4_chunk`'s.
     """
     w = SIMD_WIDTH
     dof = 9 if actuated else 6
     n_cols = x.shape[1]
-    b = np.zeros(M_ROWS * w)
     for c0 in range(0, n_cols, w):  # rows dof..8 of the block stay zero
         n = min(w, n_cols - c0)
         _gather_rows(x, dof, b, M_X, c0, n, w)
@@ -371,7 +380,7 @@ def load_motion_chunk(x, v, kc, actuated, out) -> None:
 
 
 @njit(**FAST_JIT_OPTIONS)
-def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> None:
+def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps, b) -> None:
     """``n_substeps`` RK4 steps of length ``h`` of a chunk of states, vectorised over the states.
 
     The batch form of :func:`rk4_step_kernel`, callable from numba kernels
@@ -406,11 +415,17 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps) -> Non
         RK4 step [s].
     n_substeps : int
         Number of RK4 steps.
+    b : (RK4_SCRATCH,) float64 array
+        The block scratch, zeros before its first use (``np.zeros(RK4_SCRATCH)``).  Its zeros
+        are an absent disturbance, the l_c rows of the 6-input model and finite values in the
+        unused columns of a last, partial block, and the step never writes those rows.  So a
+        caller may reuse one scratch for all its calls of one model (``actuated``) that all
+        pass a disturbance array or all pass None: the vector env keeps one per chunk of envs,
+        and a step allocates nothing (``np.zeros`` of a block is a 64 kB memset, about 0.1 us
+        per state).
     """
     w = SIMD_WIDTH
     n_cols = x.shape[1]
-    # zeros: an absent disturbance, the l_c rows of the 6-input model, finite values in unused columns
-    b = np.zeros(BLOCK_ROWS * w)
     dof = 9 if actuated else 6
     # rows dof..8 are never written in the 6-input model (the caller's may hold anything)
     for c0 in range(0, n_cols, w):
@@ -453,12 +468,12 @@ def _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out,
     for i in range(m):
         ms[i] = mass[c0 + i]
     if dist is None:
-        rk4_chunk(x, v, t, None, ms, kc, st, actuated, h, n_substeps)
+        rk4_chunk(x, v, t, None, ms, kc, st, actuated, h, n_substeps, np.zeros(RK4_SCRATCH))
     else:
         d = np.zeros((dist.shape[0], 9, m))
         for r in range(dist.shape[0]):
             _copy_columns(d[r], 0, dist[r], c0, dof, m)
-        rk4_chunk(x, v, t, d, ms, kc, st, actuated, h, n_substeps)
+        rk4_chunk(x, v, t, d, ms, kc, st, actuated, h, n_substeps, np.zeros(RK4_SCRATCH))
     _copy_columns(q_out, c0, x, 0, dof, m)
     _copy_columns(qdot_out, c0, v, 0, dof, m)
     for i in range(m):

@@ -18,7 +18,7 @@ from numba import njit
 
 from cpmmc_gym.closed_form import N_CONST
 from cpmmc_gym.elastic import N_ROPE_ROWS, ROPE_SNAPS, ROPE_STRETCH, elastic_step_kernel
-from cpmmc_gym.elastic_batch import elastic_chunk, elastic_step_soa, prepare_block_kernels
+from cpmmc_gym.elastic_batch import ELASTIC_SCRATCH, elastic_chunk, elastic_step_soa, prepare_block_kernels
 from cpmmc_gym.elastic_model import ElasticCPMMCModel
 from cpmmc_gym.integrator import fill_constants
 from cpmmc_gym.params import CPMMCParams
@@ -109,7 +109,8 @@ def test_soa_batch_equals_the_single_state_step(luffing):
 
 @njit
 def _run_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n_sub, ropes):
-    elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n_sub, ropes)
+    elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n_sub, ropes,
+                  np.zeros(ELASTIC_SCRATCH))
 
 
 def test_chunk_with_a_plant_per_state_carries_failed_states_and_is_callable_from_numba():

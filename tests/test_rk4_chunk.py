@@ -20,7 +20,7 @@ import pytest
 from numba import njit
 
 from cpmmc_gym import CPMMCParams
-from cpmmc_gym.integrator import N_CONST, fill_constants, rk4_chunk, rk4_step_kernel
+from cpmmc_gym.integrator import MOTION_SCRATCH, N_CONST, RK4_SCRATCH, fill_constants, rk4_chunk, rk4_step_kernel
 from cpmmc_gym.kinematics import NON_FINITE, OK
 from conftest import random_qdot
 from test_closed_form import bad_states, random_states
@@ -66,7 +66,7 @@ def _run_chunk(q, qd, tau, dist, mass, plants, act, h, n_substeps, status=None):
         d = np.zeros((dist.shape[1], 9, n))
         d[:, :dof] = dist.transpose(1, 2, 0)
     st = np.zeros(n, dtype=np.int64) if status is None else status.copy()
-    rk4_chunk(x, v, t, d, mass.copy(), kc, st, act, h, n_substeps)
+    rk4_chunk(x, v, t, d, mass.copy(), kc, st, act, h, n_substeps, np.zeros(RK4_SCRATCH))
     return x[:dof].T, v[:dof].T, st
 
 
@@ -153,7 +153,7 @@ def _chunk_from_numba(p_all, x, v, tau, mass, status, actuated, h, n_substeps):
     kc = np.empty((N_CONST, n))
     for i in range(n):
         fill_constants(p_all[i], kc, i)
-    rk4_chunk(x, v, tau, None, mass, kc, status, actuated, h, n_substeps)
+    rk4_chunk(x, v, tau, None, mass, kc, status, actuated, h, n_substeps, np.zeros(RK4_SCRATCH))
 
 
 def test_chunk_is_callable_from_numba(model, configs, rng):
@@ -195,7 +195,7 @@ def test_load_motion_chunk_equals_the_per_state_load_motion(model, configs, rng)
     for i in range(n):
         fill_constants(plants[i], kc, i)
     out = np.full((N_MOTION, n), np.nan)
-    load_motion_chunk(_soa9(q, dof), _soa9(qd, dof), kc, act, out)
+    load_motion_chunk(_soa9(q, dof), _soa9(qd, dof), kc, act, out, np.zeros(MOTION_SCRATCH))
     pad = (0.0,) * (9 - dof)
     for i in range(n):
         P, Pd, tips, headings, code = load_motion(tuple(q[i]) + pad, tuple(qd[i]) + pad, plant_constants(plants[i]),
@@ -240,7 +240,7 @@ def test_chunk_equals_itself_on_arrays_whose_rows_are_not_contiguous(model, conf
             wide[:, :, ::2] = d
             dd = wide[:, :, ::2]
         st = np.zeros(n, dtype=np.int64)
-        rk4_chunk(arrays[0], arrays[1], arrays[2], dd, mass.copy(), kc, st, act, h, 1)
+        rk4_chunk(arrays[0], arrays[1], arrays[2], dd, mass.copy(), kc, st, act, h, 1, np.zeros(RK4_SCRATCH))
         return arrays[0][:dof].copy(), arrays[1][:dof].copy(), st
 
     contiguous = run(False, kc1)
@@ -274,7 +274,7 @@ def test_one_shared_plant_column_equals_the_plant_repeated_per_state(model, conf
             d = np.zeros((3, 9, n))
             d[:, :dof] = dist.transpose(1, 2, 0)
         st = np.zeros(n, dtype=np.int64)
-        rk4_chunk(x, v, t, d, mass.copy(), kc, st, act, 0.01, 1)
+        rk4_chunk(x, v, t, d, mass.copy(), kc, st, act, 0.01, 1, np.zeros(RK4_SCRATCH))
         out.append((x[:dof], v[:dof], st))
     (x1, v1, s1), (x2, v2, s2) = out
     assert s1[3] != OK and s1[5] != OK and (s1 == OK).sum() >= n - 2
@@ -317,3 +317,44 @@ def test_a_block_marked_shared_takes_every_state_s_constants_from_column_0(model
     own = run(False, own_plants=True)
     assert np.abs(own[:, 1:] - one_plant[:, 1:]).max() > 1e-9  # per state, the plants do differ
     np.testing.assert_array_equal(own[:, 0], one_plant[:, 0])
+
+
+@pytest.mark.parametrize("disturbed", [False, True])
+def test_a_reused_block_scratch_gives_what_a_fresh_one_gives(model, configs, rng, disturbed):
+    """The vector env keeps one block scratch per chunk from step to step (no allocation): a chunk kernel
+    handed the scratch of earlier calls (other states, failed ones among them, a last partial block of
+    another width) gives bit for bit what it gives with a fresh, zeroed one; so does the load-motion chunk
+    kernel."""
+    from cpmmc_gym.integrator import N_MOTION, load_motion_chunk
+
+    act = model.params.luffing == "actuated"
+    kc = np.empty((N_CONST, 1))
+    fill_constants(model.params.vector(), kc, 0)
+    block, motion = np.zeros(RK4_SCRATCH), np.zeros(MOTION_SCRATCH)
+
+    def step(q, qd, tau, mass, dist, b, bm):
+        n, dof = q.shape
+        x, v, t = _soa9(q, dof), _soa9(qd, dof), _soa9(tau, dof)
+        d = None
+        if dist is not None:
+            d = np.zeros((3, 9, n))
+            d[:, :dof] = dist[:, :dof, :n]
+        st = np.zeros(n, dtype=np.int64)
+        out = np.empty((N_MOTION, n))
+        load_motion_chunk(x, v, kc, act, out, bm)
+        rk4_chunk(x, v, t, d, mass.copy(), kc, st, act, 0.01, 1, b)
+        return x, v, st, out
+
+    for call in range(3):  # each call leaves its states, failures and codes in the scratch
+        q, qd, tau, mass = random_states(model, configs, rng)
+        q[1] = np.nan
+        q[4, 3] = -1.0
+        n = q.shape[0] - 7 * call
+        n -= n % 64 == 0  # a last, partial block
+        dist = rng.standard_normal((3, 9, n)) * 300.0 if disturbed else None
+        args = (q[:n], qd[:n], tau[:n], mass[:n], dist)
+        got = step(*args, block, motion)
+        fresh = step(*args, np.zeros(RK4_SCRATCH), np.zeros(MOTION_SCRATCH))
+        assert got[2][1] != OK and got[2][4] != OK and (got[2] == OK).sum() >= n - 2
+        for a, b in zip(got, fresh):
+            np.testing.assert_array_equal(a, b)

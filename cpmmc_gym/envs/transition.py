@@ -386,7 +386,7 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, p_index,
 def vector_step_kernel(
     actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p, p_index, actuated,
     settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated, truncated, slack, clipped, codes,
-    record, log_state, log64, log32, rope=None,
+    record, log_state, log64, log32, block_scratch, motion_scratch, rope=None,
 ):
     """One step of N envs with Gymnasium's NEXT_STEP autoreset: the whole vector env's step in one call.
 
@@ -401,7 +401,10 @@ def vector_step_kernel(
     payload mass ``mass[i]``, the plant parameters ``p[p_index[i]]`` (``p``
     (R, n_params): one row shared, or one per env with tasks).  ``info``'s
     running max load error is read and updated; ``rewards`` (N,), the flags
-    (N,) bool, ``codes`` (N,) int64.
+    (N,) bool, ``codes`` (N,) int64.  ``block_scratch`` (n_chunks, RK4_SCRATCH or, on the elastic
+    plant, ELASTIC_SCRATCH) and ``motion_scratch`` (n_chunks, MOTION_SCRATCH): each chunk's block
+    scratch of the chunk kernels, zeros when the env is made and kept from step to step (see
+    :func:`cpmmc_gym.integrator.rk4_chunk`), so a step allocates no block.
 
     Returns the number of envs that ended, or -1 (and nothing is changed)
     if an action is not finite.  Threads run over chunks of :data:`CHUNK`
@@ -426,7 +429,8 @@ def vector_step_kernel(
         n_ended += _step_chunk(
             c * CHUNK, min(n, (c + 1) * CHUNK), actions, state, k, trial, pending, dist, dist_index, ref, ref_index,
             mass, episode_steps, p, p_index, actuated, settings_c, limit_c, low_c, high_c, obs, info, rewards,
-            terminated, truncated, slack, clipped, codes, record, log_state, log64, log32, rope,
+            terminated, truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch[c],
+            motion_scratch[c], rope,
         )
     return n_ended
 
@@ -434,7 +438,7 @@ def vector_step_kernel(
 @njit(**ENV_JIT_OPTIONS)
 def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p,
                 p_index, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
-                truncated, slack, clipped, codes, record, log_state, log64, log32, rope):
+                truncated, slack, clipped, codes, record, log_state, log64, log32, block, motion, rope):
     """Envs c0 .. c1 - 1 of :func:`vector_step_kernel` (one thread's chunk).  Returns how many ended.
 
     Envs that ended on the previous step restart (:func:`_restart_chunk`).
@@ -451,6 +455,8 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
 
     This function makes the chunk's arrays; the three per-env loops are
     functions without reference counting (:data:`~layouts.ENV_NO_REFCOUNT_OPTIONS`).
+    ``block`` and ``motion`` are the chunk's block scratches (its rows of
+    :func:`vector_step_kernel`'s scratch arrays).
     """
     m = c1 - c0
     n_sub = int(settings[C_N_SUBSTEPS])
@@ -478,18 +484,18 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
     ropes = np.empty((N_ROPE_ROWS, 3, 1 if rope is None else m))  # the elastic plant's rope record
     if rope is None:
         # the load's motion at the step's start and end, for the report: vectorised over the chunk as well
-        load_motion_chunk(xs, vs, kcs, actuated, start)
-        rk4_chunk(xs, vs, taus, ds, ms, kcs, status, actuated, h, n_sub)
-        load_motion_chunk(xs, vs, kcs, actuated, end)
+        load_motion_chunk(xs, vs, kcs, actuated, start, motion)
+        rk4_chunk(xs, vs, taus, ds, ms, kcs, status, actuated, h, n_sub, block)
+        load_motion_chunk(xs, vs, kcs, actuated, end, motion)
     else:
-        elastic_chunk(xs, vs, Ps, Pds, taus, ds, ms, kcs, rope, status, actuated, h, n_sub, ropes)
+        elastic_chunk(xs, vs, Ps, Pds, taus, ds, ms, kcs, rope, status, actuated, h, n_sub, ropes, block)
         for i in range(c0, c1):  # a failed step goes back to its start (elastic_restore): the tips there
             col = i - c0
             if status[col] > 0:
                 for j in range(9 if actuated else 6):
                     xs[j, col] = state[0, j, i]
                     vs[j, col] = state[1, j, i]
-        load_motion_chunk(xs, vs, kcs, actuated, end)  # the tips and headings of the report
+        load_motion_chunk(xs, vs, kcs, actuated, end, motion)  # the tips and headings of the report
     return _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref_index, mass, episode_steps,
                          p, p_index, p_c, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards,
                          terminated, truncated, slack, clipped, codes, record, log_state, log64, log32, rows, xs, vs,

@@ -9,7 +9,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..elastic_batch import prepare_block_kernels
+from ..elastic_batch import ELASTIC_SCRATCH, prepare_block_kernels
+from ..integrator import MOTION_SCRATCH, RK4_SCRATCH
 from ..metrics import batch_metrics
 from ..params import CPMMCParams
 from ..status import termination_reason
@@ -296,6 +297,10 @@ class CPMMCVectorEnv(VectorEnv):
         self._log_state = np.zeros((K + 1, N, lay.width(s.state_layout)))
         self._log64 = np.zeros((max(K, 1), N, lay.width(s.log_step64_layout)))
         self._log32 = np.zeros((max(K, 1), N, lay.width(s.log_step32_layout)), dtype=np.float32)
+        # each chunk's block scratch of the chunk kernels, zeros once, kept from step to step (rk4_chunk)
+        n_chunks = -(-N // tr.CHUNK)
+        self._block_scratch = np.zeros((n_chunks, ELASTIC_SCRATCH if s.elastic else RK4_SCRATCH))
+        self._motion_scratch = np.zeros((n_chunks, MOTION_SCRATCH))
         self._threads_args = None
         self._build_views()
 
@@ -493,7 +498,7 @@ class CPMMCVectorEnv(VectorEnv):
             s.settings, s.action_limit,
             s.obs_low, s.obs_high, self._obs, self._info, self._rewards, self._terminated, self._truncated,
             self._slack, self._clipped, self._codes, self.record_log, self._log_state, self._log64, self._log32,
-            s.rope,
+            self._block_scratch, self._motion_scratch, s.rope,
         )
         self._all_true = np.ones(self.num_envs, dtype=bool)
         self._all_true.flags.writeable = False
