@@ -100,7 +100,7 @@ def _put_joint(obs, i, j, dof, x_j, v_j, ref, r, kk, obs_low, obs_high, clip) ->
     return oob
 
 
-@njit(**ENV_NO_REFCOUNT_OPTIONS)
+@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
 def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     """Write env i's observation (:func:`layouts.observation_layout`) against row ``kk`` of reference table ``r``.
 
@@ -142,7 +142,7 @@ def _effort_term(tau_j, action_limit, j, total):
     return total + a * a
 
 
-@njit(**ENV_NO_REFCOUNT_OPTIONS)
+@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
 def terminate_and_reward(code, err, slew_err, out_of_bounds, P, tau, lateral, min_tension, rope_slack, settings,
                          action_limit, actuated):
     """Termination and reward of a step the plant has just taken (``docs/model.md`` s. 7-8).

@@ -219,7 +219,7 @@ def env_step_one(i, actions, state, ki, dist, t, ref, r, mass, k, actuated, sett
                           rope is not None)
 
 
-@njit(**ENV_NO_REFCOUNT_OPTIONS)
+@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
 def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, settings, action_limit, obs_low,
                    obs_high, obs, info, max_load_error_before, record, log_state, log64, log32, elastic):
     """Everything env i reports of its step k -> k + 1 once its plant has stepped.  Returns the code.
