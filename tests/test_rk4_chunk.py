@@ -328,11 +328,11 @@ def test_a_reused_block_scratch_gives_what_a_fresh_one_gives(model, configs, rng
     from cpmmc_gym.integrator import N_MOTION, load_motion_chunk
 
     act = model.params.luffing == "actuated"
-    kc = np.empty((N_CONST, 1))
-    fill_constants(model.params.vector(), kc, 0)
+    one_plant = np.empty((N_CONST, 1))
+    fill_constants(model.params.vector(), one_plant, 0)
     block, motion = np.zeros(RK4_SCRATCH), np.zeros(MOTION_SCRATCH)
 
-    def step(q, qd, tau, mass, dist, b, bm):
+    def step(q, qd, tau, mass, dist, kc, b, bm):
         n, dof = q.shape
         x, v, t = _soa9(q, dof), _soa9(qd, dof), _soa9(tau, dof)
         d = None
@@ -345,14 +345,22 @@ def test_a_reused_block_scratch_gives_what_a_fresh_one_gives(model, configs, rng
         rk4_chunk(x, v, t, d, mass.copy(), kc, st, act, 0.01, 1, b)
         return x, v, st, out
 
-    for call in range(3):  # each call leaves its states, failures and codes in the scratch
+    # each call leaves its states, failures, codes and constants in the scratch; the third has a plant per
+    # state (the block's constants are no longer one plant's), the fourth one plant again
+    for call, per_state in enumerate((False, False, True, False)):
         q, qd, tau, mass = random_states(model, configs, rng)
         q[1] = np.nan
         q[4, 3] = -1.0
         n = q.shape[0] - 7 * call
         n -= n % 64 == 0  # a last, partial block
         dist = rng.standard_normal((3, 9, n)) * 300.0 if disturbed else None
-        args = (q[:n], qd[:n], tau[:n], mass[:n], dist)
+        kc = one_plant
+        if per_state:
+            plants = _plants(model, n, rng)
+            kc = np.empty((N_CONST, n))
+            for i in range(n):
+                fill_constants(plants[i], kc, i)
+        args = (q[:n], qd[:n], tau[:n], mass[:n], dist, kc)
         got = step(*args, block, motion)
         fresh = step(*args, np.zeros(RK4_SCRATCH), np.zeros(MOTION_SCRATCH))
         assert got[2][1] != OK and got[2][4] != OK and (got[2] == OK).sum() >= n - 2
