@@ -107,37 +107,32 @@ def _pairwise_sum(a):
 
 # One pass over a trial's rows, every column of a row at once: a trial's rows lie a whole log row of all
 # the envs apart (time-major buffers), so a pass per column would fetch each row's cache lines once per
-# column.  Maxima and minima keep a NaN flag beside each accumulator (branch-free selects; a NaN-faithful
-# maximum cannot be vectorised without fastmath); the sums store their terms in row-major order and add
-# them pairwise afterwards, as numpy does.
+# column.  Maxima and minima are one branch-free select each that also takes a NaN and then keeps it
+# (every comparison with NaN is false), which is ``ndarray.max``'s propagation; a separate NaN flag per
+# accumulator cost a load, an or and a store more per value.  The sums store
+# their terms in row-major order and add them pairwise afterwards, as numpy does.
 
 
 @njit(**JIT_OPTIONS)
-def _update_max(hi, nan, j, x):
-    """``hi[j] = max(hi[j], x)``, with ``nan[j]`` set if ``x`` is NaN (``ndarray.max``'s propagation)."""
-    hi[j] = x if x > hi[j] else hi[j]
-    nan[j] |= x != x
+def _update_max(hi, j, x):
+    """``hi[j] = max(hi[j], x)``, NaN once ``x`` was NaN (``ndarray.max``'s propagation)."""
+    h = hi[j]
+    hi[j] = x if (x > h) | (x != x) else h
 
 
 @njit(**JIT_OPTIONS)
 def _update_min(lo, j, x):
-    lo[j] = x if x < lo[j] else lo[j]
+    """``lo[j] = min(lo[j], x)``, NaN once ``x`` was NaN."""
+    low = lo[j]
+    lo[j] = x if (x < low) | (x != x) else low
 
 
 @njit(**JIT_OPTIONS)
-def _finish_max(hi, nan, j, rows):
-    """The maximum of accumulator j: NaN if a value was, 0 for no rows (the metrics' value without steps)."""
+def _finish(acc, j, rows):
+    """Accumulator j's maximum or minimum, 0 for no rows (the metrics' value without steps)."""
     if rows == 0:
         return 0.0
-    return np.nan if nan[j] else hi[j]
-
-
-@njit(**JIT_OPTIONS)
-def _finish_min(lo, nan, j, rows):
-    """The minimum of accumulator j, as :func:`_finish_max`."""
-    if rows == 0:
-        return 0.0
-    return np.nan if nan[j] else lo[j]
+    return acc[j]
 
 
 @njit(**JIT_OPTIONS)
@@ -150,14 +145,13 @@ def _trial_metrics(st, p64, p32, ref, cols, rows, steps, dof, dt, of, oi):
     """
     cq, cqd, cp, crq, crqd, crp = cols[_Q], cols[_QD], cols[_P], cols[_RQ], cols[_RQD], cols[_RP]
     hi = np.full(2 * dof, -np.inf)  # joint errors, then joint-velocity errors
-    nan = np.zeros(2 * dof, dtype=np.bool_)
     sq = np.empty(rows)
     m = -np.inf
     n = 0
     for r in range(rows):
         for c in range(dof):
-            _update_max(hi, nan, c, abs(ref[r, crq + c] - st[r, cq + c]))
-            _update_max(hi, nan, dof + c, abs(ref[r, crqd + c] - st[r, cqd + c]))
+            _update_max(hi, c, abs(ref[r, crq + c] - st[r, cq + c]))
+            _update_max(hi, dof + c, abs(ref[r, crqd + c] - st[r, cqd + c]))
         d0 = ref[r, crp] - st[r, cp]
         d1 = ref[r, crp + 1] - st[r, cp + 1]
         d2 = ref[r, crp + 2] - st[r, cp + 2]
@@ -167,7 +161,7 @@ def _trial_metrics(st, p64, p32, ref, cols, rows, steps, dof, dt, of, oi):
         n += valid
         sq[r] = e * e if valid else 0.0
     for c in range(2 * dof):
-        of[c] = _finish_max(hi, nan, c, rows)
+        of[c] = _finish(hi, c, rows)
     o = 2 * dof
     of[o] = m if n > 0 else np.nan
     of[o + 1] = np.sqrt(_pairwise_sum(sq) / n)
@@ -175,27 +169,26 @@ def _trial_metrics(st, p64, p32, ref, cols, rows, steps, dof, dt, of, oi):
     clat, ct, cpow, cslack = cols[_LAT], cols[_T], cols[_POW], cols[_SLACK]
     # step accumulators: lateral (3), tension (3), power (dof); the tension's minimum at the same index
     shi = np.full(6 + dof, -np.inf)
-    snan = np.zeros(6 + dof, dtype=np.bool_)
     slo = np.full(6 + dof, np.inf)
     flat = np.empty(steps * dof)  # |power|, row major: numpy's order of the energy's sum
     n_slack = 0
     for r in range(steps):
         for c in range(3):
-            _update_max(shi, snan, c, abs(np.float64(p32[r, clat + c])))
+            _update_max(shi, c, abs(np.float64(p32[r, clat + c])))
             t = p64[r, ct + c]
-            _update_max(shi, snan, 3 + c, t)
+            _update_max(shi, 3 + c, t)
             _update_min(slo, 3 + c, t)
         for c in range(dof):
             a = abs(p64[r, cpow + c])
-            _update_max(shi, snan, 6 + c, a)
+            _update_max(shi, 6 + c, a)
             flat[r * dof + c] = a
         n_slack += p32[r, cslack] > 0.0
     for c in range(3):
-        of[o + 2 + c] = _finish_max(shi, snan, c, steps)
-        of[o + 5 + c] = _finish_max(shi, snan, 3 + c, steps)
-        of[o + 8 + c] = _finish_min(slo, snan, 3 + c, steps)
+        of[o + 2 + c] = _finish(shi, c, steps)
+        of[o + 5 + c] = _finish(shi, 3 + c, steps)
+        of[o + 8 + c] = _finish(slo, 3 + c, steps)
     for c in range(dof):
-        of[o + 11 + c] = _finish_max(shi, snan, 6 + c, steps)
+        of[o + 11 + c] = _finish(shi, 6 + c, steps)
     of[3 * dof + 11] = _pairwise_sum(flat) * dt
     oi[0] = steps
     oi[1] = n_slack
@@ -207,21 +200,20 @@ def _rope_metrics(p64, p32, ref, cols, steps, qs_scale, dt, of, oi, o):
     (``snap_events``, ``total_snap_events``), :func:`cpmmc_gym.metrics.rope_metrics`."""
     cs, cn, cpk, crt = cols[_STRETCH], cols[_SNAPS], cols[_PEAK], cols[_RT]
     hi = np.full(6, -np.inf)  # peak tension (3), then the quasi-static tension (3)
-    nan = np.zeros(6, dtype=np.bool_)
     n_slack = np.zeros(3, dtype=np.int64)
     snaps = np.zeros(3, dtype=np.int64)
     for r in range(steps):
         for c in range(3):
             n_slack[c] += p64[r, cs + c] <= 0.0
             snaps[c] += np.int64(p32[r, cn + c])
-            _update_max(hi, nan, c, p64[r, cpk + c])
+            _update_max(hi, c, p64[r, cpk + c])
             # step r's quasi-static tension is reference row r + 1's tension per kg times the load
-            _update_max(hi, nan, 3 + c, ref[r + 1, crt + c] * qs_scale)
+            _update_max(hi, 3 + c, ref[r + 1, crt + c] * qs_scale)
     for c in range(3):
         of[o + c] = n_slack[c] * dt
         oi[2 + c] = snaps[c]
-        of[o + 3 + c] = _finish_max(hi, nan, c, steps)
-        of[o + 7 + c] = _finish_max(hi, nan, 3 + c, steps)
+        of[o + 3 + c] = _finish(hi, c, steps)
+        of[o + 7 + c] = _finish(hi, 3 + c, steps)
     oi[5] = oi[2] + oi[3] + oi[4]
     peak_max = of[o + 3]
     daf_max = -np.inf

@@ -275,6 +275,13 @@ def test_dict_log_nan_behaviour_matches_numpy():
     log["q"][5, 1] = np.nan  # max propagates it
     log["quasi_static_tensions"][:, 2] = 0.0  # no DAF for rope 2
     log["rope_peak_tension"][4, 0] = np.nan
+    # a NaN in the first row, in the middle and in the last, before and after larger and smaller values:
+    # the maxima and the tension's minimum are NaN from then on, whatever follows
+    log["qdot"][0, 2] = np.nan
+    log["cable_tensions"][7, 1] = np.nan  # both the max and the min of cable 1
+    log["lateral_forces"][-1, 0] = np.nan
+    log["actuator_powers"][2, 3] = np.nan  # max_power and energy_used
+    log["q"][6, 0] = 1e9  # a larger value after the NaN of column 1 and before none in column 0
     assert_same_metrics(trial_metrics(log, env.dt), reference_metrics(log, env.dt))
     assert_same_metrics(rope_metrics(log, env.dt), reference_rope_metrics(log, env.dt))
     log["load_position"][:] = np.nan  # all NaN: NaN, with numpy's warnings
