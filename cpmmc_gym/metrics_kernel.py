@@ -105,93 +105,121 @@ def _pairwise_sum(a):
     return vals[0]
 
 
-# One pass over a trial's rows, every column of a row at once: a trial's rows lie a whole log row of all
-# the envs apart (time-major buffers), so a pass per column would fetch each row's cache lines once per
-# column.  Maxima and minima are one branch-free select each that also takes a NaN and then keeps it
-# (every comparison with NaN is false), which is ``ndarray.max``'s propagation; a separate NaN flag per
-# accumulator cost a load, an or and a store more per value.  The sums store
-# their terms in row-major order and add them pairwise afterwards, as numpy does.
+#: trials summarised together, one pass over their rows (a thread's unit of work in the threaded kernel)
+TILE = 32
+
+# The trials of a tile are walked together, row by row: for each instant, every trial of the tile, every
+# column at once.  A trial's rows lie a whole log row of all the envs apart (time-major buffers), so one
+# trial at a time fetched every row from another page, a cache miss the hardware prefetcher cannot
+# foresee; the envs of a tile lie side by side in each row, so a row of the tile is one short contiguous
+# run.  Maxima and minima are one branch-free select each that also takes a NaN and then keeps it (every
+# comparison with NaN is false), which is ``ndarray.max``'s propagation; a separate NaN flag per
+# accumulator cost a load, an or and a store more per value.  The sums store their terms in row-major
+# order and add them pairwise afterwards, as numpy does.
 
 
 @njit(**JIT_OPTIONS)
-def _update_max(hi, j, x):
-    """``hi[j] = max(hi[j], x)``, NaN once ``x`` was NaN (``ndarray.max``'s propagation)."""
-    h = hi[j]
-    hi[j] = x if (x > h) | (x != x) else h
+def _update_max(hi, t, j, x):
+    """``hi[t, j] = max(hi[t, j], x)``, NaN once ``x`` was NaN (``ndarray.max``'s propagation)."""
+    h = hi[t, j]
+    hi[t, j] = x if (x > h) | (x != x) else h
 
 
 @njit(**JIT_OPTIONS)
-def _update_min(lo, j, x):
-    """``lo[j] = min(lo[j], x)``, NaN once ``x`` was NaN."""
-    low = lo[j]
-    lo[j] = x if (x < low) | (x != x) else low
+def _update_min(lo, t, j, x):
+    """``lo[t, j] = min(lo[t, j], x)``, NaN once ``x`` was NaN."""
+    low = lo[t, j]
+    lo[t, j] = x if (x < low) | (x != x) else low
 
 
 @njit(**JIT_OPTIONS)
-def _finish(acc, j, rows):
-    """Accumulator j's maximum or minimum, 0 for no rows (the metrics' value without steps)."""
+def _finish(acc, t, j, rows):
+    """Accumulator ``acc[t, j]``'s maximum or minimum, 0 for no rows (the metrics' value without steps)."""
     if rows == 0:
         return 0.0
-    return acc[j]
+    return acc[t, j]
 
 
 @njit(**JIT_OPTIONS)
-def _trial_metrics(st, p64, p32, ref, cols, rows, steps, dof, dt, of, oi):
-    """The metrics of one trial (no rope ones) into the output rows ``of`` and ``oi``.
+def _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, cols, dof, dt, out_f,
+                  out_i):
+    """The metrics (no rope ones) of trials ``envs[j0:j1]`` into output rows j0..j1-1.
 
-    Instants (``rows`` >= 1): the joint and joint-velocity errors (dof each) and the load error.  Steps
-    (``steps``): the lateral forces (3, absolute), the cable tensions (3, max and min), the actuator powers
-    (dof, absolute; their sum, the energy), the slack count.
+    Instants (``n_state[j]`` >= 1): the joint and joint-velocity errors (dof each) and the load error.
+    Steps (``n_step[j]``): the lateral forces (3, absolute), the cable tensions (3, max and min), the
+    actuator powers (dof, absolute; their sum, the energy), the slack count.  Trials of different lengths
+    may share a tile (envs that ended at different steps): each stops at its own last row.
     """
+    m = j1 - j0
     cq, cqd, cp, crq, crqd, crp = cols[_Q], cols[_QD], cols[_P], cols[_RQ], cols[_RQD], cols[_RP]
-    hi = np.full(2 * dof, -np.inf)  # joint errors, then joint-velocity errors
-    sq = np.empty(rows)
-    m = -np.inf
-    n = 0
-    for r in range(rows):
-        for c in range(dof):
-            _update_max(hi, c, abs(ref[r, crq + c] - st[r, cq + c]))
-            _update_max(hi, dof + c, abs(ref[r, crqd + c] - st[r, cqd + c]))
-        d0 = ref[r, crp] - st[r, cp]
-        d1 = ref[r, crp + 1] - st[r, cp + 1]
-        d2 = ref[r, crp + 2] - st[r, cp + 2]
-        e = np.sqrt((d0 * d0 + d1 * d1) + d2 * d2)  # np.linalg.norm's order
-        valid = e == e  # nanmax and nanmean skip NaN (nanmean counts them as 0 in its sum)
-        m = e if (valid and e > m) else m
-        n += valid
-        sq[r] = e * e if valid else 0.0
-    for c in range(2 * dof):
-        of[c] = _finish(hi, c, rows)
-    o = 2 * dof
-    of[o] = m if n > 0 else np.nan
-    of[o + 1] = np.sqrt(_pairwise_sum(sq) / n)
-    oi[6] = n
     clat, ct, cpow, cslack = cols[_LAT], cols[_T], cols[_POW], cols[_SLACK]
-    # step accumulators: lateral (3), tension (3), power (dof); the tension's minimum at the same index
-    shi = np.full(6 + dof, -np.inf)
-    slo = np.full(6 + dof, np.inf)
-    flat = np.empty(steps * dof)  # |power|, row major: numpy's order of the energy's sum
-    n_slack = 0
-    for r in range(steps):
+    rows_max, steps_max = 0, 0
+    for j in range(j0, j1):
+        rows_max = max(rows_max, n_state[j])
+        steps_max = max(steps_max, n_step[j])
+    hi = np.full((m, 2 * dof), -np.inf)  # per trial: joint errors, then joint-velocity errors
+    load_max = np.full(m, -np.inf)
+    n_valid = np.zeros(m, dtype=np.int64)
+    sq = np.empty((m, rows_max))  # squared load errors, for the RMS
+    for r in range(rows_max):
+        for t in range(m):
+            j = j0 + t
+            if r >= n_state[j]:
+                continue
+            i, tab = envs[j], ref_index[envs[j]]
+            for c in range(dof):
+                _update_max(hi, t, c, abs(ref[tab, r, crq + c] - log_state[r, i, cq + c]))
+                _update_max(hi, t, dof + c, abs(ref[tab, r, crqd + c] - log_state[r, i, cqd + c]))
+            d0 = ref[tab, r, crp] - log_state[r, i, cp]
+            d1 = ref[tab, r, crp + 1] - log_state[r, i, cp + 1]
+            d2 = ref[tab, r, crp + 2] - log_state[r, i, cp + 2]
+            e = np.sqrt((d0 * d0 + d1 * d1) + d2 * d2)  # np.linalg.norm's order
+            valid = e == e  # nanmax and nanmean skip NaN (nanmean counts them as 0 in its sum)
+            load_max[t] = e if (valid and e > load_max[t]) else load_max[t]
+            n_valid[t] += valid
+            sq[t, r] = e * e if valid else 0.0
+    # step accumulators: lateral (3), tension (3), power (dof); the tension's minimum apart
+    shi = np.full((m, 6 + dof), -np.inf)
+    slo = np.full((m, 3), np.inf)
+    flat = np.empty((m, steps_max * dof))  # |power|, row major: numpy's order of the energy's sum
+    n_slack = np.zeros(m, dtype=np.int64)
+    for r in range(steps_max):
+        for t in range(m):
+            j = j0 + t
+            if r >= n_step[j]:
+                continue
+            i = envs[j]
+            for c in range(3):
+                _update_max(shi, t, c, abs(np.float64(log32[r, i, clat + c])))
+                x = log64[r, i, ct + c]
+                _update_max(shi, t, 3 + c, x)
+                _update_min(slo, t, c, x)
+            for c in range(dof):
+                a = abs(log64[r, i, cpow + c])
+                _update_max(shi, t, 6 + c, a)
+                flat[t, r * dof + c] = a
+            n_slack[t] += log32[r, i, cslack] > 0.0
+    o = 2 * dof
+    for t in range(m):
+        j = j0 + t
+        of, oi = out_f[j], out_i[j]
+        of[:] = 0.0
+        oi[:] = 0
+        rows, steps = n_state[j], n_step[j]
+        for c in range(2 * dof):
+            of[c] = _finish(hi, t, c, rows)
+        of[o] = load_max[t] if n_valid[t] > 0 else np.nan
+        of[o + 1] = np.sqrt(_pairwise_sum(sq[t, :rows]) / n_valid[t])
+        oi[6] = n_valid[t]
         for c in range(3):
-            _update_max(shi, c, abs(np.float64(p32[r, clat + c])))
-            t = p64[r, ct + c]
-            _update_max(shi, 3 + c, t)
-            _update_min(slo, 3 + c, t)
+            of[o + 2 + c] = _finish(shi, t, c, steps)
+            of[o + 5 + c] = _finish(shi, t, 3 + c, steps)
+            of[o + 8 + c] = _finish(slo, t, c, steps)
         for c in range(dof):
-            a = abs(p64[r, cpow + c])
-            _update_max(shi, 6 + c, a)
-            flat[r * dof + c] = a
-        n_slack += p32[r, cslack] > 0.0
-    for c in range(3):
-        of[o + 2 + c] = _finish(shi, c, steps)
-        of[o + 5 + c] = _finish(shi, 3 + c, steps)
-        of[o + 8 + c] = _finish(slo, 3 + c, steps)
-    for c in range(dof):
-        of[o + 11 + c] = _finish(shi, 6 + c, steps)
-    of[3 * dof + 11] = _pairwise_sum(flat) * dt
-    oi[0] = steps
-    oi[1] = n_slack
+            of[o + 11 + c] = _finish(shi, t, 6 + c, steps)
+        of[3 * dof + 11] = _pairwise_sum(flat[t, : steps * dof]) * dt
+        oi[0] = steps
+        oi[1] = n_slack[t]
 
 
 @njit(**JIT_OPTIONS)
@@ -199,21 +227,21 @@ def _rope_metrics(p64, p32, ref, cols, steps, qs_scale, dt, of, oi, o):
     """The elastic plant's rope metrics into ``of[o:o + 14]`` (from ``slack_duration``) and ``oi[2:6]``
     (``snap_events``, ``total_snap_events``), :func:`cpmmc_gym.metrics.rope_metrics`."""
     cs, cn, cpk, crt = cols[_STRETCH], cols[_SNAPS], cols[_PEAK], cols[_RT]
-    hi = np.full(6, -np.inf)  # peak tension (3), then the quasi-static tension (3)
+    hi = np.full((1, 6), -np.inf)  # peak tension (3), then the quasi-static tension (3)
     n_slack = np.zeros(3, dtype=np.int64)
     snaps = np.zeros(3, dtype=np.int64)
     for r in range(steps):
         for c in range(3):
             n_slack[c] += p64[r, cs + c] <= 0.0
             snaps[c] += np.int64(p32[r, cn + c])
-            _update_max(hi, c, p64[r, cpk + c])
+            _update_max(hi, 0, c, p64[r, cpk + c])
             # step r's quasi-static tension is reference row r + 1's tension per kg times the load
-            _update_max(hi, 3 + c, ref[r + 1, crt + c] * qs_scale)
+            _update_max(hi, 0, 3 + c, ref[r + 1, crt + c] * qs_scale)
     for c in range(3):
         of[o + c] = n_slack[c] * dt
         oi[2 + c] = snaps[c]
-        of[o + 3 + c] = _finish(hi, c, steps)
-        of[o + 7 + c] = _finish(hi, 3 + c, steps)
+        of[o + 3 + c] = _finish(hi, 0, c, steps)
+        of[o + 7 + c] = _finish(hi, 0, 3 + c, steps)
     oi[5] = oi[2] + oi[3] + oi[4]
     peak_max = of[o + 3]
     daf_max = -np.inf
@@ -231,17 +259,17 @@ def _rope_metrics(p64, p32, ref, cols, steps, qs_scale, dt, of, oi, o):
 
 
 @njit(**JIT_OPTIONS)
-def _one_trial(j, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic, dt,
-               out_f, out_i):
-    """Trial ``envs[j]`` of :func:`batch_trial_metrics` into output row j."""
-    i = envs[j]
-    rt = ref[ref_index[i]]
-    of, oi = out_f[j], out_i[j]
-    of[:] = 0.0
-    oi[:] = 0
-    _trial_metrics(log_state[:, i], log64[:, i], log32[:, i], rt, cols, n_state[j], n_step[j], dof, dt, of, oi)
+def _one_tile(c, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic, dt,
+              out_f, out_i):
+    """Tile c (trials ``envs[c * TILE:(c + 1) * TILE]``) of :func:`batch_trial_metrics` into their output rows."""
+    j0 = c * TILE
+    j1 = min(envs.size, j0 + TILE)
+    _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, cols, dof, dt, out_f, out_i)
     if elastic:
-        _rope_metrics(log64[:, i], log32[:, i], rt, cols, n_step[j], qs_scale[j], dt, of, oi, 3 * dof + 12)
+        for j in range(j0, j1):
+            i = envs[j]
+            _rope_metrics(log64[:, i], log32[:, i], ref[ref_index[i]], cols, n_step[j], qs_scale[j], dt, out_f[j],
+                          out_i[j], 3 * dof + 12)
 
 
 @njit(**JIT_OPTIONS)
@@ -278,21 +306,22 @@ def batch_trial_metrics(envs, n_state, n_step, log_state, log64, log32, ref, ref
     out_i : (M, sum(INT_METRIC_WIDTHS)) int64
         Filled with the :data:`INT_METRICS` (zeros off the elastic plant for the rope counts).
     """
-    for j in range(envs.size):
-        _one_trial(j, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic,
-                   dt, out_f, out_i)
+    for c in range((envs.size + TILE - 1) // TILE):
+        _one_tile(c, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof, elastic,
+                  dt, out_f, out_i)
 
 
 @njit(parallel=True, **JIT_OPTIONS)
 def batch_trial_metrics_threaded(envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof,
                                  elastic, dt, out_f, out_i):
-    """:func:`batch_trial_metrics` with numba's threads over the trials (the native vector env's many trials).
+    """:func:`batch_trial_metrics` with numba's threads over its tiles of :data:`TILE` trials (the native vector
+    env's many trials).
 
     Each trial writes only its own output rows, so the results equal the serial kernel's whatever the
     thread count.  The single env keeps the serial kernel: numba's thread pool is not fork-safe, and
     Gymnasium's ``AsyncVectorEnv`` forks workers that run single envs.
     """
-    for j in prange(envs.size):
-        # np.int64: prange's index is unsigned, and a second type compiles _one_trial twice
-        _one_trial(np.int64(j), envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof,
-                   elastic, dt, out_f, out_i)
+    for c in prange((envs.size + TILE - 1) // TILE):
+        # np.int64: prange's index is unsigned, and a second type compiles _one_tile twice
+        _one_tile(np.int64(c), envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof,
+                  elastic, dt, out_f, out_i)

@@ -144,6 +144,25 @@ def test_vector_env_metrics_match_numpy(case):
         assert_same_metrics(trial_metrics(dict(log), dt), reference_metrics(dict(log), dt))
 
 
+@pytest.mark.parametrize("case", ["rigid", "elastic_luffing"])
+def test_metrics_of_many_trials_over_several_tiles_match_numpy(case):
+    """More ended trials than one tile of the kernel holds, of different lengths within each tile, ending
+    at the same and at different steps."""
+    from cpmmc_gym.metrics_kernel import TILE
+
+    n = 2 * TILE + 5
+    env = gym.make_vec("CPMMC-v0", num_envs=n, vectorization_mode="vector_entry_point", duration=0.6,
+                       payload_masses=np.linspace(2000.0, 4000.0, n), **CASES[case])
+    rng = np.random.default_rng(3)
+    scale = np.where(rng.random(n) < 0.5, 1.0, rng.uniform(-1.0, 5.0, n))  # half track, half end early
+    restart_at = np.where(rng.random(n) < 0.4, rng.integers(1, 12, n), -1)
+    trials = ended_trials(env, gravity_actions(env, n, scale), 130, restart_at=restart_at)
+    assert len(trials) >= n + 2 * TILE
+    assert len({log["tau"].shape[0] for _, log, _ in trials}) >= 4
+    for _, log, met in trials:
+        assert_same_metrics(met, reference_metrics(log, env.unwrapped.dt))
+
+
 @pytest.mark.parametrize("case", ["rigid", "elastic"])
 def test_threaded_metrics_equal_the_serial_kernel_bit_for_bit(case):
     """The vector env's threaded kernel gives the serial kernel's metrics exactly, trials of different lengths."""
