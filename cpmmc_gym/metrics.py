@@ -11,8 +11,6 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
-from operator import itemgetter
-from typing import Callable
 
 import numpy as np
 
@@ -110,28 +108,30 @@ def batch_metrics(columns: LogColumns, dt: float, envs: np.ndarray, n_state: np.
 
 
 @lru_cache(maxsize=None)
-def _plan(dof: int, rope: bool) -> tuple[tuple[str, ...], Callable, int]:
-    """The metric keys in the dict's order, a getter of their values from a row of float outputs followed
-    by its int outputs (lists: slices), and the index of ``valid_load_errors`` in that row."""
-    spans, start = {}, 0
-    for names, widths in ((FLOAT_METRICS, float_metric_widths(dof)), (INT_METRICS, INT_METRIC_WIDTHS)):
+def _plan(dof: int, rope: bool) -> tuple[tuple[str, ...], tuple[tuple[int, slice | int], ...], int]:
+    """The metric keys in the dict's order; per key, its block (0: the float outputs, 1: the int outputs)
+    and column (lists: a slice); and the column of ``valid_load_errors`` in the int outputs."""
+    spans = {}
+    for block, (names, widths) in enumerate(((FLOAT_METRICS, float_metric_widths(dof)),
+                                             (INT_METRICS, INT_METRIC_WIDTHS))):
+        start = 0
         for name, w in zip(names, widths):
-            spans[name] = slice(start, start + w) if name in _LIST_KEYS else start
+            spans[name] = (block, slice(start, start + w) if name in _LIST_KEYS else start)
             start += w
     keys = _KEYS + (_ROPE_KEYS if rope else ())
-    return keys, itemgetter(*(spans[key] for key in keys)), spans["valid_load_errors"]
+    return keys, tuple(spans[key] for key in keys), spans["valid_load_errors"][1]
 
 
 def _metric_dicts(out_f: np.ndarray, out_i: np.ndarray, dof: int, rope: bool) -> list[dict]:
     """The metric dicts (lists, floats and ints) of the core's output rows."""
-    keys, values, valid = _plan(dof, rope)
-    out = []
-    for row in map(list.__add__, out_f.tolist(), out_i.tolist()):
-        if row[valid] == 0:  # numpy's nanmax and nanmean warn about an all-NaN load error
-            warnings.warn("All-NaN slice encountered", RuntimeWarning, stacklevel=3)
-            warnings.warn("Mean of empty slice", RuntimeWarning, stacklevel=3)
-        out.append(dict(zip(keys, values(row))))
-    return out
+    keys, columns, valid = _plan(dof, rope)
+    for _ in range(int(np.count_nonzero(out_i[:, valid] == 0))):
+        # numpy's nanmax and nanmean warn about an all-NaN load error
+        warnings.warn("All-NaN slice encountered", RuntimeWarning, stacklevel=3)
+        warnings.warn("Mean of empty slice", RuntimeWarning, stacklevel=3)
+    # each key's values of all trials at once (one tolist per key, not per trial and key)
+    values = [(out_i if block else out_f)[:, column].tolist() for block, column in columns]
+    return [dict(zip(keys, row)) for row in zip(*values)]
 
 
 def trial_metrics(log: Mapping, dt: float) -> dict:
