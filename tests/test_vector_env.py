@@ -153,6 +153,32 @@ def test_autoreset_is_next_step():
     assert (infos["k"] == 1).all() and np.isfinite(rew).all() and (rew != 0).all()
 
 
+@pytest.mark.parametrize("enabled", [True, False])
+def test_a_trial_end_leaves_the_garbage_collector_as_it_found_it(enabled):
+    """The end of a trial pauses Python's collector while it builds its logs; it restores the caller's
+    setting, also when the build raises."""
+    import gc
+
+    from cpmmc_gym.envs import vector_env
+
+    venv = make_vec(3, duration=0.02)
+    venv.reset(seed=0)
+    A = np.tile(venv.model.gravity_vector(venv.joint_reference.q[0]), (3, 1))
+    (gc.enable if enabled else gc.disable)()
+    try:
+        for _ in range(2):
+            *_, trunc, infos = venv.step(A)
+        assert trunc.all() and infos["_trial_log"].all()
+        assert gc.isenabled() is enabled
+        with pytest.raises(RuntimeError, match="inside"):
+            with vector_env._collector_paused():
+                assert not gc.isenabled()
+                raise RuntimeError("inside")
+        assert gc.isenabled() is enabled
+    finally:
+        gc.enable()
+
+
 def test_trial_indices_and_reset_options():
     venv = make_vec(3, duration=0.02)
     assert (venv.reset(seed=0)[1]["trial"] == 0).all()

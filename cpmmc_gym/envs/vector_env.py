@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
@@ -461,6 +463,10 @@ class CPMMCVectorEnv(VectorEnv):
 
     def _trial_logs(self, ended: np.ndarray) -> dict:
         """``trial_log`` and ``trial_metrics`` object arrays (with masks) for the envs that just ended."""
+        with _collector_paused():
+            return self._build_trial_logs(ended)
+
+    def _build_trial_logs(self, ended: np.ndarray) -> dict:
         s = self.setup
         idx = np.flatnonzero(ended)
         k = self._k[idx]
@@ -553,6 +559,26 @@ class CPMMCVectorEnv(VectorEnv):
             infos["rope_slack"] = infos["rope_stretch"] <= 0.0
             infos["_rope_slack"] = self._all_true
         return obs, infos
+
+
+@contextmanager
+def _collector_paused():
+    """Python's cyclic garbage collector paused while a trial end builds its logs and metrics.
+
+    An end of a thousand trials makes some ten thousand containers (logs, dicts, lists) at once, none of
+    them in a reference cycle.  With the collector running, the collections their own allocations trigger
+    find them all alive and promote them to the oldest generation, and every few ends that growth sets off
+    a full collection of every object of the process (tens of ms).  Paused, they reach the caller in the
+    youngest generation and are freed by reference counting when the caller drops them.  A collector the
+    caller had disabled stays disabled.
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 #: (N, width) ``infos`` entries of the vector env: column blocks of its info record
