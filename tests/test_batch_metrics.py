@@ -228,6 +228,56 @@ def test_vector_env_logs_are_read_only_and_kept():
 
 
 
+def test_trials_that_all_end_together_hand_their_buffers_to_the_logs_and_reuse_them_once_dropped():
+    """When every env ends at the same step the logs view the env's log buffers (no copy) and the env goes
+    on in spare ones; the buffers come back into use only once no log views them.  A kept log equals
+    what it held at its end after later trials, and equals the log of the same trial ended beside an env
+    that did not end (then its rows are copied)."""
+    import gc
+
+    n = 5
+    env = gym.make_vec("CPMMC-v0", num_envs=n, vectorization_mode="vector_entry_point", duration=0.05,
+                       payload_masses=np.linspace(2500.0, 3500.0, n))
+    u = env.unwrapped
+    actions = gravity_actions(env, n, np.ones(n))
+    env.reset(seed=0)
+
+    def run_trial():
+        for _ in range(20):
+            *_, infos = env.step(actions)
+            if "trial_log" in infos:
+                return infos
+        raise AssertionError("no trial ended")
+
+    first_buffer = u._log_state
+    kept = run_trial()["trial_log"][2]  # trial 0: its buffers go to the logs
+    kept_q = np.array(kept["q"], copy=True)
+    assert np.shares_memory(kept["q"], first_buffer) and u._log_state is not first_buffer
+    second_buffer = id(u._log_state)  # an id: a reference held here would keep the buffer from reuse
+    run_trial()  # trial 1 into new buffers (the first ones are viewed by `kept`); its logs dropped at once
+    gc.collect()
+    run_trial()  # trial 2: the buffers of trial 1 are free again, trial 3 runs in them
+    assert id(u._log_state) == second_buffer
+    for _ in range(3):
+        run_trial()
+    np.testing.assert_array_equal(kept["q"], kept_q)  # later trials never wrote into a log's buffer
+    assert u._log_state is not first_buffer
+    # the same first trial, one env restarted meanwhile (no common end: the rows are copied)
+    other = gym.make_vec("CPMMC-v0", num_envs=n, vectorization_mode="vector_entry_point", duration=0.05,
+                         payload_masses=np.linspace(2500.0, 3500.0, n))
+    other.reset(seed=0)
+    for k in range(20):
+        if k == 2:
+            other.unwrapped.reset_envs(np.arange(n) == 4)
+        *_, infos = other.step(actions)
+        if "trial_log" in infos:
+            break
+    assert infos["_trial_log"][2] and not infos["_trial_log"][4]
+    copied = infos["trial_log"][2]
+    assert not np.shares_memory(copied["q"], other.unwrapped._log_state)
+    assert copied == kept
+
+
 def test_a_log_read_only_after_later_trials_holds_its_trial_and_pickles_alone():
     """A log's arrays are made on first access (TrialLog): each env's log first read after more trials ran
     in the same buffers equals the same env's log of an identical run read at once (the envs' loads differ,

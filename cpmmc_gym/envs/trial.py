@@ -94,7 +94,8 @@ class TrialLog(Mapping):
     object travels whole, in an object array.  ``dict(log)`` gives a dict.
 
     The per-step arrays are views of the rows copied for the envs that ended
-    at the same step, made on first access (``_rows``): a vector env ending
+    at the same step (or, when all of a vector env's envs ended together, of
+    the log buffers it gave them), made on first access (``_rows``): a vector env ending
     a thousand trials at once would otherwise spend most of its end-of-trial
     time making views nobody reads.  Pickling sends the values, not the rows.
     """
@@ -514,7 +515,7 @@ ONE_ENV = np.zeros(1, dtype=np.int64)
 def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarray, log32: np.ndarray,
                      envs: np.ndarray, k: np.ndarray, termination_reasons, trials, payload_masses,
                      ref_tables=None, plant_masses=None, times: np.ndarray | None = None,
-                     extras=None) -> list[TrialLog]:
+                     extras=None, give_buffers: bool = False) -> list[TrialLog]:
     """The :class:`TrialLog` of the trials of the envs ``envs`` from their log buffers, env ``envs[j]`` up to
     step ``k[j]``.  One implementation for the single and the vector env.
 
@@ -537,12 +538,17 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
         The control instants (default: the setup's).
     extras : sequence of M dicts, optional
         More entries for each log.
+    give_buffers : bool
+        The caller gives the buffers to the logs and writes into them no more (the vector env, when all
+        its envs end at the same step, goes on in spare buffers): the logs view the buffers' rows instead
+        of a copy of them.
 
     Returns
     -------
     list of TrialLog
         Every array of a log is a read-only view: of one copy of the rows of the envs that ended at the
-        same step (taken at once, so later trials never change it) or of the reference table.
+        same step (taken at once, so later trials never change it), of the given buffers, or of the
+        reference table.
 
     Notes
     -----
@@ -566,7 +572,8 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
     logs = [None] * envs.size
     for kk, group in groups.items():
         rows = envs[group]
-        ls, lp, l32 = (_rows_copy(buf, rows, n) for buf, n in ((log_state, kk + 1), (log64, kk), (log32, kk)))
+        ls, lp, l32 = (_rows_copy(buf, rows, n, give_buffers)
+                       for buf, n in ((log_state, kk + 1), (log64, kk), (log32, kk)))
         # each log's step arrays: (block, column) of the group's copied rows, viewed on first access
         from_rows = {"q": (ls, q), "qdot": (ls, qdot), "load_position": (ls, pos), "tau": (lp, tau),
                      "tau_disturbance": (lp, dist), "cable_tensions": (lp, tension), "lateral_forces": (l32, lateral),
@@ -613,14 +620,15 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _rows_copy(buffer: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
+def _rows_copy(buffer: np.ndarray, rows: np.ndarray, n: int, given: bool = False) -> np.ndarray:
     """A read-only copy of the first ``n`` steps of envs ``rows`` of a time-major (K, N, .) buffer, as an
-    (m, n, .) view (one env: a slice's copy, cheaper than fancy indexing)."""
-    if rows.size == 1:
+    (m, n, .) view (one env: a slice's copy, cheaper than fancy indexing).  A ``given`` buffer's rows of
+    all its envs are viewed, not copied."""
+    if rows.size == 1 and not given:
         i = int(rows[0])
         return _read_only(buffer[:n, i : i + 1].copy().transpose(1, 0, 2))
-    if rows.size == buffer.shape[1] and np.array_equal(rows, np.arange(rows.size)):  # all envs: one block copy
-        return _read_only(buffer[:n].copy().transpose(1, 0, 2))
+    if rows.size == buffer.shape[1] and np.array_equal(rows, np.arange(rows.size)):  # all envs: one block
+        return _read_only((buffer[:n] if given else buffer[:n].copy()).transpose(1, 0, 2))
     return _read_only(buffer[:n, rows].transpose(1, 0, 2))
 
 

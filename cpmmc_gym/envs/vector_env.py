@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import sys
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Callable
 
@@ -69,7 +70,7 @@ class CPMMCVectorEnv(VectorEnv):
     | `nominal_params` | CPMMCParams | None | as in :class:`CPMMCEnv`; each env's nominal load is its plant load times `nominal_params.payload_mass / params.payload_mass` |
     | `payload_mass_range` | tuple | None | `(low, high)` [kg]: each env draws its load uniformly from `self.np_random` at every reset (domain randomisation); None: every env uses `payload_mass` |
     | `payload_masses` | array | None | fixed per-env masses, shape (N,) [kg] (exclusive with the range) |
-    | `record_log` | bool | True | keep each env's trial log, preallocated (N (K + 1) (5 dof + 19) floats: about 160 MB for N = 1024, K = 400) and deliver `trial_log` / `trial_metrics` at its trial's end |
+    | `record_log` | bool | True | keep each env's trial log, preallocated (N (K + 1) (5 dof + 19) floats: about 160 MB for N = 1024, K = 400) and deliver `trial_log` / `trial_metrics` at its trial's end; when all envs end at the same step their logs get these buffers, not a copy, and the env goes on in a second set (reused once those logs are dropped): up to twice that memory |
     | `copy` | bool | True | as Gymnasium's vector envs: return copies (obs, rewards, flags and every `infos` array are fresh and never change); False: return the env's own preallocated buffers, valid until the next `step`, `reset` or `reset_envs` overwrites them (no per-step allocation; for adapters that read or copy what they need at once) |
     | `max_episode_steps` | int | None | truncate after this many steps (at most `duration / dt`; `gym.make_vec(..., max_episode_steps=n)` passes it) |
     | `render_mode` | str | None | must be None (no rendering) |
@@ -299,6 +300,7 @@ class CPMMCVectorEnv(VectorEnv):
         self._log_state = np.zeros((K + 1, N, lay.width(s.state_layout)))
         self._log64 = np.zeros((max(K, 1), N, lay.width(s.log_step64_layout)))
         self._log32 = np.zeros((max(K, 1), N, lay.width(s.log_step32_layout)), dtype=np.float32)
+        self._spare_logs = None  # the buffers last given to the logs of an end of all envs (_hand_off_logs)
         # each chunk's block scratch of the chunk kernels, zeros once, kept from step to step (rk4_chunk)
         n_chunks = -(-N // tr.CHUNK)
         self._block_scratch = np.zeros((n_chunks, ELASTIC_SCRATCH if s.elastic else RK4_SCRATCH))
@@ -472,11 +474,14 @@ class CPMMCVectorEnv(VectorEnv):
         k = self._k[idx]
         tasks = None if self.task_source is None else [self._task_tables[i] for i in idx]
         # the task envs' logs view each trial's own table: the next trial overwrites the env's rows of self._ref
+        # all envs ended at the same step: their logs get the buffers themselves, the next trials spare ones
+        give = idx.size == self.num_envs and bool(np.all(k == k[0]))
         logs = build_trial_logs(
             s, self._log_state, self._log64, self._log32, idx, k, self._reasons[idx], self._trial[idx],
             self._nominal_mass[idx], ref_tables=None if tasks is None else [t.ref_table for t in tasks],
             plant_masses=self._mass[idx], times=self._times,
             extras=None if tasks is None else [{"task": t.task.to_dict(), "task_index": t.index} for t in tasks],
+            give_buffers=give,
         )
         metrics = batch_metrics(s.log_columns, self.dt, idx, k + 1, k, self._log_state, self._log64, self._log32,
                                 self._ref, self._ref_index, self._mass[idx], threaded=True)
@@ -485,8 +490,26 @@ class CPMMCVectorEnv(VectorEnv):
         for i, log, met in zip(idx.tolist(), logs, metrics):
             log_arr[i] = log
             met_arr[i] = met
+        if give:
+            self._hand_off_logs()
         return {"trial_log": log_arr, "_trial_log": ended.copy(), "trial_metrics": met_arr,
                 "_trial_metrics": ended.copy()}
+
+    def _hand_off_logs(self) -> None:
+        """Go on in spare log buffers: the current ones now belong to the logs of the trials just ended.
+
+        The spares are the buffers given at the end before, once no log views them any more (an RL loop
+        drops its logs; a log kept forever keeps its buffers), else new ones.  So a run of trials that
+        all end together never copies its logs, where the copy of every env's rows cost as much as a
+        few dozen steps.
+        """
+        given = (self._log_state, self._log64, self._log32)
+        spare = self._spare_logs
+        if spare is None or any(n > _OWN_REFERENCES for n in _reference_counts(spare)):
+            spare = tuple(np.empty_like(b) for b in given)  # every row is written before a log reads it
+        self._spare_logs = given
+        self._log_state, self._log64, self._log32 = spare
+        self._build_views()
 
     @property
     def states(self) -> tuple[np.ndarray, np.ndarray]:
@@ -559,6 +582,16 @@ class CPMMCVectorEnv(VectorEnv):
             infos["rope_slack"] = infos["rope_stretch"] <= 0.0
             infos["_rope_slack"] = self._all_true
         return obs, infos
+
+
+def _reference_counts(arrays: tuple) -> list[int]:
+    """Each array's reference count, in the one way :data:`_OWN_REFERENCES` was measured."""
+    return [sys.getrefcount(a) for a in arrays]
+
+
+#: the count of an array held by nothing but a tuple, as :func:`_reference_counts` sees it: a log buffer
+#: with more is viewed by a log (every numpy view holds a reference to the array that owns its memory)
+_OWN_REFERENCES = max(_reference_counts((np.empty(1),)))
 
 
 @contextmanager
