@@ -386,7 +386,7 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, p_index,
 def vector_step_kernel(
     actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p, p_index, actuated,
     settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated, truncated, slack, clipped, codes,
-    record, log_state, log64, log32, block_scratch, motion_scratch, rope=None,
+    record, log_state, log64, log32, block_scratch, motion_scratch, rope, obs_out, info_out,
 ):
     """One step of N envs with Gymnasium's NEXT_STEP autoreset: the whole vector env's step in one call.
 
@@ -404,7 +404,10 @@ def vector_step_kernel(
     (N,) bool, ``codes`` (N,) int64.  ``block_scratch`` (n_chunks, RK4_SCRATCH or, on the elastic
     plant, ELASTIC_SCRATCH) and ``motion_scratch`` (n_chunks, MOTION_SCRATCH): each chunk's block
     scratch of the chunk kernels, zeros when the env is made and kept from step to step (see
-    :func:`cpmmc_gym.integrator.rk4_chunk`), so a step allocates no block.
+    :func:`cpmmc_gym.integrator.rk4_chunk`), so a step allocates no block.  ``obs_out`` and
+    ``info_out``, when they have N rows (zero rows: none), receive a copy of each env's observation and
+    info record as its chunk finishes, while the rows are still in that thread's cache: the vector env's
+    ``copy=True`` outputs, which a copy after the call made in one thread from memory.
 
     Returns the number of envs that ended, or -1 (and nothing is changed)
     if an action is not finite.  Threads run over chunks of :data:`CHUNK`
@@ -432,7 +435,19 @@ def vector_step_kernel(
             terminated, truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch[c],
             motion_scratch[c], rope,
         )
+        if info_out.shape[0] > 0:
+            _copy_out(c * CHUNK, min(n, (c + 1) * CHUNK), obs, info, obs_out, info_out)
     return n_ended
+
+
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
+def _copy_out(c0, c1, obs, info, obs_out, info_out):
+    """Rows c0 .. c1 - 1 of ``obs`` and ``info`` into ``obs_out`` and ``info_out``."""
+    for i in range(c0, c1):
+        for j in range(obs.shape[1]):
+            obs_out[i, j] = obs[i, j]
+        for j in range(info.shape[1]):
+            info_out[i, j] = info[i, j]
 
 
 @njit(**ENV_JIT_OPTIONS)

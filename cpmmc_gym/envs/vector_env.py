@@ -306,6 +306,7 @@ class CPMMCVectorEnv(VectorEnv):
         self._block_scratch = np.zeros((n_chunks, ELASTIC_SCRATCH if s.elastic else RK4_SCRATCH))
         self._motion_scratch = np.zeros((n_chunks, MOTION_SCRATCH))
         self._threads_args = None
+        self._no_copy_out = (np.empty((0, self._obs.shape[1]), self._obs.dtype), np.empty((0, self._info.shape[1])))
         self._build_views()
 
     # ------------------------------------------------------------------ API
@@ -444,7 +445,10 @@ class CPMMCVectorEnv(VectorEnv):
                 a[run] = self._actuators.apply(a[run], qdot[run], index=run)
             else:
                 a = self._actuators.apply(a, qdot)
-        n_ended = tr.vector_step_kernel(a, *self._step_args)
+        # copy=True: the kernel copies each chunk's observations and info rows out as it finishes them
+        obs_out, info_out = ((np.empty_like(self._obs), np.empty_like(self._info)) if self.copy
+                             else self._no_copy_out)
+        n_ended = tr.vector_step_kernel(a, *self._step_args, obs_out, info_out)
         if n_ended < 0:
             as_action_array(actions, self._action_shape, "actions")  # raises, naming the envs
             raise ValueError("actions must be finite [N m, N]")
@@ -456,7 +460,7 @@ class CPMMCVectorEnv(VectorEnv):
                 self._reasons[i] = termination_reason(int(self._codes[i]))
             if self.record_log:
                 logs = self._trial_logs(ended)
-        obs, infos = self._outputs(stepped=True)
+        obs, infos = self._outputs(stepped=True, obs=obs_out, info=info_out)
         if logs is not None:
             infos.update(logs)
         if self.copy:
@@ -553,11 +557,14 @@ class CPMMCVectorEnv(VectorEnv):
             views["_" + key] = self._all_true
         return views
 
-    def _outputs(self, stepped: bool = False) -> tuple[np.ndarray, dict]:
-        """The observations and the ``infos`` now, under the ``copy`` policy (``stepped``: after a step)."""
+    def _outputs(self, stepped: bool = False, obs: np.ndarray | None = None,
+                 info: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+        """The observations and the ``infos`` now, under the ``copy`` policy (``stepped``: after a step;
+        ``obs`` and ``info``: copies the step kernel made, used under ``copy=True``)."""
         if self.copy:
-            obs = self._obs.copy()
-            infos = self._info_views(self._info.copy(), self._k.copy(), self._trial.copy(), self._slack.copy(),
+            obs = self._obs.copy() if obs is None else obs
+            info = self._info.copy() if info is None else info
+            infos = self._info_views(info, self._k.copy(), self._trial.copy(), self._slack.copy(),
                                      self._clipped.copy(), self._reasons.copy())
         else:
             obs = self._obs
