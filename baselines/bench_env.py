@@ -22,7 +22,11 @@ summarised by the median over repeats:
   process and the vector env at N = 1024 in each child, beside the rigid ones.
 
 Every env resets when its episode ends; resets (and CPMMC's end-of-trial log
-and metrics) are inside the timing.  The issue's targets are printed beside
+and metrics) are inside the timing.  A vector env's block is a whole number
+of its trial periods (the steps from one end of all its trials to the next
+under the constant action), so that every block holds its share of the
+ends: with blocks shorter than a trial (N = 16384) the median over blocks
+would leave the ends out.  The issue's targets are printed beside
 the measurements: single env >= 1.0x Pendulum-v1; rigid vector env at
 N = 1024, record_log on, >= 5 M env-steps/s and >= 20x the single env.
 """
@@ -94,7 +98,18 @@ class VectorBench:
         G = u.model.gravity_vector(u.joint_reference.q[0]).astype(np.float32)
         self.action = np.ascontiguousarray(np.tile(G, (num_envs, 1)))
         self.envs_per_step = num_envs
-        self.block(3)
+        self.period = self._trial_period()
+
+    def _trial_period(self) -> int:
+        """Steps from one end of the trials to the next (all envs start together and end together here)."""
+        ends = []
+        for k in range(10 * self.env.unwrapped.n_steps + 10):
+            _, _, term, trunc, _ = self.env.step(self.action)
+            if term.any() or trunc.any():
+                ends.append(k)
+                if len(ends) == 2:
+                    return ends[1] - ends[0]
+        raise RuntimeError(f"{self.name}: no two trial ends within {k + 1} steps")
 
     def block(self, n: int) -> float:
         env, a = self.env, self.action
@@ -150,6 +165,8 @@ def calibrate(bench, target_s: float) -> int:
 def measure(benches, repeats: int, block: float) -> dict[str, list[float]]:
     """Env-steps/s of every bench in each of ``repeats`` interleaved repeats."""
     sizes = [calibrate(b, block) for b in benches]
+    # a vector block: a whole number of trial periods, at least one (the ends' share in every block)
+    sizes = [max(1, round(n / b.period)) * b.period if hasattr(b, "period") else n for b, n in zip(benches, sizes)]
     rates: dict[str, list[float]] = {b.name: [] for b in benches}
     for _ in range(repeats):
         for b, n in zip(benches, sizes):
