@@ -504,8 +504,8 @@ class CPMMCVectorEnv(VectorEnv):
 
         The spares are the buffers given at the end before, once no log views them any more (an RL loop
         drops its logs; a log kept forever keeps its buffers), else new ones.  So a run of trials that
-        all end together never copies its logs, where the copy of every env's rows cost as much as a
-        few dozen steps.
+        all end together never copies its logs: a copy of every env's rows is a pass over the whole
+        buffers, page faults included, at every end.
         """
         given = (self._log_state, self._log64, self._log32)
         spare = self._spare_logs
@@ -608,9 +608,9 @@ def _collector_paused():
     An end of a thousand trials makes some ten thousand containers (logs, dicts, lists) at once, none of
     them in a reference cycle.  With the collector running, the collections their own allocations trigger
     find them all alive and promote them to the oldest generation, and every few ends that growth sets off
-    a full collection of every object of the process (tens of ms).  Paused, they reach the caller in the
-    youngest generation and are freed by reference counting when the caller drops them.  A collector the
-    caller had disabled stays disabled.
+    a full collection of every object of the process, which costs more than the end itself.  Paused, they
+    reach the caller in the youngest generation and are freed by reference counting when the caller drops
+    them.  A collector the caller had disabled stays disabled.
     """
     was_enabled = gc.isenabled()
     gc.disable()
