@@ -38,6 +38,9 @@ def quick_run(tmp_path_factory):
 def test_quick_run_writes_metrics_with_required_keys(quick_run):
     out, metrics = quick_run
     assert metrics["seed"] == 3 and metrics["quick"] is True
+    # the code that made them: HEAD of this checkout (None outside a git checkout)
+    assert metrics["git_commit"] is None or len(metrics["git_commit"]) == 40
+    assert metrics["git_dirty"] in (None, True, False)
     assert set(metrics["configurations"]) == {"paper", "plant", "plant_elastic"}
     for cfg in metrics["configurations"].values():
         assert set(cfg["payloads"]) == {"3000", "7000", "10000"}

@@ -7,6 +7,7 @@ import os
 import sys
 from dataclasses import asdict, dataclass
 
+from ..generalisation import git_metadata
 from . import studies
 from .claims import checks
 from .configs import COMPARE_TRIAL, CONFIGURATIONS, ENV_KWARGS, PAYLOADS
@@ -135,4 +136,5 @@ def build_metrics(command: str, run: RunSettings, summaries: dict, study_rows: d
         **study_rows,
         "cpu_count": os.cpu_count(),
         "numba_cache": numba_cache_state(),
+        **git_metadata(),  # the code that made the results
     }
