@@ -421,8 +421,7 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps, b) -> 
         unused columns of a last, partial block, and the step never writes those rows.  So a
         caller may reuse one scratch for all its calls of one model (``actuated``) that all
         pass a disturbance array or all pass None: the vector env keeps one per chunk of envs,
-        and a step allocates nothing (``np.zeros`` of a block is a 64 kB memset, about 0.1 us
-        per state).
+        and a step allocates nothing (``np.zeros`` of a block is a 64 kB memset per call).
     """
     w = SIMD_WIDTH
     n_cols = x.shape[1]

@@ -63,8 +63,9 @@ from ..finite import is_finite
 from ..status import INVALID_ACTION, OK
 from .layouts import (
     C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, ENV_NO_REFCOUNT_OPTIONS,
-    I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T, I_TENSION_MARGIN, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL, S_MIN_TENSION, S_R_EFFORT,
-    S_R_LATERAL, S_R_SLEWING, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK, info_record_widths, reference_widths,
+    I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T, I_TENSION_MARGIN, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL,
+    S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_SLEWING, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK,
+    info_record_widths, reference_widths,
 )
 from .plant import (
     dist_sample, elastic_initial_stretch, elastic_load_state, elastic_plant_step, elastic_report, elastic_restore,
@@ -607,7 +608,9 @@ def _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref
     i_max_err = info_offsets(dof)[3] + I_EPISODE_MAX_LOAD_ERROR
     o_sc = info_offsets(dof)[1] + 3 * dof + 6
     shared = p.shape[0] == 1
-    kc = plant_constants(p_c)
+    if rope is not None:  # the elastic report's constants (numba prunes this branch on the rigid plant)
+        kc = plant_constants(p_c)
+        e_c = rope_constants(rope)
     n_ended = 0
     for i in range(c0, c1):
         if pending[i]:
@@ -636,7 +639,7 @@ def _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref
                 (ropes[ROPE_SNAPS, 0, col], ropes[ROPE_SNAPS, 1, col], ropes[ROPE_SNAPS, 2, col]),
             )
             restored = elastic_restore(x, v, _load_column(state, 0, i, dof), _load_column(state, 1, i, dof), step,
-                                       mass[i], kc, rope_constants(rope), actuated)
+                                       mass[i], kc, e_c, actuated)
             motion = _motion_column(end, col)
             res = elastic_report(dist_sample(dist, dist_index[i], rows * ki, actuated), restored, motion[2],
                                  motion[3])
