@@ -66,7 +66,7 @@ import numpy as np
 
 from numba import njit, prange
 
-from .finite import is_finite
+from .finite import all_finite9, is_finite
 from ._jit import FAST_JIT_OPTIONS
 from .status import SINGULAR_MASS_MATRIX
 from .fast_trig import sincos, sqrt
@@ -204,45 +204,56 @@ def _crane_kinematics(phi, lc, phid, lcd, psi, ox, oy, k, actuated):
 
 @njit(**_LLVM_INLINE)
 def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
-    """Hanging root P of |P - A_i| = l_i (eqs. 15-31), the same steps and checks as
-    :func:`cpmmc_gym.kinematics.trilaterate`, with selects for the status.
+    """Hanging root P of |P - A_i| = l_i (s. 4.1), with the checks of
+    :func:`cpmmc_gym.kinematics.trilaterate` in its order, as selects.
+
+    The same point by a shorter route than the tip frame of eqs. 15-31
+    (docs/model.md s. 9.4): with e1 = A_1 - A_0, e2 = A_2 - A_0 and
+    p = P - A_0, subtracting the spheres gives the planes e1 . p = beta1,
+    e2 . p = beta2, so p = u + t n with n = e1 x e2,
+    u = (beta1 e2 x n + beta2 n x e1) / |n|^2 in the tips' plane and
+    t^2 |n|^2 = l_1^2 - |u|^2 =: z2, the squared height of P over that
+    plane (the frame's z^2).  One division and one square root, where the
+    frame needs three and three, on a shorter chain of dependent
+    operations.  The checks are those of the frame in its quantities:
+    |A_1 - A_0| = 0 or j < 1e-6 d (j d = |n|, d = |e1|) collinear, z2 not
+    finite, z2 < 0 no root, |z| < tol min l_i in the plane.
+    ``tests/test_closed_form.py`` checks it against
+    :func:`~cpmmc_gym.kinematics.trilaterate`.
 
     Returns (P_x, P_y, P_z, status).
     """
-    ax = b0 - a0
-    ay = b1 - a1
-    az = b2 - a2
-    d = sqrt(ax * ax + ay * ay + az * az)
-    ex0 = ax / d
-    ex1 = ay / d
-    ex2 = az / d
-    bx = c0 - a0
-    by = c1 - a1
-    bz = c2 - a2
-    i_ = ex0 * bx + ex1 * by + ex2 * bz
-    cx = bx - i_ * ex0
-    cy = by - i_ * ex1
-    cz = bz - i_ * ex2
-    j_ = sqrt(cx * cx + cy * cy + cz * cz)
-    ey0 = cx / j_
-    ey1 = cy / j_
-    ey2 = cz / j_
-    ez0 = ex1 * ey2 - ex2 * ey1
-    ez1 = ex2 * ey0 - ex0 * ey2
-    ez2 = ex0 * ey1 - ex1 * ey0
-    x = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d)
-    y = (l1 * l1 - l3 * l3 + i_ * i_ + j_ * j_) / (2.0 * j_) - i_ * x / j_
-    z2 = l1 * l1 - x * x - y * y
-    zabs = sqrt(z2)
-    z = _where(ez2 > 0.0, -zabs, zabs)  # the root whose offset along the plane normal points down
+    e1x = b0 - a0
+    e1y = b1 - a1
+    e1z = b2 - a2
+    e2x = c0 - a0
+    e2y = c1 - a1
+    e2z = c2 - a2
+    nx = e1y * e2z - e1z * e2y  # n = e1 x e2, the normal of the tips' plane
+    ny = e1z * e2x - e1x * e2z
+    nz = e1x * e2y - e1y * e2x
+    n2 = nx * nx + ny * ny + nz * nz
+    e1_sq = e1x * e1x + e1y * e1y + e1z * e1z
+    l1_sq = l1 * l1
+    beta1 = 0.5 * (e1_sq + l1_sq - l2 * l2)
+    beta2 = 0.5 * (e2x * e2x + e2y * e2y + e2z * e2z + l1_sq - l3 * l3)
+    inv_n2 = 1.0 / n2
+    # u = (beta1 e2 x n + beta2 n x e1) / |n|^2: P's foot in the tips' plane, from A_0
+    ux = (beta1 * (e2y * nz - e2z * ny) + beta2 * (ny * e1z - nz * e1y)) * inv_n2
+    uy = (beta1 * (e2z * nx - e2x * nz) + beta2 * (nz * e1x - nx * e1z)) * inv_n2
+    uz = (beta1 * (e2x * ny - e2y * nx) + beta2 * (nx * e1y - ny * e1x)) * inv_n2
+    z2 = l1_sq - (ux * ux + uy * uy + uz * uz)
+    t_abs = sqrt(z2 * inv_n2)
+    t = _where(nz > 0.0, -t_abs, t_abs)  # the root whose offset along the plane normal points down
     lmin = min(l1, min(l2, l3))
+    z_min = tol * lmin
     # the first failing check wins, as in the sequential kernel: assign in reverse order
-    code = _where(zabs < tol * lmin, LOAD_IN_TIP_PLANE, OK)
+    code = _where(z2 < z_min * z_min, LOAD_IN_TIP_PLANE, OK)  # |z| < tol min l_i
     code = _where(z2 < 0.0, NO_INTERSECTION, code)
     code = _where(is_finite(z2), code, NON_FINITE)
-    code = _where(j_ < 1e-6 * d, COLLINEAR_TIPS, code)
-    code = _where(d > 0.0, code, COLLINEAR_TIPS)
-    return a0 + x * ex0 + y * ey0 + z * ez0, a1 + x * ex1 + y * ey1 + z * ez1, a2 + x * ex2 + y * ey2 + z * ez2, code
+    code = _where(n2 < 1e-12 * e1_sq * e1_sq, COLLINEAR_TIPS, code)  # j < 1e-6 d
+    code = _where(e1_sq > 0.0, code, COLLINEAR_TIPS)  # d > 0
+    return a0 + ux + t * nx, a1 + uy + t * ny, a2 + uz + t * nz, code
 
 
 @njit(**_LLVM_INLINE)
@@ -378,7 +389,7 @@ def _load_kinematics(q, v, k, actuated):
     code = _first_failure(tri_code, code)
     code = _where(g0[13] & g1[13] & g2[13], code, OUTSIDE_WORKSPACE)
     code = _where((l0 > 0.0) & (l1 > 0.0) & (l2 > 0.0), code, NO_INTERSECTION)
-    code = _where(_all_finite9(q) & _all_finite9(v), code, NON_FINITE)
+    code = _where(all_finite9(q) & all_finite9(v), code, NON_FINITE)
     return (g0, g1, g2, (px, py, pz), (pdx, pdy, pdz), (r0x, r0y, r0z, r1x, r1y, r1z, r2x, r2y, r2z), code)
 
 
@@ -431,7 +442,7 @@ def accelerations(q, v, f, mass, k, actuated):
     )
     acc = (phidd0, phidd1, phidd2, ldd0, ldd1, ldd2, lcdd0, lcdd1, lcdd2)
     # status: the first failing check of the sequential kernels wins; assign in reverse order
-    code = _where(_all_finite9(acc), OK, NON_FINITE)
+    code = _where(all_finite9(acc), OK, NON_FINITE)
     code = _where(ok0 & ok1 & ok2, code, SINGULAR_MASS_MATRIX)
     return acc, _first_failure(geometry_code, code)
 
@@ -447,15 +458,6 @@ def accelerations_call(q, v, f, mass, k, actuated):
     copy.
     """
     return accelerations(q, v, f, mass, k, actuated)
-
-
-@njit(**_INLINE)
-def _all_finite9(x) -> bool:
-    return (
-        is_finite(x[0]) & is_finite(x[1]) & is_finite(x[2])
-        & is_finite(x[3]) & is_finite(x[4]) & is_finite(x[5])
-        & is_finite(x[6]) & is_finite(x[7]) & is_finite(x[8])
-    )
 
 
 # ------------------------------------------------------------ array <-> tuple
@@ -540,7 +542,7 @@ def rk4_substep(x, v, status, tau, d_start, d_mid, d_end, h, mass, k, actuated):
     h6 = h / 6.0
     x_new = _rk4_combine9(x, h6, v, v2, v3, v4)
     v_new = _rk4_combine9(v, h6, a1, a2, a3, a4)
-    code = _where(_all_finite9(x_new) & _all_finite9(v_new), OK, NON_FINITE)
+    code = _where(all_finite9(x_new) & all_finite9(v_new), OK, NON_FINITE)
     code = _first_failure(s4, code)
     code = _first_failure(s3, code)
     code = _first_failure(s2, code)

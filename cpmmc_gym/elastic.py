@@ -68,11 +68,10 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from .finite import is_finite
+from .finite import all_finite3, all_finite9
 from ._jit import FAST_JIT_OPTIONS
 from .closed_form import (
     SOA_CHUNK,
-    _all_finite9,
     _axpy9,
     _crane_kinematics,
     _first_failure,
@@ -157,11 +156,6 @@ def _rope(px, py, pz, pdx, pdy, pdz, geo, l, ld, mass, e):
     return t, te * te * e.inv_2ea, delta, rx, ry, rz, d
 
 
-@njit(**_INLINE)
-def _all_finite3(x) -> bool:
-    return is_finite(x[0]) & is_finite(x[1]) & is_finite(x[2])
-
-
 @njit(**_LLVM_INLINE)
 def accelerations_inline(x, v, P, Pd, f, mass, k, e, actuated):
     """Accelerations of one elastic state (module docstring).
@@ -218,11 +212,11 @@ def accelerations_inline(x, v, P, Pd, f, mass, k, e, actuated):
     acc = (b0[0], b1[0], b2[0], ldd0, ldd1, ldd2, b0[1], b1[1], b2[1])
     pacc = (pddx, pddy, pddz)
     # status: assign in reverse order of precedence (the first failing check wins)
-    code = _where(_all_finite9(acc) & _all_finite3(pacc), OK, NON_FINITE)
+    code = _where(all_finite9(acc) & all_finite3(pacc), OK, NON_FINITE)
     code = _where(b0[6] & b1[6] & b2[6], code, SINGULAR_MASS_MATRIX)
     code = _where(g0[13] & g1[13] & g2[13], code, OUTSIDE_WORKSPACE)
     code = _where((x[3] > 0.0) & (x[4] > 0.0) & (x[5] > 0.0), code, NO_INTERSECTION)
-    code = _where(_all_finite9(x) & _all_finite9(v) & _all_finite3(P) & _all_finite3(Pd), code, NON_FINITE)
+    code = _where(all_finite9(x) & all_finite9(v) & all_finite3(P) & all_finite3(Pd), code, NON_FINITE)
     return acc, pacc, (t0, t1, t2), (dl0, dl1, dl2), code
 
 
@@ -301,7 +295,7 @@ def rk4_substep(x, v, P, Pd, status, tau, d_start, d_mid, d_end, h, mass, k, e, 
     v_new = _rk4_combine9(v, h6, a1, a2, a3, a4)
     p_new = _rk4_combine3(P, h6, Pd, pv2, pv3, pv4)
     pd_new = _rk4_combine3(Pd, h6, pa1, pa2, pa3, pa4)
-    finite = _all_finite9(x_new) & _all_finite9(v_new) & _all_finite3(p_new) & _all_finite3(pd_new)
+    finite = all_finite9(x_new) & all_finite9(v_new) & all_finite3(p_new) & all_finite3(pd_new)
     code = _where(finite, OK, NON_FINITE)
     code = _first_failure(s4, code)
     code = _first_failure(s3, code)

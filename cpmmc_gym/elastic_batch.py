@@ -44,7 +44,7 @@ from .elastic import (
     accelerations_inline,
     rope_constants,
 )
-from .finite import is_finite
+from .finite import zero_if_finite
 from .integrator import _copy_columns, _gather_constants, _gather_rows, _scatter_rows, fill_constants
 from .status import NON_FINITE
 
@@ -238,11 +238,11 @@ def _substep(ptr, h, actuated, first):
         b[E_XS * w + i] = b[E_X * w + i] + h6 * b[E_KX * w + i]
         b[E_VS * w + i] = b[E_V * w + i] + h6 * b[E_KV * w + i]
     for i in range(SIMD_WIDTH):
-        finite = True
+        zero = 0.0  # 0 iff every entry is finite (cpmmc_gym.finite)
         for j in range(12):
-            finite = finite & is_finite(b[(E_XS + j) * w + i]) & is_finite(b[(E_VS + j) * w + i])
+            zero = zero + zero_if_finite(b[(E_XS + j) * w + i]) + zero_if_finite(b[(E_VS + j) * w + i])
         old = b[E_CODE * w + i]
-        code = old if old != 0.0 else (0.0 if finite else float(NON_FINITE))
+        code = old if old != 0.0 else (0.0 if zero == 0.0 else float(NON_FINITE))
         b[E_CODE * w + i] = code
         ok = code == 0.0
         for j in range(12):

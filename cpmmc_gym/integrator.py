@@ -47,7 +47,7 @@ from llvmlite.binding import add_symbol
 from numba import carray, cfunc, njit, prange, types
 
 from ._jit import FAST_CFUNC_OPTIONS, FAST_JIT_OPTIONS
-from .finite import is_finite
+from .finite import zero_if_finite
 
 from .closed_form import SINGULAR_MASS_MATRIX  # noqa: F401  (re-exported status code)
 from .closed_form import (
@@ -220,11 +220,11 @@ def _block_rk4_step(ptr, h, actuated, width):
     # the row loops (j) have constant trip counts, so LLVM proves every index non-negative
     # and drops numba's negative-index wrap-around, which would keep the loops scalar
     for i in range(SIMD_WIDTH):
-        finite = True
+        zero = 0.0  # 0 iff every entry is finite (cpmmc_gym.finite)
         for j in range(9):
-            finite = finite & is_finite(b[(B_XS + j) * w + i]) & is_finite(b[(B_VS + j) * w + i])
+            zero = zero + zero_if_finite(b[(B_XS + j) * w + i]) + zero_if_finite(b[(B_VS + j) * w + i])
         old = b[B_CODE * w + i]
-        code = old if old != 0.0 else (0.0 if finite else float(NON_FINITE))
+        code = old if old != 0.0 else (0.0 if zero == 0.0 else float(NON_FINITE))
         b[B_CODE * w + i] = code
         ok = code == 0.0
         for j in range(9):

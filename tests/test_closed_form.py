@@ -5,7 +5,9 @@ cpmmc_gym.integrator, cpmmc_gym.fast_trig), both variants:
 * batched (structure-of-arrays, threaded, vectorised) against single calls at 1e-12;
 * the polynomial sine/cosine against libm over and beyond the reachable range;
 * status codes of non-finite, infeasible and singular states, the same as
-  the kinematics kernels give, in batches mixed with valid states.
+  the kinematics kernels give, in batches mixed with valid states;
+* the closed form's trilateration (docs/model.md s. 9.4) against the tip
+  frame of the kinematics kernels (s. 4.1), on random and degenerate tips.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from cpmmc_gym.closed_form import forward_dynamics_kernel, forward_dynamics_soa
+from cpmmc_gym.closed_form import _trilaterate, forward_dynamics_kernel, forward_dynamics_soa
 from cpmmc_gym.fast_trig import SINCOS_ABS_ERROR, SINCOS_ACCURATE_RANGE, sincos
 from cpmmc_gym.integrator import rk4_step_kernel, rk4_step_soa
 from cpmmc_gym.kinematics import (
@@ -28,6 +30,7 @@ from cpmmc_gym.kinematics import (
     OUTSIDE_WORKSPACE,
     WORK_ROWS,
     load_kinematics_kernel,
+    trilaterate,
 )
 from conftest import random_qdot
 
@@ -255,3 +258,73 @@ def test_failure_during_the_step_keeps_the_last_valid_state(model, configs):
                  1.0, 200, qs, vs, st)
     assert st[0] == code
     np.testing.assert_allclose(qs[:, 0], qo, rtol=1e-12, atol=1e-12)
+
+
+# ------------------------------------------------- trilateration: two routes
+@njit(cache=False)
+def _trilaterate_many(tips, lengths, tol, P, codes):
+    for k in range(tips.shape[0]):
+        a, l = tips[k], lengths[k]
+        px, py, pz, code = _trilaterate(a[0, 0], a[0, 1], a[0, 2], a[1, 0], a[1, 1], a[1, 2], a[2, 0], a[2, 1],
+                                        a[2, 2], l[0], l[1], l[2], tol)
+        P[k, 0], P[k, 1], P[k, 2] = px, py, pz
+        codes[k] = code
+
+
+def _tip_frame(tips, lengths, tol):
+    """kinematics.trilaterate (the tip frame of eqs. 15-31) per case: (P, codes)."""
+    P = np.full((len(tips), 3), np.nan)
+    codes = np.array([trilaterate(t, l, tol, P[k]) for k, (t, l) in enumerate(zip(tips, lengths))])
+    return P, codes
+
+
+def test_trilateration_equals_the_tip_frame(rng):
+    """The closed form's planes-and-normal route (s. 9.4) finds the tip frame's hanging root (s. 4.1)
+    to 1e-12 and reports the same code on every kind of degenerate input."""
+    tol = 0.02
+    n = 400
+    # tips in a crane-like box, loads below and above their plane (the hanging root is then the mirror)
+    tips = np.stack([rng.uniform([-30, -30, 15], [30, 30, 45], (n, 3)) for _ in range(3)], axis=1)
+    loads = rng.uniform([-20, -20, -10], [20, 20, 60], (n, 3))
+    lengths = np.linalg.norm(loads[:, None, :] - tips, axis=2)
+    cases = [(tips, lengths)]
+    # no root: the cables too short for the tips' spacing
+    cases.append((tips[:20], 0.2 * lengths[:20]))
+    # the load (nearly) in the tips' plane
+    centre = tips[:20].mean(axis=1, keepdims=True)
+    cases.append((tips[:20], np.linalg.norm(tips[:20] - centre, axis=2) * (1.0 + 1e-6)))
+    # collinear tips, exactly and within 1e-6 of the spacing; equal tips
+    line = tips[:10].copy()
+    line[:, 2] = line[:, 0] + 2.0 * (line[:, 1] - line[:, 0])
+    near = line.copy()
+    near[:, 2, 2] += 1e-8 * np.linalg.norm(line[:, 1] - line[:, 0], axis=1)
+    same = tips[:10].copy()
+    same[:, 1] = same[:, 0]
+    for t in (line, near, same):
+        cases.append((t, lengths[:10]))
+    # non-finite lengths
+    bad = lengths[:6].copy()
+    bad[[0, 1, 2], [0, 1, 2]] = np.nan
+    bad[[3, 4, 5], [0, 1, 2]] = np.inf
+    cases.append((tips[:6], bad))
+    seen = set()
+    for t, l in cases:
+        P = np.empty((len(t), 3))
+        codes = np.empty(len(t), dtype=np.int64)
+        _trilaterate_many(np.ascontiguousarray(t), np.ascontiguousarray(l), tol, P, codes)
+        P_ref, codes_ref = _tip_frame(t, l, tol)
+        np.testing.assert_array_equal(codes, codes_ref)
+        ok = codes == OK
+        scale = 1.0 + np.abs(t).max()
+        np.testing.assert_allclose(P[ok], P_ref[ok], rtol=0.0, atol=1e-12 * scale)
+        seen |= set(codes.tolist())
+    assert seen == {OK, NO_INTERSECTION, COLLINEAR_TIPS, LOAD_IN_TIP_PLANE, NON_FINITE}
+    # and the root found is the hanging one: below the tips' plane, on every cable's sphere
+    P = np.empty((n, 3))
+    codes = np.empty(n, dtype=np.int64)
+    _trilaterate_many(tips, lengths, tol, P, codes)
+    ok = codes == OK
+    np.testing.assert_allclose(np.linalg.norm(P[ok, None, :] - tips[ok], axis=2), lengths[ok], rtol=1e-12)
+    normal = np.cross(tips[:, 1] - tips[:, 0], tips[:, 2] - tips[:, 0])
+    normal *= np.sign(normal[:, 2:3])  # up
+    assert (np.einsum("ij,ij->i", P[ok] - tips[ok, 0], normal[ok]) < 0.0).all()
