@@ -70,8 +70,9 @@ E_FS = 84  # a stage's force tau + disturbance (9 rows)
 E_KX = 93  # RK4 weighted sums of the stage rates and accelerations
 E_KV = 105
 E_K = 117  # N_CONST rows: plant constants per state
-E_E = E_K + N_CONST  # N_ROPE_CONST rows: rope constants per state
-E_MASS = E_E + N_ROPE_CONST
+E_E = E_K + N_CONST  # one row, not per state: entries 0 .. N_ROPE_CONST - 1 the rope constants (one rope)
+E_SHARED = E_E + 1  # one row: entry 0 is 1.0 if every state of the block has the plant of column 0
+E_MASS = E_SHARED + 1
 E_CODE = E_MASS + 1  # status per state as a float (exact)
 E_COEF = E_CODE + 1  # one row: per stage s, entry 2 s the sums' weight, 2 s + 1 the next stage's c
 E_T = E_COEF + 1  # the last evaluation's rope tensions (3) and stretches (3)
@@ -87,6 +88,7 @@ ELASTIC_SCRATCH = E_ROWS * SIMD_WIDTH
 #: the stage slot of the evaluation at the step's end (weight 0, c 0: no update of any sum)
 _END_STAGE = 4
 assert 2 * _END_STAGE + 1 < SIMD_WIDTH  # the slots fit in row E_COEF
+assert N_ROPE_CONST <= SIMD_WIDTH  # the rope constants fit in row E_E
 
 
 @njit(**_LLVM_INLINE)
@@ -113,7 +115,7 @@ def _row12(b, row0, i):
 
 
 @njit(**_LLVM_INLINE)
-def _stage_loop(b, actuated, stage):
+def _stage_loop(b, actuated, shared, stage):
     """One RK4 stage of every state of the block: :func:`~cpmmc_gym.elastic.accelerations_inline` and its update.
 
     As :func:`cpmmc_gym.closed_form._block_loop`: the stage's coefficients
@@ -121,11 +123,25 @@ def _stage_loop(b, actuated, stage):
     6-8 of the 12-row groups hold zeros in the 6-input model and are not
     updated there.  Also writes the evaluation's tensions and stretches
     (rows E_T, E_DL) and folds its code into row E_CODE (an earlier failure
-    is kept).
+    is kept).  The rope constants (row E_E, one rope for the block) and,
+    with ``shared`` (compile-time), the plant constants of column 0 are read
+    once before the loop, so that LLVM keeps them in registers and folds
+    what depends on them alone; otherwise the plant constants per state.
+    The two variants are the same arithmetic, which LLVM may regroup
+    differently under 'reassoc': they agree to rounding, not bit for bit
+    (``tests/test_elastic_chunk.py``).
     """
     w = SIMD_WIDTH
     weight = b[E_COEF * w + 2 * stage]
     c = b[E_COEF * w + 2 * stage + 1]
+    e = RopeConstants(b[E_E * w], b[E_E * w + 1], b[E_E * w + 2], b[E_E * w + 3], b[E_E * w + 4])
+    k_block = PlantConstants(
+        b[(E_K + 0) * w], b[(E_K + 1) * w], b[(E_K + 2) * w], b[(E_K + 3) * w], b[(E_K + 4) * w], b[(E_K + 5) * w],
+        b[(E_K + 6) * w], b[(E_K + 7) * w], b[(E_K + 8) * w], b[(E_K + 9) * w], b[(E_K + 10) * w], b[(E_K + 11) * w],
+        b[(E_K + 12) * w], b[(E_K + 13) * w], b[(E_K + 14) * w], b[(E_K + 15) * w], b[(E_K + 16) * w],
+        b[(E_K + 17) * w], b[(E_K + 18) * w], b[(E_K + 19) * w], b[(E_K + 20) * w], b[(E_K + 21) * w],
+        b[(E_K + 22) * w], b[(E_K + 23) * w]
+    )
     for i in range(w):
         q, P = _row12(b, E_XS, i)
         v, Pd = _row12(b, E_VS, i)
@@ -134,7 +150,7 @@ def _stage_loop(b, actuated, stage):
             b[(E_FS + 4) * w + i], b[(E_FS + 5) * w + i], b[(E_FS + 6) * w + i], b[(E_FS + 7) * w + i],
             b[(E_FS + 8) * w + i],
         )
-        k = PlantConstants(
+        k = k_block if shared else PlantConstants(
             b[E_K * w + i], b[(E_K + 1) * w + i], b[(E_K + 2) * w + i], b[(E_K + 3) * w + i], b[(E_K + 4) * w + i],
             b[(E_K + 5) * w + i], b[(E_K + 6) * w + i], b[(E_K + 7) * w + i], b[(E_K + 8) * w + i],
             b[(E_K + 9) * w + i], b[(E_K + 10) * w + i], b[(E_K + 11) * w + i], b[(E_K + 12) * w + i],
@@ -142,8 +158,6 @@ def _stage_loop(b, actuated, stage):
             b[(E_K + 17) * w + i], b[(E_K + 18) * w + i], b[(E_K + 19) * w + i], b[(E_K + 20) * w + i],
             b[(E_K + 21) * w + i], b[(E_K + 22) * w + i], b[(E_K + 23) * w + i],
         )
-        e = RopeConstants(b[E_E * w + i], b[(E_E + 1) * w + i], b[(E_E + 2) * w + i], b[(E_E + 3) * w + i],
-                          b[(E_E + 4) * w + i])
         acc, pacc, t, dl, code = accelerations_inline(q, v, P, Pd, f, b[E_MASS * w + i], k, e, actuated)
         _update(b, i, 0, acc[0], weight, c)
         _update(b, i, 1, acc[1], weight, c)
@@ -169,16 +183,23 @@ def _stage_loop(b, actuated, stage):
 
 
 def _stage(ptr, actuated, stage):
-    """:func:`_stage_loop` on the block scratch at ``ptr``, one loop per variant (6 or 9 inputs)."""
+    """:func:`_stage_loop` on the block scratch at ``ptr``, one loop per variant (6 or 9 inputs, one plant
+    for the block or one per state)."""
     b = carray(ptr, (E_ROWS * SIMD_WIDTH,))
+    shared = b[E_SHARED * SIMD_WIDTH] != 0.0
     if actuated:  # bool(1), bool(0): see closed_form.block_rk4_stage
-        _stage_loop(b, bool(1), stage)
+        if shared:
+            _stage_loop(b, bool(1), bool(1), stage)
+        else:
+            _stage_loop(b, bool(1), bool(0), stage)
+    elif shared:
+        _stage_loop(b, bool(0), bool(1), stage)
     else:
-        _stage_loop(b, bool(0), stage)
+        _stage_loop(b, bool(0), bool(0), stage)
 
 
 _STAGE_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean, types.intp)
-_STAGE_SYMBOL = "cpmmc_gym_elastic_batch_stage_v2"
+_STAGE_SYMBOL = "cpmmc_gym_elastic_batch_stage_v3"
 _stage_call = types.ExternalFunction(_STAGE_SYMBOL, _STAGE_SIGNATURE)
 
 
@@ -270,11 +291,11 @@ def _step_end(ptr, actuated):
 
 
 _SUBSTEP_SIGNATURE = types.void(types.CPointer(types.float64), types.float64, types.boolean, types.boolean)
-_SUBSTEP_SYMBOL = "cpmmc_gym_elastic_batch_substep_v2"
+_SUBSTEP_SYMBOL = "cpmmc_gym_elastic_batch_substep_v3"
 _substep_call = types.ExternalFunction(_SUBSTEP_SYMBOL, _SUBSTEP_SIGNATURE)
 
 _END_SIGNATURE = types.void(types.CPointer(types.float64), types.boolean)
-_END_SYMBOL = "cpmmc_gym_elastic_batch_step_end_v2"
+_END_SYMBOL = "cpmmc_gym_elastic_batch_step_end_v3"
 _step_end_call = types.ExternalFunction(_END_SYMBOL, _END_SIGNATURE)
 
 #: the C callables once made (kept alive: their code must outlive every kernel that calls it)
@@ -360,9 +381,10 @@ def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n
         _gather_rows(Pd, 3, b, E_V + 9, c0, n, w)
         _gather_rows(tau, dof, b, E_TAU, c0, n, w)
         _gather_constants(kc, b, E_K, c0, n, w)
+        for r in range(N_ROPE_CONST):
+            b[E_E * w + r] = rc[r]
+        b[E_SHARED * w] = 1.0 if kc.shape[1] == 1 else 0.0
         for i in range(w):
-            for r in range(N_ROPE_CONST):
-                b[(E_E + r) * w + i] = rc[r]
             b[E_MASS * w + i] = mass[c0 + i] if i < n else 1.0
             b[E_CODE * w + i] = float(status[c0 + i]) if i < n else 0.0
         for r in range(3 * 3):  # peaks, snaps and slack flags start at 0

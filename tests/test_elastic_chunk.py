@@ -174,3 +174,34 @@ def test_a_fresh_process_runs_the_elastic_batch_without_preparing_it_itself():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().endswith("ok")
+
+
+@pytest.mark.parametrize("luffing", ["fixed", "actuated"])
+def test_one_shared_plant_column_equals_the_plant_repeated_per_state(luffing):
+    """kc of one column (the block's plant constants read once, before its loop) gives what the same plant
+    repeated per state gives (read per state): codes and snap counts exactly, states and ropes to rounding
+    (the same arithmetic, which LLVM may regroup differently under 'reassoc'), failures included."""
+    params, model, q, v, P, Pd, tau, dist, mass = batch(luffing, seed=4)
+    dof = model.dof
+    out = []
+    for kc in (np.empty((N_CONST, 1)), np.empty((N_CONST, N))):
+        for col in range(kc.shape[1]):
+            fill_constants(params.vector(), kc, col)
+        x, xv = np.zeros((9, N)), np.zeros((9, N))
+        x[:dof], xv[:dof] = q.T, v.T
+        Pc, Pdc = np.ascontiguousarray(P.T), np.ascontiguousarray(Pd.T)
+        t9 = np.zeros((9, N))
+        t9[:dof] = tau.T
+        d9 = np.zeros((dist.shape[0], 9, N))
+        d9[:, :dof] = dist
+        status = np.zeros(N, dtype=np.int64)
+        ropes = np.empty((N_ROPE_ROWS, 3, N))
+        _run_chunk(x, xv, Pc, Pdc, t9, d9, mass, kc, params.rope_vector(), status, luffing == "actuated",
+                   DT / N_SUB, N_SUB, ropes)
+        out.append((x, xv, Pc, Pdc, ropes, status))
+    (x1, v1, P1, Pd1, ropes1, st1), (x2, v2, P2, Pd2, ropes2, st2) = out
+    assert (st1 != OK).sum() >= 3 and (st1 == OK).sum() > N // 2
+    np.testing.assert_array_equal(st1, st2)
+    np.testing.assert_array_equal(ropes1[ROPE_SNAPS], ropes2[ROPE_SNAPS])
+    for a, b in ((x1, x2), (v1, v2), (P1, P2), (Pd1, Pd2), (ropes1, ropes2)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.nanmax(np.abs(b)))  # NaN where NaN
