@@ -588,6 +588,22 @@ BLOCK_ROWS = B_SHARED + 1
 
 
 @njit(**_LLVM_INLINE)
+def block_constants(b, row0, i):
+    """The :class:`PlantConstants` of column ``i`` of a flat block scratch ``b`` whose rows row0 ..
+    row0 + N_CONST - 1 (SIMD_WIDTH entries each) hold them: the one reader of the constants rows of the
+    rigid, load-motion and elastic blocks.  Inlined by LLVM, not by numba's IR inliner (:func:`_block_loop`)."""
+    w = SIMD_WIDTH
+    return PlantConstants(
+        b[row0 * w + i], b[(row0 + 1) * w + i], b[(row0 + 2) * w + i], b[(row0 + 3) * w + i],
+        b[(row0 + 4) * w + i], b[(row0 + 5) * w + i], b[(row0 + 6) * w + i], b[(row0 + 7) * w + i],
+        b[(row0 + 8) * w + i], b[(row0 + 9) * w + i], b[(row0 + 10) * w + i], b[(row0 + 11) * w + i],
+        b[(row0 + 12) * w + i], b[(row0 + 13) * w + i], b[(row0 + 14) * w + i], b[(row0 + 15) * w + i],
+        b[(row0 + 16) * w + i], b[(row0 + 17) * w + i], b[(row0 + 18) * w + i], b[(row0 + 19) * w + i],
+        b[(row0 + 20) * w + i], b[(row0 + 21) * w + i], b[(row0 + 22) * w + i], b[(row0 + 23) * w + i],
+    )
+
+
+@njit(**_LLVM_INLINE)
 def _stage_update(b, i, j, a, weight, c):
     """Coordinate j of state i after an RK4 stage whose acceleration is ``a`` (:func:`block_rk4_stage`).
 
@@ -611,8 +627,9 @@ def _block_loop(b, actuated, shared, stage):
     any vector width, leaves LLVM no scalar remainder loop (a second copy of
     the body); an unused column holds finite values or garbage that nobody
     reads.  Rows 6-8 of the 9-row groups are read in the 6-input model too:
-    they hold zeros there.  The loads are written out: numba's IR inliner
-    costs seconds of compile time on helper functions here.  The stage's
+    they hold zeros there.  The loads are written out, or in helpers that
+    LLVM inlines (:func:`block_constants`): numba's IR inliner costs seconds
+    of compile time on helper functions here.  The stage's
     coefficients are read from the scratch (row B_COEF, written by the
     caller) and enter as plain factors, no select: a select on a stage flag
     would let LLVM unswitch the loop, one copy of the inlined body per flag
@@ -631,13 +648,7 @@ def _block_loop(b, actuated, shared, stage):
     # one plant for the block (``shared``): its constants read once, before the loop, so that LLVM keeps
     # them in registers and folds what depends on them alone (inside the loop a read from the block
     # could alias its stores, and LLVM would not vectorise)
-    k_block = PlantConstants(
-        b[(B_K + 0) * w], b[(B_K + 1) * w], b[(B_K + 2) * w], b[(B_K + 3) * w], b[(B_K + 4) * w], b[(B_K + 5) * w],
-        b[(B_K + 6) * w], b[(B_K + 7) * w], b[(B_K + 8) * w], b[(B_K + 9) * w], b[(B_K + 10) * w], b[(B_K + 11) * w],
-        b[(B_K + 12) * w], b[(B_K + 13) * w], b[(B_K + 14) * w], b[(B_K + 15) * w], b[(B_K + 16) * w],
-        b[(B_K + 17) * w], b[(B_K + 18) * w], b[(B_K + 19) * w], b[(B_K + 20) * w], b[(B_K + 21) * w],
-        b[(B_K + 22) * w], b[(B_K + 23) * w]
-    )
+    k_block = block_constants(b, B_K, 0)
     for i in range(w):
         q = (
             b[B_XS * w + i], b[(B_XS + 1) * w + i], b[(B_XS + 2) * w + i], b[(B_XS + 3) * w + i],
@@ -654,14 +665,7 @@ def _block_loop(b, actuated, shared, stage):
             b[(B_FS + 4) * w + i], b[(B_FS + 5) * w + i], b[(B_FS + 6) * w + i], b[(B_FS + 7) * w + i],
             b[(B_FS + 8) * w + i],
         )
-        k = k_block if shared else PlantConstants(
-            b[B_K * w + i], b[(B_K + 1) * w + i], b[(B_K + 2) * w + i], b[(B_K + 3) * w + i], b[(B_K + 4) * w + i],
-            b[(B_K + 5) * w + i], b[(B_K + 6) * w + i], b[(B_K + 7) * w + i], b[(B_K + 8) * w + i],
-            b[(B_K + 9) * w + i], b[(B_K + 10) * w + i], b[(B_K + 11) * w + i], b[(B_K + 12) * w + i],
-            b[(B_K + 13) * w + i], b[(B_K + 14) * w + i], b[(B_K + 15) * w + i], b[(B_K + 16) * w + i],
-            b[(B_K + 17) * w + i], b[(B_K + 18) * w + i], b[(B_K + 19) * w + i], b[(B_K + 20) * w + i],
-            b[(B_K + 21) * w + i], b[(B_K + 22) * w + i], b[(B_K + 23) * w + i],
-        )
+        k = k_block if shared else block_constants(b, B_K, i)
         acc, code = accelerations(q, v, f, b[B_MASS * w + i], k, actuated)
         _stage_update(b, i, 0, acc[0], weight, c)
         _stage_update(b, i, 1, acc[1], weight, c)
@@ -814,14 +818,7 @@ def _block_load_motion_loop(b, actuated):
             b[(M_V + 4) * w + i], b[(M_V + 5) * w + i], b[(M_V + 6) * w + i], b[(M_V + 7) * w + i],
             b[(M_V + 8) * w + i],
         )
-        k = PlantConstants(
-            b[M_K * w + i], b[(M_K + 1) * w + i], b[(M_K + 2) * w + i], b[(M_K + 3) * w + i], b[(M_K + 4) * w + i],
-            b[(M_K + 5) * w + i], b[(M_K + 6) * w + i], b[(M_K + 7) * w + i], b[(M_K + 8) * w + i],
-            b[(M_K + 9) * w + i], b[(M_K + 10) * w + i], b[(M_K + 11) * w + i], b[(M_K + 12) * w + i],
-            b[(M_K + 13) * w + i], b[(M_K + 14) * w + i], b[(M_K + 15) * w + i], b[(M_K + 16) * w + i],
-            b[(M_K + 17) * w + i], b[(M_K + 18) * w + i], b[(M_K + 19) * w + i], b[(M_K + 20) * w + i],
-            b[(M_K + 21) * w + i], b[(M_K + 22) * w + i], b[(M_K + 23) * w + i],
-        )
+        k = block_constants(b, M_K, i)
         P, Pd, tips, headings, code = _load_motion(q, v, k, actuated)
         b[M_P * w + i] = P[0]
         b[(M_P + 1) * w + i] = P[1]

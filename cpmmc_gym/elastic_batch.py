@@ -33,7 +33,7 @@ from llvmlite.binding import add_symbol
 from numba import carray, cfunc, njit, prange, types
 
 from ._jit import FAST_CFUNC_OPTIONS, FAST_JIT_OPTIONS
-from .closed_form import N_CONST, SIMD_WIDTH, SOA_CHUNK, PlantConstants, _where
+from .closed_form import N_CONST, SIMD_WIDTH, SOA_CHUNK, _where, block_constants
 from .elastic import (
     N_ROPE_ROWS,
     ROPE_PEAK_TENSION,
@@ -135,13 +135,7 @@ def _stage_loop(b, actuated, shared, stage):
     weight = b[E_COEF * w + 2 * stage]
     c = b[E_COEF * w + 2 * stage + 1]
     e = RopeConstants(b[E_E * w], b[E_E * w + 1], b[E_E * w + 2], b[E_E * w + 3], b[E_E * w + 4])
-    k_block = PlantConstants(
-        b[(E_K + 0) * w], b[(E_K + 1) * w], b[(E_K + 2) * w], b[(E_K + 3) * w], b[(E_K + 4) * w], b[(E_K + 5) * w],
-        b[(E_K + 6) * w], b[(E_K + 7) * w], b[(E_K + 8) * w], b[(E_K + 9) * w], b[(E_K + 10) * w], b[(E_K + 11) * w],
-        b[(E_K + 12) * w], b[(E_K + 13) * w], b[(E_K + 14) * w], b[(E_K + 15) * w], b[(E_K + 16) * w],
-        b[(E_K + 17) * w], b[(E_K + 18) * w], b[(E_K + 19) * w], b[(E_K + 20) * w], b[(E_K + 21) * w],
-        b[(E_K + 22) * w], b[(E_K + 23) * w]
-    )
+    k_block = block_constants(b, E_K, 0)
     for i in range(w):
         q, P = _row12(b, E_XS, i)
         v, Pd = _row12(b, E_VS, i)
@@ -150,14 +144,7 @@ def _stage_loop(b, actuated, shared, stage):
             b[(E_FS + 4) * w + i], b[(E_FS + 5) * w + i], b[(E_FS + 6) * w + i], b[(E_FS + 7) * w + i],
             b[(E_FS + 8) * w + i],
         )
-        k = k_block if shared else PlantConstants(
-            b[E_K * w + i], b[(E_K + 1) * w + i], b[(E_K + 2) * w + i], b[(E_K + 3) * w + i], b[(E_K + 4) * w + i],
-            b[(E_K + 5) * w + i], b[(E_K + 6) * w + i], b[(E_K + 7) * w + i], b[(E_K + 8) * w + i],
-            b[(E_K + 9) * w + i], b[(E_K + 10) * w + i], b[(E_K + 11) * w + i], b[(E_K + 12) * w + i],
-            b[(E_K + 13) * w + i], b[(E_K + 14) * w + i], b[(E_K + 15) * w + i], b[(E_K + 16) * w + i],
-            b[(E_K + 17) * w + i], b[(E_K + 18) * w + i], b[(E_K + 19) * w + i], b[(E_K + 20) * w + i],
-            b[(E_K + 21) * w + i], b[(E_K + 22) * w + i], b[(E_K + 23) * w + i],
-        )
+        k = k_block if shared else block_constants(b, E_K, i)
         acc, pacc, t, dl, code = accelerations_inline(q, v, P, Pd, f, b[E_MASS * w + i], k, e, actuated)
         _update(b, i, 0, acc[0], weight, c)
         _update(b, i, 1, acc[1], weight, c)
