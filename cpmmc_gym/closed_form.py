@@ -248,7 +248,7 @@ def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
     lmin = min(l1, min(l2, l3))
     z_min = tol * lmin
     # the first failing check wins, as in the sequential kernel: assign in reverse order
-    code = _where(z2 < z_min * z_min, LOAD_IN_TIP_PLANE, OK)  # |z| < tol min l_i
+    code = _where(z2 < z_min * abs(z_min), LOAD_IN_TIP_PLANE, OK)  # |z| < tol min l_i (never for min l_i < 0)
     code = _where(z2 < 0.0, NO_INTERSECTION, code)
     code = _where(is_finite(z2), code, NON_FINITE)
     code = _where(n2 < 1e-12 * e1_sq * e1_sq, COLLINEAR_TIPS, code)  # j < 1e-6 d

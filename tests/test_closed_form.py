@@ -280,7 +280,8 @@ def _tip_frame(tips, lengths, tol):
 
 def test_trilateration_equals_the_tip_frame(rng):
     """The closed form's planes-and-normal route (s. 9.4) finds the tip frame's hanging root (s. 4.1)
-    to 1e-12 and reports the same code on every kind of degenerate input."""
+    to 1e-12 of the tips' scale and reports the same code on every kind of degenerate input tried here
+    (negative lengths too)."""
     tol = 0.02
     n = 400
     # tips in a crane-like box, loads below and above their plane (the hanging root is then the mirror)
@@ -302,6 +303,11 @@ def test_trilateration_equals_the_tip_frame(rng):
     same[:, 1] = same[:, 0]
     for t in (line, near, same):
         cases.append((t, lengths[:10]))
+    # negative lengths (the env's kernels report these as NO_INTERSECTION before trilaterating)
+    cases.append((tips[:20], -lengths[:20]))
+    mixed = lengths[:20].copy()
+    mixed[:, 1] *= -1.0
+    cases.append((tips[:20], mixed))
     # non-finite lengths
     bad = lengths[:6].copy()
     bad[[0, 1, 2], [0, 1, 2]] = np.nan

@@ -52,7 +52,8 @@ def _all_finite_rows(x, out9, out3):
 
 
 def test_all_finite_sees_one_bad_entry_among_many():
-    """all_finite9/3 (one sum of x * 0 against 0) are False for any NaN or +-Inf entry, True otherwise."""
+    """all_finite9/3 (one sum of x * 0 against 0) are False for any NaN or +-Inf entry, True otherwise unless the
+    finite entries' sum overflows (documented in cpmmc_gym.finite; no row here does)."""
     rows = [np.linspace(-3.0, 5.0, 9), np.zeros(9), np.full(9, -0.0), np.full(9, 1e-310), np.r_[1e300, np.ones(8)]]
     expected9 = [True] * len(rows)
     for j in range(9):
