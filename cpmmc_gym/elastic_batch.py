@@ -359,7 +359,11 @@ def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n
     w = SIMD_WIDTH
     n_cols = x.shape[1]
     dof = 9 if actuated else 6
+    # the same for every block of the chunk: its one rope, and whether its states share one plant
     rc = rope_constants(rope)
+    for r in range(N_ROPE_CONST):
+        b[E_E * w + r] = rc[r]
+    b[E_SHARED * w] = 1.0 if kc.shape[1] == 1 else 0.0
     for c0 in range(0, n_cols, w):
         n = min(w, n_cols - c0)
         _gather_rows(x, dof, b, E_X, c0, n, w)
@@ -368,9 +372,6 @@ def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n
         _gather_rows(Pd, 3, b, E_V + 9, c0, n, w)
         _gather_rows(tau, dof, b, E_TAU, c0, n, w)
         _gather_constants(kc, b, E_K, c0, n, w)
-        for r in range(N_ROPE_CONST):
-            b[E_E * w + r] = rc[r]
-        b[E_SHARED * w] = 1.0 if kc.shape[1] == 1 else 0.0
         for i in range(w):
             b[E_MASS * w + i] = mass[c0 + i] if i < n else 1.0
             b[E_CODE * w + i] = float(status[c0 + i]) if i < n else 0.0

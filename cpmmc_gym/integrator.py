@@ -427,6 +427,7 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps, b) -> 
     n_cols = x.shape[1]
     dof = 9 if actuated else 6
     # rows dof..8 are never written in the 6-input model (the caller's may hold anything)
+    b[B_SHARED * w] = 1.0 if kc.shape[1] == 1 else 0.0  # the same for every block of the chunk
     for c0 in range(0, n_cols, w):
         n = min(w, n_cols - c0)
         _gather_rows(x, dof, b, B_X, c0, n, w)
@@ -436,7 +437,6 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps, b) -> 
         for i in range(n):
             b[B_MASS * w + i] = mass[c0 + i]
             b[B_CODE * w + i] = float(status[c0 + i])
-        b[B_SHARED * w] = 1.0 if kc.shape[1] == 1 else 0.0
         for s in range(n_substeps):
             if dist is not None:
                 _gather_rows(dist[2 * s], dof, b, B_D0, c0, n, w)
