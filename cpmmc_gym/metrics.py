@@ -180,10 +180,10 @@ def rope_metrics(log: Mapping, dt: float) -> dict:
     """The elastic plant's per-trial rope metrics (see :func:`trial_metrics`) of a log's rope keys
     (``rope_stretch``, ``rope_snaps``, ``rope_peak_tension``, ``quasi_static_tensions``)."""
     n = np.shape(log["rope_stretch"])[0]
-    stub = {"q": np.zeros((1, 1)), "qdot": np.zeros((1, 1)), "q_desired": np.zeros((1, 1)),
-            "qdot_desired": np.zeros((1, 1)), "load_position": np.zeros((1, 3)), "load_reference": np.zeros((1, 3)),
-            "tau": np.zeros((n, 1)), "cable_tensions": np.zeros((n, 3)), "lateral_forces": np.zeros((n, 3)),
-            "actuator_powers": np.zeros((n, 1)), "slack": np.zeros(n, dtype=bool)}
+    stub = {"q": np.zeros((1, 6)), "qdot": np.zeros((1, 6)), "q_desired": np.zeros((1, 6)),
+            "qdot_desired": np.zeros((1, 6)), "load_position": np.zeros((1, 3)), "load_reference": np.zeros((1, 3)),
+            "tau": np.zeros((n, 6)), "cable_tensions": np.zeros((n, 3)), "lateral_forces": np.zeros((n, 3)),
+            "actuator_powers": np.zeros((n, 6)), "slack": np.zeros(n, dtype=bool)}
     stub.update({key: log[key] for key in _ROPE_LOG_KEYS})
     out = trial_metrics(stub, dt)
     return {key: out[key] for key in _ROPE_KEYS}
@@ -203,6 +203,8 @@ class _LoggedTrial:
         if q.ndim != 2 or q.shape[0] == 0:
             raise ValueError(f"log['q'] must be a (K + 1, dof) array with K + 1 >= 1, got shape {q.shape}")
         (n0, dof), n1 = q.shape, np.shape(log["tau"])[0]
+        if dof not in (6, 9):  # the compiled core has a variant for each model (metrics_kernel._one_tile)
+            raise ValueError(f"log['q'] must have 6 or 9 columns (the 6- or 9-input model), got {dof}")
         self.n_state, self.n_step = np.array([n0], dtype=np.int64), np.array([n1], dtype=np.int64)
         rope = "rope_snaps" in log
         state = {"q": q, "qdot": _checked(log, "qdot", n0, dof), "load_position": _checked(log, "load_position", n0, 3)}

@@ -115,7 +115,12 @@ TILE = 32
 # run.  Maxima and minima are one branch-free select each that also takes a NaN and then keeps it (every
 # comparison with NaN is false), which is ``ndarray.max``'s propagation; a separate NaN flag per
 # accumulator cost a load, an or and a store more per value.  The sums store their terms in row-major
-# order and add them pairwise afterwards, as numpy does.
+# order and add them pairwise afterwards, as numpy does.  The rope metrics of the elastic plant walk the
+# tile in the same way.  Two things cut the instructions per value: every index is unsigned (numba wraps a
+# negative signed index around, a compare and a select per access: the column offsets come at run time),
+# and dof enters as a literal, 6 or 9 (:func:`_one_tile`), so the loops over the columns have constant trip
+# counts that LLVM unrolls.  Both kept the results bit for bit; together they made the kernel about a
+# third faster (README, "Benchmarks (speed)").
 
 
 @njit(**JIT_OPTIONS)
@@ -151,8 +156,10 @@ def _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, r
     may share a tile (envs that ended at different steps): each stops at its own last row.
     """
     m = j1 - j0
-    cq, cqd, cp, crq, crqd, crp = cols[_Q], cols[_QD], cols[_P], cols[_RQ], cols[_RQD], cols[_RP]
-    clat, ct, cpow, cslack = cols[_LAT], cols[_T], cols[_POW], cols[_SLACK]
+    u = np.uint64
+    # unsigned column offsets: numba wraps a negative signed index around, a compare and select per access
+    cq, cqd, cp, crq, crqd, crp = u(cols[_Q]), u(cols[_QD]), u(cols[_P]), u(cols[_RQ]), u(cols[_RQD]), u(cols[_RP])
+    clat, ct, cpow, cslack = u(cols[_LAT]), u(cols[_T]), u(cols[_POW]), u(cols[_SLACK])
     rows_max, steps_max = 0, 0
     for j in range(j0, j1):
         rows_max = max(rows_max, n_state[j])
@@ -162,43 +169,50 @@ def _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, r
     n_valid = np.zeros(m, dtype=np.int64)
     sq = np.empty((m, rows_max))  # squared load errors, for the RMS
     for r in range(rows_max):
+        ur = u(r)
         for t in range(m):
             j = j0 + t
             if r >= n_state[j]:
                 continue
-            i, tab = envs[j], ref_index[envs[j]]
+            i, tab = u(envs[j]), u(ref_index[envs[j]])
+            ut = u(t)
             for c in range(dof):
-                _update_max(hi, t, c, abs(ref[tab, r, crq + c] - log_state[r, i, cq + c]))
-                _update_max(hi, t, dof + c, abs(ref[tab, r, crqd + c] - log_state[r, i, cqd + c]))
-            d0 = ref[tab, r, crp] - log_state[r, i, cp]
-            d1 = ref[tab, r, crp + 1] - log_state[r, i, cp + 1]
-            d2 = ref[tab, r, crp + 2] - log_state[r, i, cp + 2]
+                uc = u(c)
+                _update_max(hi, ut, uc, abs(ref[tab, ur, crq + uc] - log_state[ur, i, cq + uc]))
+                _update_max(hi, ut, u(dof) + uc, abs(ref[tab, ur, crqd + uc] - log_state[ur, i, cqd + uc]))
+            d0 = ref[tab, ur, crp] - log_state[ur, i, cp]
+            d1 = ref[tab, ur, crp + u(1)] - log_state[ur, i, cp + u(1)]
+            d2 = ref[tab, ur, crp + u(2)] - log_state[ur, i, cp + u(2)]
             e = np.sqrt((d0 * d0 + d1 * d1) + d2 * d2)  # np.linalg.norm's order
             valid = e == e  # nanmax and nanmean skip NaN (nanmean counts them as 0 in its sum)
-            load_max[t] = e if (valid and e > load_max[t]) else load_max[t]
-            n_valid[t] += valid
-            sq[t, r] = e * e if valid else 0.0
+            load_max[ut] = e if (valid and e > load_max[ut]) else load_max[ut]
+            n_valid[ut] += valid
+            sq[ut, ur] = e * e if valid else 0.0
     # step accumulators: lateral (3), tension (3), power (dof); the tension's minimum apart
     shi = np.full((m, 6 + dof), -np.inf)
     slo = np.full((m, 3), np.inf)
     flat = np.empty((m, steps_max * dof))  # |power|, row major: numpy's order of the energy's sum
     n_slack = np.zeros(m, dtype=np.int64)
     for r in range(steps_max):
+        ur = u(r)
         for t in range(m):
             j = j0 + t
             if r >= n_step[j]:
                 continue
-            i = envs[j]
+            i = u(envs[j])
+            ut = u(t)
             for c in range(3):
-                _update_max(shi, t, c, abs(np.float64(log32[r, i, clat + c])))
-                x = log64[r, i, ct + c]
-                _update_max(shi, t, 3 + c, x)
-                _update_min(slo, t, c, x)
+                uc = u(c)
+                _update_max(shi, ut, uc, abs(np.float64(log32[ur, i, clat + uc])))
+                x = log64[ur, i, ct + uc]
+                _update_max(shi, ut, u(3) + uc, x)
+                _update_min(slo, ut, uc, x)
             for c in range(dof):
-                a = abs(log64[r, i, cpow + c])
-                _update_max(shi, t, 6 + c, a)
-                flat[t, r * dof + c] = a
-            n_slack[t] += log32[r, i, cslack] > 0.0
+                uc = u(c)
+                a = abs(log64[ur, i, cpow + uc])
+                _update_max(shi, ut, u(6) + uc, a)
+                flat[ut, ur * u(dof) + uc] = a
+            n_slack[ut] += log32[ur, i, cslack] > 0.0
     o = 2 * dof
     for t in range(m):
         j = j0 + t
@@ -223,39 +237,57 @@ def _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, r
 
 
 @njit(**JIT_OPTIONS)
-def _rope_metrics(p64, p32, ref, cols, steps, qs_scale, dt, of, oi, o):
-    """The elastic plant's rope metrics into ``of[o:o + 14]`` (from ``slack_duration``) and ``oi[2:6]``
-    (``snap_events``, ``total_snap_events``), :func:`cpmmc_gym.metrics.rope_metrics`."""
-    cs, cn, cpk, crt = cols[_STRETCH], cols[_SNAPS], cols[_PEAK], cols[_RT]
-    hi = np.full((1, 6), -np.inf)  # peak tension (3), then the quasi-static tension (3)
-    n_slack = np.zeros(3, dtype=np.int64)
-    snaps = np.zeros(3, dtype=np.int64)
-    for r in range(steps):
+def _tile_rope_metrics(j0, j1, envs, n_step, log64, log32, ref, ref_index, qs_scale, cols, dt, out_f, out_i, o):
+    """The elastic plant's rope metrics of trials ``envs[j0:j1]`` into ``out_f[j, o:o + 14]`` (from
+    ``slack_duration``) and ``out_i[j, 2:6]`` (``snap_events``, ``total_snap_events``),
+    :func:`cpmmc_gym.metrics.rope_metrics`; walked row by row over the tile, as :func:`_tile_metrics`."""
+    m = j1 - j0
+    u = np.uint64
+    cs, cn, cpk, crt = u(cols[_STRETCH]), u(cols[_SNAPS]), u(cols[_PEAK]), u(cols[_RT])
+    steps_max = 0
+    for j in range(j0, j1):
+        steps_max = max(steps_max, n_step[j])
+    hi = np.full((m, 6), -np.inf)  # per trial: peak tension (3), then the quasi-static tension (3)
+    n_slack = np.zeros((m, 3), dtype=np.int64)
+    snaps = np.zeros((m, 3), dtype=np.int64)
+    for r in range(steps_max):
+        ur = u(r)
+        for t in range(m):
+            j = j0 + t
+            if r >= n_step[j]:
+                continue
+            i, tab = u(envs[j]), u(ref_index[envs[j]])
+            ut = u(t)
+            scale = qs_scale[j]
+            for c in range(3):
+                uc = u(c)
+                n_slack[ut, uc] += log64[ur, i, cs + uc] <= 0.0
+                snaps[ut, uc] += np.int64(log32[ur, i, cn + uc])
+                _update_max(hi, ut, uc, log64[ur, i, cpk + uc])
+                # step r's quasi-static tension is reference row r + 1's tension per kg times the load
+                _update_max(hi, ut, u(3) + uc, ref[tab, ur + u(1), crt + uc] * scale)
+    for t in range(m):
+        j = j0 + t
+        of, oi, steps = out_f[j], out_i[j], n_step[j]
         for c in range(3):
-            n_slack[c] += p64[r, cs + c] <= 0.0
-            snaps[c] += np.int64(p32[r, cn + c])
-            _update_max(hi, 0, c, p64[r, cpk + c])
-            # step r's quasi-static tension is reference row r + 1's tension per kg times the load
-            _update_max(hi, 0, 3 + c, ref[r + 1, crt + c] * qs_scale)
-    for c in range(3):
-        of[o + c] = n_slack[c] * dt
-        oi[2 + c] = snaps[c]
-        of[o + 3 + c] = _finish(hi, 0, c, steps)
-        of[o + 7 + c] = _finish(hi, 0, 3 + c, steps)
-    oi[5] = oi[2] + oi[3] + oi[4]
-    peak_max = of[o + 3]
-    daf_max = -np.inf
-    any_finite = False
-    for c in range(3):
-        peak = of[o + 3 + c]
-        peak_max = peak if (peak > peak_max or peak != peak) else peak_max
-        qs = of[o + 7 + c]
-        daf = peak / qs if qs > 0.0 else np.nan
-        of[o + 10 + c] = daf
-        any_finite |= np.isfinite(daf)
-        daf_max = daf if daf > daf_max else daf_max  # nanmax
-    of[o + 6] = peak_max
-    of[o + 13] = daf_max if any_finite else np.nan
+            of[o + c] = n_slack[t, c] * dt
+            oi[2 + c] = snaps[t, c]
+            of[o + 3 + c] = _finish(hi, t, c, steps)
+            of[o + 7 + c] = _finish(hi, t, 3 + c, steps)
+        oi[5] = oi[2] + oi[3] + oi[4]
+        peak_max = of[o + 3]
+        daf_max = -np.inf
+        any_finite = False
+        for c in range(3):
+            peak = of[o + 3 + c]
+            peak_max = peak if (peak > peak_max or peak != peak) else peak_max
+            qs = of[o + 7 + c]
+            daf = peak / qs if qs > 0.0 else np.nan
+            of[o + 10 + c] = daf
+            any_finite |= np.isfinite(daf)
+            daf_max = daf if daf > daf_max else daf_max  # nanmax
+        of[o + 6] = peak_max
+        of[o + 13] = daf_max if any_finite else np.nan
 
 
 @njit(**JIT_OPTIONS)
@@ -264,12 +296,19 @@ def _one_tile(c, envs, n_state, n_step, log_state, log64, log32, ref, ref_index,
     """Tile c (trials ``envs[c * TILE:(c + 1) * TILE]``) of :func:`batch_trial_metrics` into their output rows."""
     j0 = c * TILE
     j1 = min(envs.size, j0 + TILE)
-    _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, cols, dof, dt, out_f, out_i)
+    # dof as a literal, 6 or 9 (the envs' logs): a compile-time constant in each variant, so LLVM unrolls the
+    # loops over the columns
+    if dof == 6:
+        _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, cols, 6, dt, out_f,
+                      out_i)
+    elif dof == 9:
+        _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, cols, 9, dt, out_f,
+                      out_i)
+    else:  # cpmmc_gym.metrics checks the width first
+        raise ValueError("dof must be 6 or 9")
     if elastic:
-        for j in range(j0, j1):
-            i = envs[j]
-            _rope_metrics(log64[:, i], log32[:, i], ref[ref_index[i]], cols, n_step[j], qs_scale[j], dt, out_f[j],
-                          out_i[j], 3 * dof + 12)
+        _tile_rope_metrics(j0, j1, envs, n_step, log64, log32, ref, ref_index, qs_scale, cols, dt, out_f, out_i,
+                           3 * dof + 12)
 
 
 @njit(**JIT_OPTIONS)

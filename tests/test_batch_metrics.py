@@ -373,3 +373,8 @@ def test_dict_log_of_the_wrong_shape_is_rejected():
     log["cable_tensions"] = log["cable_tensions"][:, :2]
     with pytest.raises(ValueError, match="cable_tensions"):
         trial_metrics(log, env.dt)
+    log = dict(env.trial_log())
+    for key in ("q", "qdot", "q_desired", "qdot_desired", "tau", "actuator_powers"):
+        log[key] = log[key][:, :4]  # consistent, but no model of this package has 4 inputs
+    with pytest.raises(ValueError, match=r"log\['q'\] must have 6 or 9 columns"):
+        trial_metrics(log, env.dt)
