@@ -3,6 +3,8 @@ autoreset, per-env payload masses, and the same numbers as N single envs."""
 
 from __future__ import annotations
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -404,6 +406,33 @@ def test_vector_env_equals_single_envs_with_1_and_2_threads():
         np.testing.assert_allclose(v1[:, i], s1[j], rtol=1e-6, atol=1e-9)
         np.testing.assert_array_equal(s1[j], s2[j])
     assert np.ptp(v1[-1], axis=0).max() > 0  # the envs really differ (masses), so a mixed-up env would show
+
+
+def test_copy_true_outputs_a_caller_keeps_are_never_overwritten_and_dropped_ones_are_reused():
+    """copy=True reuses the last step's output arrays only once nothing outside the env holds them."""
+    env = make_vec(4, duration=0.05).unwrapped
+    env.reset(seed=0)
+    G = np.tile(env.model.gravity_vector(env.joint_reference.q[0]), (4, 1))
+    env.step(G)
+    obs, *_, infos = env.step(G)  # dropped at once below: the next step may write into the same arrays
+    address = obs.__array_interface__["data"][0]
+    del obs, infos
+    obs, *_, infos = env.step(G)
+    assert obs.__array_interface__["data"][0] == address  # reused (the point: memory in the caches)
+    for kept in ("obs", "infos", "q view", "row view"):  # each a way a caller may keep a step's outputs
+        obs, *_, infos = env.step(G)
+        held = {"obs": obs, "infos": infos, "q view": infos["q"], "row view": infos["q"][1]}[kept]
+        snapshot = copy.deepcopy(held)
+        del obs, infos
+        for _ in range(3):  # across the trial's end at k = 5 and the autoreset after it
+            new_obs, *_, new_infos = env.step(G * 1.01)
+            del new_obs, new_infos
+        if kept == "infos":
+            for key, value in held.items():
+                if isinstance(value, np.ndarray) and value.dtype != object:
+                    np.testing.assert_array_equal(value, snapshot[key], err_msg=key)
+        else:
+            np.testing.assert_array_equal(held, snapshot, err_msg=kept)
 
 
 def test_copy_false_returns_the_envs_own_buffers_and_the_same_numbers():

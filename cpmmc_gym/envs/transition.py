@@ -412,8 +412,9 @@ def vector_step_kernel(
 
     Returns the number of envs that ended, or -1 (and nothing is changed)
     if an action is not finite.  Threads run over chunks of :data:`CHUNK`
-    envs; each chunk makes its plant constants once (once per env when the
-    envs' parameters differ).
+    envs (:func:`_run_chunk`; a single chunk, N <= CHUNK, runs in the
+    calling thread); each chunk makes its plant constants once (once per env
+    when the envs' parameters differ).
     """
     dof = 9 if actuated else 6
     n = state.shape[2]
@@ -423,21 +424,46 @@ def vector_step_kernel(
     if n_bad > 0:
         return -1
     n_chunks = (n + CHUNK - 1) // CHUNK
+    if n_chunks == 1:  # one chunk (N <= CHUNK): in this thread, without the threads' launch (about 10 us)
+        return _run_chunk(
+            np.int64(0), n, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps,
+            p, p_index, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
+            truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch, motion_scratch, rope,
+            obs_out, info_out,
+        )
     n_ended = 0
     for c in prange(n_chunks):
-        # the small shared arrays, copied per thread: typed like the single env's (one specialization)
-        settings_c = _thread_copy(settings)
-        limit_c = _thread_copy(action_limit)
-        low_c = _thread_copy(obs_low)
-        high_c = _thread_copy(obs_high)
-        n_ended += _step_chunk(
-            c * CHUNK, min(n, (c + 1) * CHUNK), actions, state, k, trial, pending, dist, dist_index, ref, ref_index,
-            mass, episode_steps, p, p_index, actuated, settings_c, limit_c, low_c, high_c, obs, info, rewards,
-            terminated, truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch[c],
-            motion_scratch[c], rope,
+        # np.int64: prange's index is unsigned, and a second type would compile _run_chunk twice
+        n_ended += _run_chunk(
+            np.int64(c), n, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps,
+            p, p_index, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
+            truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch, motion_scratch, rope,
+            obs_out, info_out,
         )
-        if info_out.shape[0] > 0:
-            _copy_out(c * CHUNK, min(n, (c + 1) * CHUNK), obs, info, obs_out, info_out)
+    return n_ended
+
+
+@njit(**ENV_JIT_OPTIONS)
+def _run_chunk(c, n, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p,
+               p_index, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
+               truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch, motion_scratch,
+               rope, obs_out, info_out):
+    """Chunk ``c`` of :func:`vector_step_kernel` (envs c CHUNK .. min(n, (c + 1) CHUNK) - 1): its step and, when
+    ``info_out`` has rows, the copy of its rows out.  Returns how many of its envs ended."""
+    c0 = c * CHUNK
+    c1 = min(n, c0 + CHUNK)
+    # the small shared arrays, copied per thread: typed like the single env's (one specialization)
+    settings_c = _thread_copy(settings)
+    limit_c = _thread_copy(action_limit)
+    low_c = _thread_copy(obs_low)
+    high_c = _thread_copy(obs_high)
+    n_ended = _step_chunk(
+        c0, c1, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p, p_index,
+        actuated, settings_c, limit_c, low_c, high_c, obs, info, rewards, terminated, truncated, slack, clipped,
+        codes, record, log_state, log64, log32, block_scratch[c], motion_scratch[c], rope,
+    )
+    if info_out.shape[0] > 0:
+        _copy_out(c0, c1, obs, info, obs_out, info_out)
     return n_ended
 
 
