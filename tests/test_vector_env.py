@@ -433,6 +433,18 @@ def test_copy_true_outputs_a_caller_keeps_are_never_overwritten_and_dropped_ones
                     np.testing.assert_array_equal(value, snapshot[key], err_msg=key)
         else:
             np.testing.assert_array_equal(held, snapshot, err_msg=kept)
+    # a wrapper that holds the last step's outputs while it steps (ResidualVectorWrapper): the set before is reused
+    env.reset(seed=1)
+    prev = env.step(G)
+    addresses = []
+    for _ in range(6):
+        snapshot = prev[0].copy()
+        cur = env.step(G)
+        assert not np.shares_memory(cur[0], prev[0])
+        np.testing.assert_array_equal(prev[0], snapshot)
+        addresses.append(cur[0].__array_interface__["data"][0])
+        prev = cur
+    assert addresses[2:] == addresses[:2] * 2  # two sets, in turn
 
 
 def test_copy_false_returns_the_envs_own_buffers_and_the_same_numbers():

@@ -301,9 +301,9 @@ class CPMMCVectorEnv(VectorEnv):
         self._log64 = np.zeros((max(K, 1), N, lay.width(s.log_step64_layout)))
         self._log32 = np.zeros((max(K, 1), N, lay.width(s.log_step32_layout)), dtype=np.float32)
         self._spare_logs = None  # the buffers last given to the logs of an end of all envs (_hand_off_logs)
-        # copy=True: the (obs, info) arrays of the last step's outputs and the infos entries over info
-        # (_copy_outputs), and their reference counts when nothing outside the env holds them
-        self._spare_out, self._spare_views, self._spare_counts = None, None, None
+        # copy=True: the last steps' (obs, info and its infos views) arrays, their infos dicts and the arrays'
+        # reference counts when nothing outside the env holds them (_copy_outputs), the newest last
+        self._spare_out = []
         # each chunk's block scratch of the chunk kernels, zeros once, kept from step to step (rk4_chunk)
         n_chunks = -(-N // tr.CHUNK)
         self._block_scratch = np.zeros((n_chunks, ELASTIC_SCRATCH if s.elastic else RK4_SCRATCH))
@@ -472,25 +472,32 @@ class CPMMCVectorEnv(VectorEnv):
     def _copy_outputs(self) -> tuple[np.ndarray, np.ndarray]:
         """``copy=True``: the arrays the step kernel copies this step's observations and info rows into.
 
-        The arrays of the step before, once nothing outside the env holds them or a view of them (an RL
-        loop drops a step's outputs before the next step): the kernel overwrites every row of both, so a
-        caller that kept them would be the only way to tell, and then they are not reused.  Else new ones.
-        Why: new arrays of this size are fresh pages, a page fault each and a read of every cache line
-        before it is written; the arrays just used are in the caches (README, "Benchmarks (speed)").
+        The arrays of an earlier step, once nothing outside the env holds them or a view of them (an RL
+        loop drops a step's outputs, and a wrapper that keeps the last step's, as
+        :class:`~cpmmc_gym.wrappers.ResidualVectorWrapper` does, drops the ones before): the kernel
+        overwrites every row of both, so a caller that kept them would be the only way to tell, and then
+        they are not reused.  Else new ones.  Why: new arrays of this size are fresh memory, the ones just
+        used are in the caches, and their ``infos`` entries (views) need not be made again, about 14 us a
+        step (README, "Benchmarks (speed)").
         """
-        spare = self._spare_out
-        if spare is None or _reference_counts(spare) != self._spare_counts:
+        spares = self._spare_out
+        for j, (arrays, _, counts) in enumerate(spares):
+            if _reference_counts(arrays) == counts:
+                entry = spares.pop(j)
+                break
+        else:
             obs_out, info_out = np.empty_like(self._obs), np.empty_like(self._info)
-            # the infos entries over info_out, made once per pair of arrays (about 14 us a step at N = 16):
             # each step's infos is a shallow copy of this dict, so a caller that keeps one entry keeps its view
             views = self._info_views(info_out, self._k, self._trial, self._slack, self._clipped, self._reasons)
             own = tuple(v for v in views.values() if isinstance(v, np.ndarray) and v.base is info_out)
-            spare = (obs_out, info_out) + own
-            self._spare_out, self._spare_views = spare, views
-            # nothing else holds them: the tuple holds each array once, every view holds info_out once,
-            # the dict holds each view once more
-            self._spare_counts = [_OWN_REFERENCES, _OWN_REFERENCES + len(own)] + [_OWN_REFERENCES + 1] * len(own)
-        return spare[0], spare[1]
+            # nothing else holds them: the tuple holds each array once, every view holds info_out once, the
+            # dict holds each view once more
+            counts = [_OWN_REFERENCES, _OWN_REFERENCES + len(own)] + [_OWN_REFERENCES + 1] * len(own)
+            entry = ((obs_out, info_out) + own, views, counts)
+            if len(spares) >= _SPARE_OUTPUTS:
+                spares.pop(0)  # the oldest set: whoever holds it keeps it
+        spares.append(entry)  # the newest last
+        return entry[0][0], entry[0][1]
 
     def _trial_logs(self, ended: np.ndarray) -> dict:
         """``trial_log`` and ``trial_metrics`` object arrays (with masks) for the envs that just ended."""
@@ -586,8 +593,8 @@ class CPMMCVectorEnv(VectorEnv):
                  info: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
         """The observations and the ``infos`` now, under the ``copy`` policy (``stepped``: after a step;
         ``obs`` and ``info``: copies the step kernel made, used under ``copy=True``)."""
-        if self.copy and self._spare_out is not None and info is self._spare_out[1]:  # a step (_copy_outputs)
-            infos = dict(self._spare_views)
+        if self.copy and self._spare_out and info is self._spare_out[-1][0][1]:  # a step (_copy_outputs)
+            infos = dict(self._spare_out[-1][1])
             infos["trial"], infos["k"], infos["slack"] = self._trial.copy(), self._k.copy(), self._slack.copy()
             infos["action_clipped"], infos["termination_reason"] = self._clipped.copy(), self._reasons.copy()
         elif self.copy:
@@ -624,6 +631,10 @@ def _reference_counts(arrays: tuple) -> list[int]:
     """Each array's reference count, in the one way :data:`_OWN_REFERENCES` was measured."""
     return [sys.getrefcount(a) for a in arrays]
 
+
+#: sets of ``copy=True`` output arrays the vector env keeps for reuse (:meth:`CPMMCVectorEnv._copy_outputs`):
+#: two, so that a wrapper that holds the last step's outputs while it steps still frees the set before
+_SPARE_OUTPUTS = 2
 
 #: the count of an array held by nothing but a tuple, as :func:`_reference_counts` sees it: a log buffer
 #: with more is viewed by a log (every numpy view holds a reference to the array that owns its memory)
