@@ -97,12 +97,24 @@ def batch_metrics(columns: LogColumns, dt: float, envs: np.ndarray, n_state: np.
         One :func:`trial_metrics` dict per trial of ``envs``.
     """
     envs = np.asarray(envs, dtype=np.int64)
+    ref_index = np.asarray(ref_index, dtype=np.int64)
+    # the compiled core indexes without wrap-around or bounds checks: every index checked here
+    n_rows = log_state.shape[1]
+    if envs.size:
+        if envs.min() < 0 or envs.max() >= n_rows:
+            raise ValueError(f"envs must be buffer rows in [0, {n_rows}), got {envs.min()} .. {envs.max()}")
+        if ref_index.shape != (n_rows,):
+            raise ValueError(f"ref_index must be ({n_rows},), one table per buffer row, got {ref_index.shape}")
+        tables = ref_index[envs]
+        if tables.min() < 0 or tables.max() >= ref.shape[0]:
+            raise ValueError(f"ref_index must name reference tables in [0, {ref.shape[0]}), got "
+                             f"{tables.min()} .. {tables.max()}")
     m, dof = envs.size, columns.dof
     out_f = np.empty((m, sum(float_metric_widths(dof))))
     out_i = np.empty((m, sum(INT_METRIC_WIDTHS)), dtype=np.int64)
     kernel = batch_trial_metrics_threaded if threaded else batch_trial_metrics
     kernel(envs, np.asarray(n_state, dtype=np.int64), np.asarray(n_step, dtype=np.int64), log_state, log64, log32,
-           ref, np.asarray(ref_index, dtype=np.int64), np.asarray(qs_scale, dtype=np.float64), columns.cols, dof,
+           ref, ref_index, np.asarray(qs_scale, dtype=np.float64), columns.cols, dof,
            columns.elastic, float(dt), out_f, out_i)
     return _metric_dicts(out_f, out_i, dof, columns.elastic)
 

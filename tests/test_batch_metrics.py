@@ -17,6 +17,7 @@ import pytest
 
 import cpmmc_gym  # noqa: F401  (registers the envs)
 from cpmmc_gym.envs.cpmmc_env import CPMMCEnv
+from cpmmc_gym.envs.vector_env import CPMMCVectorEnv
 from cpmmc_gym.metrics import rope_metrics, trial_metrics
 
 
@@ -378,3 +379,25 @@ def test_dict_log_of_the_wrong_shape_is_rejected():
         log[key] = log[key][:, :4]  # consistent, but no model of this package has 4 inputs
     with pytest.raises(ValueError, match=r"log\['q'\] must have 6 or 9 columns"):
         trial_metrics(log, env.dt)
+
+
+def test_batch_metrics_rejects_rows_and_tables_outside_the_buffers():
+    """The compiled core indexes without wrap-around or bounds checks, so batch_metrics checks every index."""
+    from cpmmc_gym.metrics import batch_metrics
+
+    env = CPMMCVectorEnv(num_envs=3, duration=0.05)
+    env.reset(seed=0)
+    G = np.tile(env.model.gravity_vector(env.joint_reference.q[0]), (3, 1))
+    for _ in range(2):
+        env.step(G)
+    s, k = env.setup, np.array([2])
+    args = (env._log_state, env._log64, env._log32, env._ref)
+    for envs, ref_index, match in (([-1], env._ref_index, "envs must be buffer rows"),
+                                   ([3], env._ref_index, "envs must be buffer rows"),
+                                   ([0], np.zeros(2, dtype=np.int64), "ref_index must be"),
+                                   ([1], np.array([0, -1, 0]), "ref_index must name"),
+                                   ([1], np.array([0, 5, 0]), "ref_index must name")):
+        with pytest.raises(ValueError, match=match):
+            batch_metrics(s.log_columns, env.dt, np.array(envs), k + 1, k, *args, ref_index, np.ones(1))
+    ok = batch_metrics(s.log_columns, env.dt, np.array([2]), k + 1, k, *args, env._ref_index, np.ones(1))
+    assert ok[0]["steps"] == 2

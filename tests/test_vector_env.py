@@ -408,9 +408,10 @@ def test_vector_env_equals_single_envs_with_1_and_2_threads():
     assert np.ptp(v1[-1], axis=0).max() > 0  # the envs really differ (masses), so a mixed-up env would show
 
 
-def test_copy_true_outputs_a_caller_keeps_are_never_overwritten_and_dropped_ones_are_reused():
+@pytest.mark.parametrize("cable", ["rigid", "elastic"])
+def test_copy_true_outputs_a_caller_keeps_are_never_overwritten_and_dropped_ones_are_reused(cable):
     """copy=True reuses the last step's output arrays only once nothing outside the env holds them."""
-    env = make_vec(4, duration=0.05).unwrapped
+    env = make_vec(4, duration=0.05, cable=cable).unwrapped
     env.reset(seed=0)
     G = np.tile(env.model.gravity_vector(env.joint_reference.q[0]), (4, 1))
     env.step(G)
@@ -445,6 +446,23 @@ def test_copy_true_outputs_a_caller_keeps_are_never_overwritten_and_dropped_ones
         addresses.append(cur[0].__array_interface__["data"][0])
         prev = cur
     assert addresses[2:] == addresses[:2] * 2  # two sets, in turn
+    # the caller owned them: a shape, a flag or a dtype it changed before dropping them is never reused
+    for change in ("shape", "read-only", "dtype", "entry read-only"):
+        obs, *_, infos = env.step(G)
+        if change == "shape":
+            obs.shape = (2, -1)
+        elif change == "read-only":
+            obs.flags.writeable = False
+        elif change == "dtype":
+            infos["q"].base.dtype = np.int64
+        else:
+            infos["q"].base.flags.writeable = False
+        del obs, infos
+        for _ in range(3):
+            new_obs, *_, new_infos = env.step(G)
+            assert new_obs.shape == (4, env.single_observation_space.shape[0]) and new_obs.flags.writeable, change
+            assert new_infos["q"].dtype == np.float64 and new_infos["q"].flags.writeable, change
+            del new_obs, new_infos
 
 
 def test_copy_false_returns_the_envs_own_buffers_and_the_same_numbers():

@@ -301,8 +301,7 @@ class CPMMCVectorEnv(VectorEnv):
         self._log64 = np.zeros((max(K, 1), N, lay.width(s.log_step64_layout)))
         self._log32 = np.zeros((max(K, 1), N, lay.width(s.log_step32_layout)), dtype=np.float32)
         self._spare_logs = None  # the buffers last given to the logs of an end of all envs (_hand_off_logs)
-        # copy=True: the last steps' (obs, info and its infos views) arrays, their infos dicts and the arrays'
-        # reference counts when nothing outside the env holds them (_copy_outputs), the newest last
+        # copy=True: the last two sets of (obs, info) output arrays with their forms as made (_copy_outputs)
         self._spare_out = []
         # each chunk's block scratch of the chunk kernels, zeros once, kept from step to step (rk4_chunk)
         n_chunks = -(-N // tr.CHUNK)
@@ -472,32 +471,26 @@ class CPMMCVectorEnv(VectorEnv):
     def _copy_outputs(self) -> tuple[np.ndarray, np.ndarray]:
         """``copy=True``: the arrays the step kernel copies this step's observations and info rows into.
 
-        The arrays of an earlier step, once nothing outside the env holds them or a view of them (an RL
-        loop drops a step's outputs, and a wrapper that keeps the last step's, as
-        :class:`~cpmmc_gym.wrappers.ResidualVectorWrapper` does, drops the ones before): the kernel
-        overwrites every row of both, so a caller that kept them would be the only way to tell, and then
-        they are not reused.  Else new ones.  Why: new arrays of this size are fresh memory, the ones just
-        used are in the caches, and their ``infos`` entries (views) need not be made again, about 14 us a
-        step (README, "Benchmarks (speed)").
+        The (obs, info) arrays of one of the last two sets returned, once nothing outside the env holds
+        them or a view of them (an RL loop drops a step's outputs, and a wrapper that keeps the last step's,
+        as :class:`~cpmmc_gym.wrappers.ResidualVectorWrapper` does, drops the ones before) and their shape,
+        strides, dtype and writeable flag are as made (the caller owned them and may have changed those):
+        the kernel overwrites every row of both.  Else new ones.  A weak reference does not hold an array:
+        through it, a released array may be seen written again.  Why: memory just used is in the caches,
+        new arrays are fresh memory (README, "Benchmarks (speed)").
         """
         spares = self._spare_out
-        for j, (arrays, _, counts) in enumerate(spares):
-            if _reference_counts(arrays) == counts:
+        for j, (arrays, made) in enumerate(spares):
+            if _reference_counts(arrays) == [_OWN_REFERENCES, _OWN_REFERENCES] and _array_forms(arrays) == made:
                 entry = spares.pop(j)
                 break
         else:
-            obs_out, info_out = np.empty_like(self._obs), np.empty_like(self._info)
-            # each step's infos is a shallow copy of this dict, so a caller that keeps one entry keeps its view
-            views = self._info_views(info_out, self._k, self._trial, self._slack, self._clipped, self._reasons)
-            own = tuple(v for v in views.values() if isinstance(v, np.ndarray) and v.base is info_out)
-            # nothing else holds them: the tuple holds each array once, every view holds info_out once, the
-            # dict holds each view once more
-            counts = [_OWN_REFERENCES, _OWN_REFERENCES + len(own)] + [_OWN_REFERENCES + 1] * len(own)
-            entry = ((obs_out, info_out) + own, views, counts)
+            arrays = (np.empty_like(self._obs), np.empty_like(self._info))
+            entry = (arrays, _array_forms(arrays))
             if len(spares) >= _SPARE_OUTPUTS:
                 spares.pop(0)  # the oldest set: whoever holds it keeps it
         spares.append(entry)  # the newest last
-        return entry[0][0], entry[0][1]
+        return entry[0]
 
     def _trial_logs(self, ended: np.ndarray) -> dict:
         """``trial_log`` and ``trial_metrics`` object arrays (with masks) for the envs that just ended."""
@@ -567,37 +560,41 @@ class CPMMCVectorEnv(VectorEnv):
         )
         self._all_true = np.ones(self.num_envs, dtype=bool)
         self._all_true.flags.writeable = False
+        self._info_index, self._info_masks = self._info_plan()
         self._own_views = self._info_views(self._info, self._k, self._trial, self._slack, self._clipped,
                                            self._reasons)
 
-    def _info_views(self, info, k, trial, slack, clipped, reasons) -> dict:
-        """The ``infos`` dict (with its ``_key`` masks) over the given buffers."""
+    def _info_plan(self) -> tuple[tuple, dict]:
+        """The info record's ``infos`` entries as (key, index) pairs, in the order of ``infos``, and the dict of
+        their ``_key`` masks and those of the five entries before them (made once: about half the cost of an
+        ``infos`` dict was finding its columns)."""
         il = self.setup.info_layout
         sc = il["scalars"].start
+        every = slice(None)
+        plan = [(key, (every, il[key].start))
+                for key in ("t", "payload_mass", "episode_max_load_error", "constraint_tension_margin")]
+        plan += [(key, (every, il[key])) for key in VECTOR_INFO_ARRAY_KEYS + (ROPE_INFO_KEYS if self.setup.elastic
+                                                                            else ())]
+        plan += [(key, (every, sc + slot)) for key, slot in (
+            ("load_error", lay.S_LOAD_ERROR), ("reward_tracking", lay.S_R_TRACK), ("reward_effort", lay.S_R_EFFORT),
+            ("reward_lateral", lay.S_R_LATERAL), ("reward_slewing", lay.S_R_SLEWING), ("cost", lay.S_SLACK),
+            ("constraint_lateral_force", lay.S_MAX_LATERAL))]
+        keys = ("trial", "k", "slack", "action_clipped", "termination_reason") + tuple(key for key, _ in plan)
+        return tuple(plan), {"_" + key: self._all_true for key in keys}
+
+    def _info_views(self, info, k, trial, slack, clipped, reasons) -> dict:
+        """The ``infos`` dict (with its ``_key`` masks) over the given buffers."""
         views = {"trial": trial, "k": k, "slack": slack, "action_clipped": clipped, "termination_reason": reasons}
-        for key in ("t", "payload_mass", "episode_max_load_error"):
-            views[key] = info[:, il[key].start]
-        views["constraint_tension_margin"] = info[:, il["constraint_tension_margin"].start]
-        for key in VECTOR_INFO_ARRAY_KEYS + (ROPE_INFO_KEYS if self.setup.elastic else ()):
-            views[key] = info[:, il[key]]
-        for key, slot in (("load_error", lay.S_LOAD_ERROR), ("reward_tracking", lay.S_R_TRACK),
-                          ("reward_effort", lay.S_R_EFFORT), ("reward_lateral", lay.S_R_LATERAL),
-                          ("reward_slewing", lay.S_R_SLEWING),
-                          ("cost", lay.S_SLACK), ("constraint_lateral_force", lay.S_MAX_LATERAL)):
-            views[key] = info[:, sc + slot]
-        for key in list(views):
-            views["_" + key] = self._all_true
+        for key, index in self._info_index:
+            views[key] = info[index]
+        views.update(self._info_masks)
         return views
 
     def _outputs(self, stepped: bool = False, obs: np.ndarray | None = None,
                  info: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
         """The observations and the ``infos`` now, under the ``copy`` policy (``stepped``: after a step;
         ``obs`` and ``info``: copies the step kernel made, used under ``copy=True``)."""
-        if self.copy and self._spare_out and info is self._spare_out[-1][0][1]:  # a step (_copy_outputs)
-            infos = dict(self._spare_out[-1][1])
-            infos["trial"], infos["k"], infos["slack"] = self._trial.copy(), self._k.copy(), self._slack.copy()
-            infos["action_clipped"], infos["termination_reason"] = self._clipped.copy(), self._reasons.copy()
-        elif self.copy:
+        if self.copy:
             obs = self._obs.copy() if obs is None else obs
             info = self._info.copy() if info is None else info
             infos = self._info_views(info, self._k.copy(), self._trial.copy(), self._slack.copy(),
@@ -635,6 +632,11 @@ def _reference_counts(arrays: tuple) -> list[int]:
 #: sets of ``copy=True`` output arrays the vector env keeps for reuse (:meth:`CPMMCVectorEnv._copy_outputs`):
 #: two, so that a wrapper that holds the last step's outputs while it steps still frees the set before
 _SPARE_OUTPUTS = 2
+
+def _array_forms(arrays: tuple) -> tuple:
+    """What a caller that owns an array may change of it besides its values: shape, strides, dtype, writeable."""
+    return tuple((a.shape, a.strides, a.dtype, a.flags.writeable) for a in arrays)
+
 
 #: the count of an array held by nothing but a tuple, as :func:`_reference_counts` sees it: a log buffer
 #: with more is viewed by a log (every numpy view holds a reference to the array that owns its memory)
