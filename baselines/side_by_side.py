@@ -7,7 +7,8 @@ How the README's "side by side" figures of issue 11 are measured.  This
 machine's speed moves by up to 2x between minutes, so two versions are only
 compared in the same minute: each revision's ``cpmmc_gym`` is extracted with
 ``git archive`` (``WORKTREE``: the working tree's) into a cache directory,
-renamed ``cpmmc_<rev>`` (the package imports itself relatively), and both are
+renamed ``cpmmc_<rev>`` (the package imports itself relatively; its C
+callables' symbol names renamed too, :func:`_own_symbols`), and both are
 imported into this process.  Each makes a native vector env of ``--n`` envs
 under the gravity action at q_d(0); every repeat times one block of
 ``--steps`` steps from a reset of each version in turn, the order reversed
@@ -18,7 +19,7 @@ observations and rewards over the first block are printed too: renamed
 copies of the same code may differ in the last bit (LLVM regroups under
 'reassoc' differently), so these say "the same to rounding", not more.
 
-The extracted copies stay in ``~/.cache/cpmmc_gym/side_by_side`` with their
+The extracted copies stay in ``~/.cache/cpmmc_gym/side_by_side_v2`` with their
 numba caches, so a second run of the same revisions compiles nothing.
 """
 
@@ -37,8 +38,31 @@ import warnings
 
 import numpy as np
 
-CACHE = os.path.expanduser("~/.cache/cpmmc_gym/side_by_side")
+# v2: the copies with symbol names of their own (_own_symbols); a cache of copies made before would call
+# symbols no longer registered
+CACHE = os.path.expanduser("~/.cache/cpmmc_gym/side_by_side_v2")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _own_symbols(package_dir: str, name: str) -> None:
+    """Give the copy's C callables symbol names of its own (``"cpmmc_gym_..."`` -> ``"<name>_..."``).
+
+    The block kernels are C callables that numba kernels call by a global symbol name (``add_symbol``);
+    two copies under the same names would both call the one registered last, and a comparison of two
+    versions of a block kernel would time one of them twice.  Files left unchanged keep their times.
+    """
+    for folder, _, files in os.walk(package_dir):
+        for file in files:
+            if file.endswith(".py"):
+                path = os.path.join(folder, file)
+                with open(path) as f:
+                    text = f.read()
+                renamed = text.replace('"cpmmc_gym_', f'"{name}_')
+                if renamed != text:
+                    stat = os.stat(path)
+                    with open(path, "w") as f:
+                        f.write(renamed)
+                    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))  # numba's cache keys on the time
 
 
 def extract(rev: str) -> str:
@@ -50,6 +74,7 @@ def extract(rev: str) -> str:
         # files that did not change stay valid
         shutil.copytree(os.path.join(ROOT, "cpmmc_gym"), os.path.join(CACHE, name), dirs_exist_ok=True,
                         ignore=shutil.ignore_patterns("__pycache__"))
+        _own_symbols(os.path.join(CACHE, name), name)
         return name
     sha = subprocess.run(["git", "rev-parse", "--short=10", rev], cwd=ROOT, check=True, capture_output=True,
                          text=True).stdout.strip()
@@ -61,6 +86,7 @@ def extract(rev: str) -> str:
         shutil.rmtree(tmp, ignore_errors=True)
         with tarfile.open(fileobj=io.BytesIO(data)) as tar:
             tar.extractall(tmp)
+        _own_symbols(os.path.join(tmp, "cpmmc_gym"), name)
         os.replace(os.path.join(tmp, "cpmmc_gym"), dest)
         shutil.rmtree(tmp, ignore_errors=True)
     return name
