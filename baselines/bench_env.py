@@ -16,7 +16,8 @@ summarised by the median over repeats:
   count at its first parallel call): the native vector env
   ``gym.make_vec("CPMMC-v0", num_envs=N, vectorization_mode="vector_entry_point")``
   at N = 1024 and 16384, ``record_log`` on, with the default ``copy=True``
-  and with ``copy=False``, interleaved with the single env again, so that
+  and with ``copy=False``, and at N = 16 (the size of this project's SB3
+  trainings, ``copy=True``), interleaved with the single env again, so that
   the ratio vector / single is measured in the same conditions;
 * the elastic plant (``cable="elastic"``, issue 10): the single env in this
   process and the vector env at N = 1024 in each child, beside the rigid ones.
@@ -52,6 +53,8 @@ from cpmmc_gym.envs import layouts as lay
 from cpmmc_gym.envs import transition as tr
 
 VECTOR_N = (1024, 16384)
+#: a vector env of the size SB3 trainings use (the configs' ``n-envs: 16``): one chunk, copy=True
+SMALL_VECTOR_N = 16
 
 #: the issue's targets (issue 11)
 TARGET_SINGLE_OVER_PENDULUM = 1.0
@@ -175,11 +178,12 @@ def measure(benches, repeats: int, block: float) -> dict[str, list[float]]:
 
 
 def vector_child(repeats: int, block: float) -> dict:
-    """The vector measurements of one thread count (run in a subprocess): single env, N = 1024 and 16384."""
+    """The vector measurements of one thread count (run in a subprocess): single env, N = 1024, 16384 and 16."""
     benches = [SingleBench("CPMMC-v0", "CPMMC-v0", action=gravity_action)]
     for n in VECTOR_N:
         benches.append(VectorBench(f"vector N={n}", n))
         benches.append(VectorBench(f"vector N={n} copy=False", n, copy=False))
+    benches.append(VectorBench(f"vector N={SMALL_VECTOR_N}", SMALL_VECTOR_N))
     benches.append(VectorBench(f"elastic vector N={ELASTIC_VECTOR_N}", ELASTIC_VECTOR_N, cable="elastic"))
     rates = measure(benches, repeats, block)
     for b in benches:
@@ -253,6 +257,7 @@ def main(argv=None) -> dict:
         for n in VECTOR_N:
             ratios[f"vector N={n} / single, {t} thread(s) (target >= {TARGET_VECTOR_OVER_SINGLE:g} at N=1024)"] = (
                 rv[f"vector N={n}"] / single)
+        ratios[f"vector N={SMALL_VECTOR_N} / single, {t} thread(s)"] = rv[f"vector N={SMALL_VECTOR_N}"] / single
         ratios[f"vector N=1024 [M env-steps/s], {t} thread(s) (target >= {TARGET_VECTOR_RATE / 1e6:g})"] = (
             rv["vector N=1024"] / 1e6)
         ratios[f"elastic vector N={ELASTIC_VECTOR_N} / rigid vector, {t} thread(s) "
