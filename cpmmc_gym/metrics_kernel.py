@@ -115,8 +115,8 @@ TILE = 32
 # run.  Maxima and minima are one branch-free select each that also takes a NaN and then keeps it (every
 # comparison with NaN is false), which is ``ndarray.max``'s propagation; a separate NaN flag per
 # accumulator cost a load, an or and a store more per value.  The sums store their terms in row-major
-# order and add them pairwise afterwards, as numpy does.  The rope metrics of the elastic plant walk the
-# tile in the same way.  Two things cut the instructions per value: every index is unsigned (numba wraps a
+# order and add them pairwise afterwards, as numpy does.  The rope metrics of the elastic plant are taken
+# from the same step rows, in the same walk.  Two things cut the instructions per value: every index is unsigned (numba wraps a
 # negative signed index around, a compare and a select per access: the column offsets come at run time),
 # and dof enters as a literal, 6 or 9 (:func:`_one_tile`), so the loops over the columns have constant trip
 # counts that LLVM unrolls.  Both kept the results bit for bit; together they made the kernel about a
@@ -146,20 +146,22 @@ def _finish(acc, t, j, rows):
 
 
 @njit(**JIT_OPTIONS)
-def _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, cols, dof, dt, out_f,
-                  out_i):
-    """The metrics (no rope ones) of trials ``envs[j0:j1]`` into output rows j0..j1-1.
+def _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, dof,
+                  elastic, dt, out_f, out_i):
+    """The metrics of trials ``envs[j0:j1]`` into output rows j0..j1-1.
 
     Instants (``n_state[j]`` >= 1): the joint and joint-velocity errors (dof each) and the load error.
     Steps (``n_step[j]``): the lateral forces (3, absolute), the cable tensions (3, max and min), the
-    actuator powers (dof, absolute; their sum, the energy), the slack count.  Trials of different lengths
-    may share a tile (envs that ended at different steps): each stops at its own last row.
+    actuator powers (dof, absolute; their sum, the energy), the slack count and, with ``elastic``, the
+    rope record of the same rows (:func:`_finish_rope`).  Trials of different lengths may share a tile
+    (envs that ended at different steps): each stops at its own last row.
     """
     m = j1 - j0
     u = np.uint64
     # unsigned column offsets: numba wraps a negative signed index around, a compare and select per access
     cq, cqd, cp, crq, crqd, crp = u(cols[_Q]), u(cols[_QD]), u(cols[_P]), u(cols[_RQ]), u(cols[_RQD]), u(cols[_RP])
     clat, ct, cpow, cslack = u(cols[_LAT]), u(cols[_T]), u(cols[_POW]), u(cols[_SLACK])
+    cs, cn, cpk, crt = u(cols[_STRETCH]), u(cols[_SNAPS]), u(cols[_PEAK]), u(cols[_RT])  # elastic only
     rows_max, steps_max = 0, 0
     for j in range(j0, j1):
         rows_max = max(rows_max, n_state[j])
@@ -193,6 +195,10 @@ def _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, r
     slo = np.full((m, 3), np.inf)
     flat = np.empty((m, steps_max * dof))  # |power|, row major: numpy's order of the energy's sum
     n_slack = np.zeros(m, dtype=np.int64)
+    m_rope = m if elastic else 0
+    rope_hi = np.full((m_rope, 6), -np.inf)  # per trial: peak tension (3), then the quasi-static tension (3)
+    rope_slack = np.zeros((m_rope, 3), dtype=np.int64)
+    snaps = np.zeros((m_rope, 3), dtype=np.int64)
     for r in range(steps_max):
         ur = u(r)
         for t in range(m):
@@ -213,6 +219,16 @@ def _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, r
                 _update_max(shi, ut, u(6) + uc, a)
                 flat[ut, ur * u(dof) + uc] = a
             n_slack[ut] += log32[ur, i, cslack] > 0.0
+            if elastic:
+                tab = u(ref_index[envs[j]])
+                scale = qs_scale[j]
+                for c in range(3):
+                    uc = u(c)
+                    rope_slack[ut, uc] += log64[ur, i, cs + uc] <= 0.0
+                    snaps[ut, uc] += np.int64(log32[ur, i, cn + uc])
+                    _update_max(rope_hi, ut, uc, log64[ur, i, cpk + uc])
+                    # step r's quasi-static tension is reference row r + 1's tension per kg times the load
+                    _update_max(rope_hi, ut, u(3) + uc, ref[tab, ur + u(1), crt + uc] * scale)
     o = 2 * dof
     for t in range(m):
         j = j0 + t
@@ -234,60 +250,34 @@ def _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, r
         of[3 * dof + 11] = _pairwise_sum(flat[t, : steps * dof]) * dt
         oi[0] = steps
         oi[1] = n_slack[t]
+        if elastic:
+            _finish_rope(rope_hi, rope_slack, snaps, t, steps, dt, of, oi, 3 * dof + 12)
 
 
 @njit(**JIT_OPTIONS)
-def _tile_rope_metrics(j0, j1, envs, n_step, log64, log32, ref, ref_index, qs_scale, cols, dt, out_f, out_i, o):
-    """The elastic plant's rope metrics of trials ``envs[j0:j1]`` into ``out_f[j, o:o + 14]`` (from
-    ``slack_duration``) and ``out_i[j, 2:6]`` (``snap_events``, ``total_snap_events``),
-    :func:`cpmmc_gym.metrics.rope_metrics`; walked row by row over the tile, as :func:`_tile_metrics`."""
-    m = j1 - j0
-    u = np.uint64
-    cs, cn, cpk, crt = u(cols[_STRETCH]), u(cols[_SNAPS]), u(cols[_PEAK]), u(cols[_RT])
-    steps_max = 0
-    for j in range(j0, j1):
-        steps_max = max(steps_max, n_step[j])
-    hi = np.full((m, 6), -np.inf)  # per trial: peak tension (3), then the quasi-static tension (3)
-    n_slack = np.zeros((m, 3), dtype=np.int64)
-    snaps = np.zeros((m, 3), dtype=np.int64)
-    for r in range(steps_max):
-        ur = u(r)
-        for t in range(m):
-            j = j0 + t
-            if r >= n_step[j]:
-                continue
-            i, tab = u(envs[j]), u(ref_index[envs[j]])
-            ut = u(t)
-            scale = qs_scale[j]
-            for c in range(3):
-                uc = u(c)
-                n_slack[ut, uc] += log64[ur, i, cs + uc] <= 0.0
-                snaps[ut, uc] += np.int64(log32[ur, i, cn + uc])
-                _update_max(hi, ut, uc, log64[ur, i, cpk + uc])
-                # step r's quasi-static tension is reference row r + 1's tension per kg times the load
-                _update_max(hi, ut, u(3) + uc, ref[tab, ur + u(1), crt + uc] * scale)
-    for t in range(m):
-        j = j0 + t
-        of, oi, steps = out_f[j], out_i[j], n_step[j]
-        for c in range(3):
-            of[o + c] = n_slack[t, c] * dt
-            oi[2 + c] = snaps[t, c]
-            of[o + 3 + c] = _finish(hi, t, c, steps)
-            of[o + 7 + c] = _finish(hi, t, 3 + c, steps)
-        oi[5] = oi[2] + oi[3] + oi[4]
-        peak_max = of[o + 3]
-        daf_max = -np.inf
-        any_finite = False
-        for c in range(3):
-            peak = of[o + 3 + c]
-            peak_max = peak if (peak > peak_max or peak != peak) else peak_max
-            qs = of[o + 7 + c]
-            daf = peak / qs if qs > 0.0 else np.nan
-            of[o + 10 + c] = daf
-            any_finite |= np.isfinite(daf)
-            daf_max = daf if daf > daf_max else daf_max  # nanmax
-        of[o + 6] = peak_max
-        of[o + 13] = daf_max if any_finite else np.nan
+def _finish_rope(hi, n_slack, snaps, t, steps, dt, of, oi, o):
+    """Trial t's rope metrics from its accumulators (:func:`_tile_metrics`) into ``of[o:o + 14]`` (from
+    ``slack_duration``) and ``oi[2:6]`` (``snap_events``, ``total_snap_events``), as
+    :func:`cpmmc_gym.metrics.rope_metrics` defines them."""
+    for c in range(3):
+        of[o + c] = n_slack[t, c] * dt
+        oi[2 + c] = snaps[t, c]
+        of[o + 3 + c] = _finish(hi, t, c, steps)
+        of[o + 7 + c] = _finish(hi, t, 3 + c, steps)
+    oi[5] = oi[2] + oi[3] + oi[4]
+    peak_max = of[o + 3]
+    daf_max = -np.inf
+    any_finite = False
+    for c in range(3):
+        peak = of[o + 3 + c]
+        peak_max = peak if (peak > peak_max or peak != peak) else peak_max
+        qs = of[o + 7 + c]
+        daf = peak / qs if qs > 0.0 else np.nan
+        of[o + 10 + c] = daf
+        any_finite |= np.isfinite(daf)
+        daf_max = daf if daf > daf_max else daf_max  # nanmax
+    of[o + 6] = peak_max
+    of[o + 13] = daf_max if any_finite else np.nan
 
 
 @njit(**JIT_OPTIONS)
@@ -299,16 +289,13 @@ def _one_tile(c, envs, n_state, n_step, log_state, log64, log32, ref, ref_index,
     # dof as a literal, 6 or 9 (the envs' logs): a compile-time constant in each variant, so LLVM unrolls the
     # loops over the columns
     if dof == 6:
-        _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, cols, 6, dt, out_f,
-                      out_i)
+        _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, 6,
+                      elastic, dt, out_f, out_i)
     elif dof == 9:
-        _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, cols, 9, dt, out_f,
-                      out_i)
+        _tile_metrics(j0, j1, envs, n_state, n_step, log_state, log64, log32, ref, ref_index, qs_scale, cols, 9,
+                      elastic, dt, out_f, out_i)
     else:  # cpmmc_gym.metrics checks the width first
         raise ValueError("dof must be 6 or 9")
-    if elastic:
-        _tile_rope_metrics(j0, j1, envs, n_step, log64, log32, ref, ref_index, qs_scale, cols, dt, out_f, out_i,
-                           3 * dof + 12)
 
 
 @njit(**JIT_OPTIONS)
