@@ -248,7 +248,7 @@ def build_benchmarks():
         st = np.empty(n_states, dtype=np.int64)
 
         def new_kernel(q_soa=q_soa, v_soa=v_soa, t_soa=t_soa, m_all=m_all, qo=qo_soa, vo=vo_soa, st=st):
-            rk4_step_soa(q_soa, v_soa, t_soa, None, m_all, p, False, DT, 1, qo, vo, st)
+            rk4_step_soa(q_soa, v_soa, t_soa, None, m_all, p, False, DT, 1, qo, vo, st, numba.get_num_threads())
 
         def old_kernel(q_aos=q_aos, v_aos=v_aos, t_aos=t_aos, m_all=m_all, qo=qo_aos, vo=vo_aos, st=st):
             _old_rk4_step_batch(q_aos, v_aos, t_aos, m_all, p, False, DT, qo, vo, st)

@@ -26,7 +26,7 @@ per-state function (:func:`cpmmc_gym.closed_form.accelerations`), run two ways:
   four calls of one stage function, :func:`_block_stage`, the vectorised
   evaluation with the stage's update fused into its loop over the states).  Callable from numba
   kernels; :func:`rk4_step_soa` (the vector path of :meth:`CPMMCModel.step`)
-  threads over chunks of SOA_CHUNK states and runs it on each.
+  threads over parts of the batch, one per thread, and runs it on each.
 
 The block step, the stage, the block load motion and the row copies between
 the callers' arrays and the blocks (:func:`_copy_rows`) are compiled once
@@ -131,7 +131,8 @@ def rk4_step_kernel(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out
 
 
 # ------------------------------------------------------- chunk of states
-#: states per chunk of :func:`rk4_step_soa`: one thread's unit of work
+#: states per SIMD block of :func:`rk4_chunk` (kept under this name for callers; :func:`rk4_step_soa`
+#: gives each thread a part of whole blocks)
 SOA_CHUNK = SIMD_WIDTH
 
 
@@ -191,7 +192,9 @@ def _block_rk4_step(ptr, h, actuated, width):
     """
     b = carray(ptr, (BLOCK_ROWS * SIMD_WIDTH,))
     w = SIMD_WIDTH
-    m = 9 * SIMD_WIDTH  # one flat loop covers a 9-row group (its rows are contiguous)
+    # one flat loop covers the dof rows of a 9-row group (its rows are contiguous); the 6-input model's
+    # rows 6-8 hold zeros that no stage writes, so they are neither copied nor combined
+    m = (9 if actuated else 6) * SIMD_WIDTH
     for i in range(m):
         b[B_XS * w + i] = b[B_X * w + i]
         b[B_VS * w + i] = b[B_V * w + i]
@@ -211,25 +214,40 @@ def _block_rk4_step(ptr, h, actuated, width):
         elif stage == 2:
             for i in range(m):
                 b[B_FS * w + i] = b[B_TAU * w + i] + b[B_D1 * w + i]
-    # x + h/6 (v + 2 v2 + 2 v3 + v4), v + h/6 (a1 + 2 a2 + 2 a3 + a4), into XS, VS
     h6 = h / 6.0
-    for i in range(m):
-        b[B_XS * w + i] = b[B_X * w + i] + h6 * b[B_KX * w + i]
-        b[B_VS * w + i] = b[B_V * w + i] + h6 * b[B_KV * w + i]
-    # a state whose step failed (or had failed before) keeps (x, v) and its first failure's code;
-    # the row loops (j) have constant trip counts, so LLVM proves every index non-negative
-    # and drops numba's negative-index wrap-around, which would keep the loops scalar
+    if actuated:  # the row loops' trip count as a literal: constant, so LLVM unrolls them
+        _finish_step(b, h6, 9)
+    else:
+        _finish_step(b, h6, 6)
+
+
+@njit(forceinline=True, **FAST_JIT_OPTIONS)
+def _finish_step(b, h6, dof):
+    """The end of :func:`_block_rk4_step`: the result x + h/6 (v + 2 v2 + 2 v3 + v4),
+    v + h/6 (a1 + 2 a2 + 2 a3 + a4) of each state, its status, and the result kept only if it is valid.
+
+    A state whose step failed (or had failed before) keeps (x, v) and its first failure's code.  One loop
+    over the states: the result is formed twice, once for the finiteness check and once for the store
+    (an FMA each), rather than stored into rows XS, VS and read back, which cost a third of the block
+    step's time outside its stages.  The row loops (j) have constant trip counts (``dof`` a literal), so
+    LLVM proves every index non-negative and drops numba's negative-index wrap-around, which would keep
+    the loops scalar.
+    """
+    w = SIMD_WIDTH
     for i in range(SIMD_WIDTH):
         zero = 0.0  # 0 iff every entry is finite (cpmmc_gym.finite)
-        for j in range(9):
-            zero = zero + zero_if_finite(b[(B_XS + j) * w + i]) + zero_if_finite(b[(B_VS + j) * w + i])
+        for j in range(dof):
+            zero = (zero + zero_if_finite(b[(B_X + j) * w + i] + h6 * b[(B_KX + j) * w + i])
+                    + zero_if_finite(b[(B_V + j) * w + i] + h6 * b[(B_KV + j) * w + i]))
         old = b[B_CODE * w + i]
         code = old if old != 0.0 else (0.0 if zero == 0.0 else float(NON_FINITE))
         b[B_CODE * w + i] = code
         ok = code == 0.0
-        for j in range(9):
-            b[(B_X + j) * w + i] = b[(B_XS + j) * w + i] if ok else b[(B_X + j) * w + i]
-            b[(B_V + j) * w + i] = b[(B_VS + j) * w + i] if ok else b[(B_V + j) * w + i]
+        for j in range(dof):
+            x_new = b[(B_X + j) * w + i] + h6 * b[(B_KX + j) * w + i]
+            v_new = b[(B_V + j) * w + i] + h6 * b[(B_KV + j) * w + i]
+            b[(B_X + j) * w + i] = x_new if ok else b[(B_X + j) * w + i]
+            b[(B_V + j) * w + i] = v_new if ok else b[(B_V + j) * w + i]
 
 
 # The block step is compiled once, as a C callable registered under a symbol
@@ -451,37 +469,30 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps, b) -> 
 
 # ---------------------------------------------------------------- batch
 @njit(**FAST_JIT_OPTIONS)
-def _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out, qdot_out, status, c0, m):
-    """States c0 .. c0+m of :func:`rk4_step_soa`: copied into (9, m) chunk arrays, :func:`rk4_chunk`, copied back."""
+def _soa_part_step(q, qdot, tau, dist, mass, kc, actuated, h, n_substeps, q_out, qdot_out, status, c0, c1):
+    """States c0 .. c1 - 1 of :func:`rk4_step_soa`: copied into the outputs, then :func:`rk4_chunk` on them in place.
+
+    The chunk kernel runs on views of the caller's arrays (it reads and writes only their dof rows), so
+    nothing is allocated but the one block scratch of the part.
+    """
     dof = q.shape[0]
-    x = np.zeros((9, m))
-    v = np.zeros((9, m))
-    t = np.zeros((9, m))
-    kc = np.empty((N_CONST, 1))
-    st = np.zeros(m, dtype=np.int64)
-    ms = np.empty(m)
-    _copy_columns(x, 0, q, c0, dof, m)
-    _copy_columns(v, 0, qdot, c0, dof, m)
-    _copy_columns(t, 0, tau, c0, dof, m)
-    fill_constants(p, kc, np.int64(0))  # one plant for the whole batch: one column
-    for i in range(m):
-        ms[i] = mass[c0 + i]
+    m = c1 - c0
+    _copy_columns(q_out, c0, q, c0, dof, m)  # may alias q: then a copy onto itself
+    _copy_columns(qdot_out, c0, qdot, c0, dof, m)
+    for i in range(c0, c1):
+        status[i] = OK  # rk4_chunk carries a state whose status is not 0
+    b = np.zeros(RK4_SCRATCH)
     if dist is None:
-        rk4_chunk(x, v, t, None, ms, kc, st, actuated, h, n_substeps, np.zeros(RK4_SCRATCH))
+        rk4_chunk(q_out[:, c0:c1], qdot_out[:, c0:c1], tau[:, c0:c1], None, mass[c0:c1], kc, status[c0:c1], actuated,
+                  h, n_substeps, b)
     else:
-        d = np.zeros((dist.shape[0], 9, m))
-        for r in range(dist.shape[0]):
-            _copy_columns(d[r], 0, dist[r], c0, dof, m)
-        rk4_chunk(x, v, t, d, ms, kc, st, actuated, h, n_substeps, np.zeros(RK4_SCRATCH))
-    _copy_columns(q_out, c0, x, 0, dof, m)
-    _copy_columns(qdot_out, c0, v, 0, dof, m)
-    for i in range(m):
-        status[c0 + i] = st[i]
+        rk4_chunk(q_out[:, c0:c1], qdot_out[:, c0:c1], tau[:, c0:c1], dist[:, :, c0:c1], mass[c0:c1], kc,
+                  status[c0:c1], actuated, h, n_substeps, b)
 
 
 @njit(parallel=True, **FAST_JIT_OPTIONS)
-def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, qdot_out, status):
-    """:func:`rk4_step_kernel` on a batch in structure-of-arrays layout: threads over chunks, :func:`rk4_chunk` each.
+def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, qdot_out, status, n_parts=0):
+    """:func:`rk4_step_kernel` on a batch in structure-of-arrays layout: threads over parts, :func:`rk4_chunk` each.
 
     Parameters
     ----------
@@ -497,11 +508,25 @@ def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, q
         Receive the states at t0 + dt (may alias q, qdot).
     status : (N,) int64 array
         Receives each state's status code.
+    n_parts : int, optional
+        Parts the batch is split into, one per thread: pass
+        ``numba.get_num_threads()`` (as :meth:`CPMMCModel.step` does).  0,
+        the default, gives one part per SIMD block (the finest split).
+
+    Each part is whole SIMD blocks (:func:`_soa_part_step`): it makes one
+    block scratch (a 64 kB memset) and runs its blocks on views of the
+    caller's arrays.  (One block per part, each with arrays and a scratch of
+    its own, spent about a quarter of the time in allocations, memsets and
+    copies.)  The caller passes the thread count because ``get_num_threads``
+    inside the kernel would keep numba from caching it.
     """
     h = dt / n_substeps
     n = q.shape[1]
-    n_chunks = (n + SOA_CHUNK - 1) // SOA_CHUNK
-    for c in prange(n_chunks):
-        c0 = c * SOA_CHUNK
-        _soa_chunk_step(q, qdot, tau, dist, mass, p, actuated, h, n_substeps, q_out, qdot_out, status, c0,
-                        min(n, c0 + SOA_CHUNK) - c0)
+    n_blocks = (n + SIMD_WIDTH - 1) // SIMD_WIDTH
+    n_parts = n_blocks if n_parts <= 0 else min(n_blocks, n_parts)
+    kc = np.empty((N_CONST, 1))
+    fill_constants(p, kc, np.int64(0))  # one plant for the whole batch: one column, broadcast
+    for part in prange(n_parts):
+        c0 = (part * n_blocks // n_parts) * SIMD_WIDTH
+        c1 = min(n, ((part + 1) * n_blocks // n_parts) * SIMD_WIDTH)
+        _soa_part_step(q, qdot, tau, dist, mass, kc, actuated, h, n_substeps, q_out, qdot_out, status, c0, c1)

@@ -15,7 +15,7 @@ import math
 from typing import Callable
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit
 
 from . import batch as _batch
 from .errors import InfeasibleConfigurationError, WorkspaceError
@@ -466,7 +466,7 @@ class CPMMCModel:
         vo = np.empty((self.dof, n))
         st = np.empty(n, dtype=np.int64)
         rk4_step_soa(_soa(q2), _soa(v2), _soa(t2), dist_soa, m, self._p, self._actuated,
-                     float(dt), int(n_substeps), qo, vo, st)
+                     float(dt), int(n_substeps), qo, vo, st, get_num_threads())
         _check_status(st, "step", b)
         return qo.T.copy(), vo.T.copy()
 
