@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 
+import numba
 import numpy as np
 
 from cpmmc_gym import CPMMCModel, CPMMCParams
@@ -58,14 +59,15 @@ def main(n_batch: int = 1024) -> dict:
     TR = np.ascontiguousarray(np.repeat(tau_r[:, None], n, 1))
     mass = np.full(n, 3000.0)
     Qo, Vo, st = np.empty((6, n)), np.empty((6, n)), np.empty(n, dtype=np.int64)
-    tb_rigid = _best(lambda: rk4_step_soa(Q, V, TR, None, mass, p, False, DT, 1, Qo, Vo, st), 5, 200) / n
+    tb_rigid = _best(lambda: rk4_step_soa(Q, V, TR, None, mass, p, False, DT, 1, Qo, Vo, st, numba.get_num_threads()),
+                     5, 200) / n
     QE = np.ascontiguousarray(np.repeat(s.q[:, None], n, 1))
     PE = np.ascontiguousarray(np.repeat(s.P[:, None], n, 1))
     PDE = np.zeros((3, n))
     TE = np.ascontiguousarray(np.repeat(tau[:, None], n, 1))
     Po_b, Pdo_b, ropes_b = np.empty((3, n)), np.empty((3, n)), np.empty((N_ROPE_ROWS, 3, n))
     tb_el = _best(lambda: elastic_step_soa(QE, V, PE, PDE, TE, d_e, mass, p, e, False, DT, n_el,
-                                           Qo, Vo, Po_b, Pdo_b, ropes_b, st), 5, 200) / n
+                                           Qo, Vo, Po_b, Pdo_b, ropes_b, st, numba.get_num_threads()), 5, 200) / n
     res = {
         "elastic_substeps": n_el,
         "single_rigid_us": t_rigid * 1e6, "single_elastic_us": t_el * 1e6,

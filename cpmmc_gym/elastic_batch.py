@@ -33,7 +33,7 @@ from llvmlite.binding import add_symbol
 from numba import carray, cfunc, njit, prange, types
 
 from ._jit import FAST_CFUNC_OPTIONS, FAST_JIT_OPTIONS
-from .closed_form import N_CONST, SIMD_WIDTH, SOA_CHUNK, _where, block_constants
+from .closed_form import N_CONST, SIMD_WIDTH, _where, block_constants
 from .elastic import (
     N_ROPE_ROWS,
     ROPE_PEAK_TENSION,
@@ -399,61 +399,58 @@ def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n
 
 # ---------------------------------------------------------------- batch
 @njit(**FAST_JIT_OPTIONS)
-def _soa_chunk_step(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, h, n_substeps, q_out, qdot_out, P_out,
-                    Pdot_out, ropes, status, c0, m):
-    """States c0 .. c0 + m of :func:`elastic_step_soa`: copied into chunk arrays, :func:`elastic_chunk`, back."""
+def _soa_part_step(q, qdot, P, Pdot, tau, dist, mass, kc, e, actuated, h, n_substeps, q_out, qdot_out, P_out,
+                   Pdot_out, ropes, status, c0, c1):
+    """States c0 .. c1 - 1 of :func:`elastic_step_soa`: copied into the outputs, then :func:`elastic_chunk` on
+    them in place, block by block, with one block scratch (as :func:`cpmmc_gym.integrator.rk4_step_soa`'s parts).
+
+    The chunk kernel runs on views of the caller's arrays (it reads and writes only their dof rows).  A
+    disturbance shared by every state (one column) is broadcast into one block's columns, once.
+    """
     dof = q.shape[0]
-    x = np.zeros((9, m))
-    v = np.zeros((9, m))
-    t = np.zeros((9, m))
-    Pc = np.empty((3, m))
-    Pdc = np.empty((3, m))
-    kc = np.empty((N_CONST, 1))
-    st = np.zeros(m, dtype=np.int64)
-    ms = np.empty(m)
-    rp = np.empty((N_ROPE_ROWS, 3, m))
-    d = np.zeros((dist.shape[0], 9, m))
-    _copy_columns(x, 0, q, c0, dof, m)
-    _copy_columns(v, 0, qdot, c0, dof, m)
-    _copy_columns(t, 0, tau, c0, dof, m)
-    _copy_columns(Pc, 0, P, c0, 3, m)
-    _copy_columns(Pdc, 0, Pdot, c0, 3, m)
-    fill_constants(p, kc, np.int64(0))  # one plant for the whole batch: one column
-    for i in range(m):
-        ms[i] = mass[c0 + i]
+    m = c1 - c0
+    _copy_columns(q_out, c0, q, c0, dof, m)  # may alias the inputs: then a copy onto itself
+    _copy_columns(qdot_out, c0, qdot, c0, dof, m)
+    _copy_columns(P_out, c0, P, c0, 3, m)
+    _copy_columns(Pdot_out, c0, Pdot, c0, 3, m)
+    for i in range(c0, c1):
+        status[i] = 0  # elastic_chunk carries a state whose status is not 0
+    b = np.zeros(ELASTIC_SCRATCH)
     shared = dist.shape[2] == 1
-    for r in range(dist.shape[0]):
-        for j in range(dof):
-            for i in range(m):
-                d[r, j, i] = dist[r, j, 0] if shared else dist[r, j, c0 + i]
-    elastic_chunk(x, v, Pc, Pdc, t, d, ms, kc, e, st, actuated, h, n_substeps, rp, np.zeros(ELASTIC_SCRATCH))
-    _copy_columns(q_out, c0, x, 0, dof, m)
-    _copy_columns(qdot_out, c0, v, 0, dof, m)
-    _copy_columns(P_out, c0, Pc, 0, 3, m)
-    _copy_columns(Pdot_out, c0, Pdc, 0, 3, m)
-    for r in range(N_ROPE_ROWS):
-        for c in range(3):
-            for i in range(m):
-                ropes[r, c, c0 + i] = rp[r, c, i]
-    for i in range(m):
-        status[c0 + i] = st[i]
+    d_block = np.empty((dist.shape[0], dof, SIMD_WIDTH if shared else 0))
+    if shared:
+        for r in range(dist.shape[0]):
+            for j in range(dof):
+                for i in range(SIMD_WIDTH):
+                    d_block[r, j, i] = dist[r, j, 0]
+    for b0 in range(c0, c1, SIMD_WIDTH):
+        b1 = min(c1, b0 + SIMD_WIDTH)
+        d = d_block[:, :, :b1 - b0] if shared else dist[:, :, b0:b1]
+        elastic_chunk(q_out[:, b0:b1], qdot_out[:, b0:b1], P_out[:, b0:b1], Pdot_out[:, b0:b1], tau[:, b0:b1], d,
+                      mass[b0:b1], kc, e, status[b0:b1], actuated, h, n_substeps, ropes[:, :, b0:b1], b)
 
 
 @njit(parallel=True, **FAST_JIT_OPTIONS)
 def elastic_step_soa(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, dt, n_substeps,
-                     q_out, qdot_out, P_out, Pdot_out, ropes, status):
-    """:func:`cpmmc_gym.elastic.elastic_step_kernel` on a structure-of-arrays batch: threads over chunks of
-    states, :func:`elastic_chunk` on each.
+                     q_out, qdot_out, P_out, Pdot_out, ropes, status, n_parts=0):
+    """:func:`cpmmc_gym.elastic.elastic_step_kernel` on a structure-of-arrays batch: threads over parts of
+    the batch, :func:`elastic_chunk` on each.
 
     q, qdot, tau: (dof, N); P, Pdot: (3, N); dist: (2 n_substeps + 1, dof, N)
     or (2 n_substeps + 1, dof, 1) for one disturbance shared by all states;
     mass: (N,); outputs of the same layouts (may alias the inputs); ropes:
-    (N_ROPE_ROWS, 3, N); status: (N,) int64.
+    (N_ROPE_ROWS, 3, N); status: (N,) int64.  ``n_parts``: parts of whole
+    SIMD blocks, one per thread (pass ``numba.get_num_threads()``; 0, the
+    default, one per block), as :func:`cpmmc_gym.integrator.rk4_step_soa`.
     """
     h = dt / n_substeps
     n = q.shape[1]
-    n_chunks = (n + SOA_CHUNK - 1) // SOA_CHUNK
-    for c in prange(n_chunks):
-        c0 = c * SOA_CHUNK
-        _soa_chunk_step(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, h, n_substeps, q_out, qdot_out, P_out,
-                        Pdot_out, ropes, status, c0, min(n, c0 + SOA_CHUNK) - c0)
+    n_blocks = (n + SIMD_WIDTH - 1) // SIMD_WIDTH
+    n_parts = n_blocks if n_parts <= 0 else min(n_blocks, n_parts)
+    kc = np.empty((N_CONST, 1))
+    fill_constants(p, kc, np.int64(0))  # one plant for the whole batch: one column, broadcast
+    for part in prange(n_parts):
+        c0 = (part * n_blocks // n_parts) * SIMD_WIDTH
+        c1 = min(n, ((part + 1) * n_blocks // n_parts) * SIMD_WIDTH)
+        _soa_part_step(q, qdot, P, Pdot, tau, dist, mass, kc, e, actuated, h, n_substeps, q_out, qdot_out, P_out,
+                       Pdot_out, ropes, status, c0, c1)

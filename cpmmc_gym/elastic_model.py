@@ -17,6 +17,7 @@ import math
 from typing import Callable, NamedTuple
 
 import numpy as np
+from numba import get_num_threads
 
 from .elastic import (
     N_ROPE_ROWS,
@@ -292,7 +293,7 @@ class ElasticCPMMCModel(CPMMCModel):
             prepare_block_kernels()
             elastic_step_soa(_soa(q), _soa(v), _soa(P), _soa(Pd), _soa(t2), dist, m,
                              self._p, self._e, self._actuated, float(dt), int(n_substeps),
-                             qo, vo, Po, Pdo, ropes3, st)
+                             qo, vo, Po, Pdo, ropes3, st, get_num_threads())
             _check_status(st, "plant_step", b)
             new = ElasticState(qo.T.copy(), vo.T.copy(), Po.T.copy(), Pdo.T.copy())
             ropes = ropes3.transpose(0, 2, 1)

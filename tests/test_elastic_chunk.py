@@ -107,6 +107,38 @@ def test_soa_batch_equals_the_single_state_step(luffing):
     assert (ropes_r[:, ROPE_SNAPS] > 0).any()
 
 
+@pytest.mark.parametrize("luffing", ["fixed", "actuated"])
+def test_the_batch_step_is_the_same_for_every_split_into_parts(luffing):
+    """elastic_step_soa splits the batch into parts of whole SIMD blocks, one per thread (``n_parts``):
+    every split, more parts than blocks and outputs that alias the inputs give the same bits, and one
+    disturbance shared by every state gives what the same disturbance repeated per state gives."""
+    params, model, q, v, P, Pd, tau, dist, mass = batch(luffing)
+    dof = model.dof
+    T = lambda a: np.ascontiguousarray(a.T)  # noqa: E731
+
+    def run(dist, n_parts=None, in_place=False):
+        ins = [T(q), T(v), T(P), T(Pd)]
+        outs = [a.copy() for a in ins] if in_place else [np.empty_like(a) for a in ins]
+        ropes = np.empty((N_ROPE_ROWS, 3, N))
+        status = np.full(N, 99, dtype=np.int64)  # the kernel sets every code
+        args = (*(outs if in_place else ins), T(tau), dist, mass, params.vector(), params.rope_vector(), dof == 9,
+                DT, N_SUB, *outs, ropes, status)
+        elastic_step_soa(*args) if n_parts is None else elastic_step_soa(*args, n_parts)
+        return (*outs, ropes, status)
+
+    ref = run(dist)  # the default: a part per block
+    for n_parts in (1, 2, 1000):
+        for got, want in zip(run(dist, n_parts), ref):
+            np.testing.assert_array_equal(got, want)
+    for got, want in zip(run(dist, 2, in_place=True), ref):
+        np.testing.assert_array_equal(got, want)
+    one = np.ascontiguousarray(dist[:, :, 11:12])  # state 11's disturbance for every state
+    shared = run(one, 2)
+    for got, want in zip(shared, run(np.ascontiguousarray(np.repeat(one, N, axis=2)))):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(shared[0][:, 11], ref[0][:, 11])
+
+
 @njit
 def _run_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n_sub, ropes):
     elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n_sub, ropes,

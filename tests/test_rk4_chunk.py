@@ -366,3 +366,40 @@ def test_a_reused_block_scratch_gives_what_a_fresh_one_gives(model, configs, rng
         assert got[2][1] != OK and got[2][4] != OK and (got[2] == OK).sum() >= n - 2
         for a, b in zip(got, fresh):
             np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("with_dist", [False, True])
+def test_the_batch_step_is_the_same_for_every_split_into_parts(model, configs, rng, with_dist):
+    """rk4_step_soa splits the batch into parts of whole SIMD blocks, one per thread (``n_parts``): every
+    split, more parts than blocks, and outputs that alias the inputs give the same bits, failed states
+    included, and they equal the state-by-state kernel."""
+    from cpmmc_gym.integrator import rk4_step_soa
+
+    q, qd, tau, mass = random_states(model, configs, rng, n_copies=40)
+    n = 150  # blocks of 64: two full, one partial
+    q, qd, tau, mass = (np.resize(a, (n,) + a.shape[1:]) for a in (q, qd, tau, mass))
+    for k, (qb, qdb, _) in zip(range(7, n, 23), bad_states(model, q[0])):
+        q[k], qd[k] = qb, qdb
+    dof, act = model.dof, model.params.luffing == "actuated"
+    dist = 300.0 * rng.standard_normal((n, 5, dof)) if with_dist else None
+    dist_soa = None if dist is None else np.ascontiguousarray(dist.transpose(1, 2, 0))
+    p = model.params.vector()
+    Q, V, T = (np.ascontiguousarray(a.T) for a in (q, qd, tau))
+
+    def run(n_parts, in_place=False):
+        qo, vo = (Q.copy(), V.copy()) if in_place else (np.empty_like(Q), np.empty_like(V))
+        st = np.full(n, 99, dtype=np.int64)  # the kernel sets every code
+        args = (qo if in_place else Q, vo if in_place else V, T, dist_soa, mass, p, act, 0.02, 2, qo, vo, st)
+        rk4_step_soa(*args) if n_parts is None else rk4_step_soa(*args, n_parts)
+        return qo, vo, st
+
+    ref = run(None)  # the default: a part per block
+    assert (ref[2] != OK).sum() >= 3 and (ref[2] == OK).sum() > n // 2
+    for n_parts in (1, 2, 3, 1000):
+        for got, want in zip(run(n_parts), ref):
+            np.testing.assert_array_equal(got, want)
+    for got, want in zip(run(2, in_place=True), ref):
+        np.testing.assert_array_equal(got, want)
+    qs, vs, codes = _reference(q, qd, tau, dist, mass, np.tile(p, (n, 1)), act, 0.01, 2)
+    np.testing.assert_array_equal(ref[2], codes)
+    _assert_same(model, (ref[0].T, ref[1].T, ref[2]), (qs, vs, codes))
