@@ -394,7 +394,7 @@ def _load_kinematics(q, v, k, actuated):
 
 
 @njit(**_LLVM_INLINE)
-def accelerations(q, v, f, mass, k, actuated):
+def accelerations(q, v, f, mass, k, actuated, check_result=True):
     """q_ddot of one state by the closed form (module docstring).
 
     Parameters
@@ -409,6 +409,13 @@ def accelerations(q, v, f, mass, k, actuated):
         From :func:`plant_constants`.
     actuated : bool
         9-input (actuated luffing) model.
+    check_result : bool
+        Whether a non-finite q_ddot gets NON_FINITE.  The RK4 stages of a
+        block skip it (:func:`_block_loop`): there a non-finite q_ddot makes
+        the next stage's input non-finite, which that stage's first check
+        reports as NON_FINITE, and after the last stage the step's result,
+        which the block step's end checks; the first failure's code is the
+        same either way.
 
     Returns
     -------
@@ -442,7 +449,7 @@ def accelerations(q, v, f, mass, k, actuated):
     )
     acc = (phidd0, phidd1, phidd2, ldd0, ldd1, ldd2, lcdd0, lcdd1, lcdd2)
     # status: the first failing check of the sequential kernels wins; assign in reverse order
-    code = _where(all_finite9(acc), OK, NON_FINITE)
+    code = _where(all_finite9(acc) | (not check_result), OK, NON_FINITE)
     code = _where(ok0 & ok1 & ok2, code, SINGULAR_MASS_MATRIX)
     return acc, _first_failure(geometry_code, code)
 
@@ -457,7 +464,7 @@ def accelerations_call(q, v, f, mass, k, actuated):
     would otherwise hold, and compile, four copies.  The same function, one
     copy.
     """
-    return accelerations(q, v, f, mass, k, actuated)
+    return accelerations(q, v, f, mass, k, actuated, bool(1))
 
 
 # ------------------------------------------------------------ array <-> tuple
@@ -619,6 +626,19 @@ def _stage_update(b, i, j, a, weight, c):
 
 
 @njit(**_LLVM_INLINE)
+def _block_row9(b, row0, i, actuated):
+    """The 9-tuple of column ``i`` of the 9-row group at ``row0`` of a block scratch: zeros, not the rows'
+    zeros, beyond the 6-input model's dof (so that LLVM drops their loads and finiteness checks)."""
+    w = SIMD_WIDTH
+    if actuated:
+        return (b[row0 * w + i], b[(row0 + 1) * w + i], b[(row0 + 2) * w + i], b[(row0 + 3) * w + i],
+                b[(row0 + 4) * w + i], b[(row0 + 5) * w + i], b[(row0 + 6) * w + i], b[(row0 + 7) * w + i],
+                b[(row0 + 8) * w + i])
+    return (b[row0 * w + i], b[(row0 + 1) * w + i], b[(row0 + 2) * w + i], b[(row0 + 3) * w + i],
+            b[(row0 + 4) * w + i], b[(row0 + 5) * w + i], 0.0, 0.0, 0.0)
+
+
+@njit(**_LLVM_INLINE)
 def _block_loop(b, actuated, shared, stage):
     """The loop of :func:`block_rk4_stage`: one :func:`accelerations` body and its stage update per state,
     inlined by LLVM.
@@ -626,8 +646,9 @@ def _block_loop(b, actuated, shared, stage):
     All SIMD_WIDTH columns, used or not: a constant trip count, a multiple of
     any vector width, leaves LLVM no scalar remainder loop (a second copy of
     the body); an unused column holds finite values or garbage that nobody
-    reads.  Rows 6-8 of the 9-row groups are read in the 6-input model too:
-    they hold zeros there.  The loads are written out, or in helpers that
+    reads.  In the 6-input model the entries 6-8 of the state and force are
+    the literal zeros of :func:`_block_row9`, not loads of the rows' zeros.
+    The loads are written out, or in helpers that
     LLVM inlines (:func:`block_constants`): numba's IR inliner costs seconds
     of compile time on helper functions here.  The stage's
     coefficients are read from the scratch (row B_COEF, written by the
@@ -650,23 +671,12 @@ def _block_loop(b, actuated, shared, stage):
     # could alias its stores, and LLVM would not vectorise)
     k_block = block_constants(b, B_K, 0)
     for i in range(w):
-        q = (
-            b[B_XS * w + i], b[(B_XS + 1) * w + i], b[(B_XS + 2) * w + i], b[(B_XS + 3) * w + i],
-            b[(B_XS + 4) * w + i], b[(B_XS + 5) * w + i], b[(B_XS + 6) * w + i], b[(B_XS + 7) * w + i],
-            b[(B_XS + 8) * w + i],
-        )
-        v = (
-            b[B_VS * w + i], b[(B_VS + 1) * w + i], b[(B_VS + 2) * w + i], b[(B_VS + 3) * w + i],
-            b[(B_VS + 4) * w + i], b[(B_VS + 5) * w + i], b[(B_VS + 6) * w + i], b[(B_VS + 7) * w + i],
-            b[(B_VS + 8) * w + i],
-        )
-        f = (
-            b[B_FS * w + i], b[(B_FS + 1) * w + i], b[(B_FS + 2) * w + i], b[(B_FS + 3) * w + i],
-            b[(B_FS + 4) * w + i], b[(B_FS + 5) * w + i], b[(B_FS + 6) * w + i], b[(B_FS + 7) * w + i],
-            b[(B_FS + 8) * w + i],
-        )
+        q = _block_row9(b, B_XS, i, actuated)
+        v = _block_row9(b, B_VS, i, actuated)
+        f = _block_row9(b, B_FS, i, actuated)
         k = k_block if shared else block_constants(b, B_K, i)
-        acc, code = accelerations(q, v, f, b[B_MASS * w + i], k, actuated)
+        # bool(0): no finiteness check of q_ddot here (accelerations' check_result)
+        acc, code = accelerations(q, v, f, b[B_MASS * w + i], k, actuated, bool(0))
         _stage_update(b, i, 0, acc[0], weight, c)
         _stage_update(b, i, 1, acc[1], weight, c)
         _stage_update(b, i, 2, acc[2], weight, c)

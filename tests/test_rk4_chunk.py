@@ -130,6 +130,31 @@ def test_chunk_failures_match_single_state_kernel(model, configs, rng):
                      rtol=1e-12 if n_substeps == 2 else 1e-8)
 
 
+def test_accelerations_not_finite_in_any_stage_fail_as_in_the_single_state_kernel(model, configs, rng):
+    """A finite state whose q_ddot is not finite in one stage (an infinite or NaN winch force in the
+    disturbance of stage 1, of stages 2-3 or of stage 4 only: the kernels do not check the force) fails
+    with NON_FINITE and keeps its start, as in the per-state kernel.  The block's stages do not check
+    q_ddot's finiteness themselves (``accelerations``' ``check_result``): the next stage's input check, or
+    the step's end, reports it.  (A finite force near the largest double is no test of this: whether q_ddot
+    overflows then depends on how the compiler grouped the sums.)"""
+    q, qd, tau, mass = random_states(model, configs, rng, n_copies=1)
+    n = len(q)
+    act = model.params.luffing == "actuated"
+    plants = np.tile(model.params.vector(), (n, 1))
+    dist = np.zeros((n, 3, model.dof))
+    bad = {3: 0, 8: 1, 13: 2, 18: 0, 23: 1, 28: 2}  # state: disturbance row (t, t + h/2, t + h)
+    for k, row in bad.items():
+        dist[k, row, 3 + k % 3] = -np.inf if k < 18 else np.nan
+    ref = _reference(q, qd, tau, dist, mass, plants, act, 0.01, 1)
+    for k in bad:
+        assert ref[2][k] == NON_FINITE
+    assert (np.delete(ref[2], list(bad)) == OK).all()
+    got = _run_chunk(q, qd, tau, dist, mass, plants, act, 0.01, 1)
+    _assert_same(model, got, ref)
+    for k in bad:
+        np.testing.assert_array_equal(got[0][k], q[k])
+
+
 def test_chunk_carries_states_that_failed_before(model, configs, rng):
     q, qd, tau, mass = random_states(model, configs, rng, n_copies=1)
     n = len(q)
