@@ -20,7 +20,9 @@ copies of the same code may differ in the last bit (LLVM regroups under
 'reassoc' differently), so these say "the same to rounding", not more.
 
 The extracted copies stay in ``~/.cache/cpmmc_gym/side_by_side_v2`` with their
-numba caches, so a second run of the same revisions compiles nothing.
+numba caches, so a second run of the same revisions compiles nothing; the
+``WORKTREE`` copy loses its caches whenever a source file changed (numba's
+cache of a kernel does not see an edit of a kernel it calls in another file).
 """
 
 from __future__ import annotations
@@ -65,16 +67,40 @@ def _own_symbols(package_dir: str, name: str) -> None:
                     os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))  # numba's cache keys on the time
 
 
+def _sources_differ(a: str, b: str) -> bool:
+    """Whether the .py files of two package trees differ in name or content."""
+    def sources(root):
+        out = {}
+        for folder, dirs, files in os.walk(root):
+            dirs[:] = [d for d in dirs if d != "__pycache__"]
+            for file in files:
+                if file.endswith(".py"):
+                    path = os.path.join(folder, file)
+                    with open(path, "rb") as f:
+                        out[os.path.relpath(path, root)] = f.read()
+        return out
+
+    return sources(a) != sources(b)
+
+
 def extract(rev: str) -> str:
     """The name of an importable copy of revision ``rev``'s package (``WORKTREE``: the working tree's)."""
     os.makedirs(CACHE, exist_ok=True)
     if rev == "WORKTREE":
         name = "cpmmc_worktree"
-        # the tree as it is now, over the last copy: copy2 keeps the files' times, so numba's caches of the
-        # files that did not change stay valid
-        shutil.copytree(os.path.join(ROOT, "cpmmc_gym"), os.path.join(CACHE, name), dirs_exist_ok=True,
-                        ignore=shutil.ignore_patterns("__pycache__"))
-        _own_symbols(os.path.join(CACHE, name), name)
+        dest = os.path.join(CACHE, name)
+        tmp = os.path.join(CACHE, ".tmp_worktree")
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.copytree(os.path.join(ROOT, "cpmmc_gym"), tmp, ignore=shutil.ignore_patterns("__pycache__"))
+        _own_symbols(tmp, name)
+        # numba's cache of a kernel does not see an edit of a kernel it calls in another file (a C callable
+        # of integrator.py compiled from closed_form.py's code, say): so when any file of the tree changed
+        # since the last copy, the copy's caches all go, and it compiles afresh
+        if not os.path.isdir(dest) or _sources_differ(tmp, dest):
+            shutil.rmtree(dest, ignore_errors=True)
+            os.replace(tmp, dest)
+        else:
+            shutil.rmtree(tmp)
         return name
     sha = subprocess.run(["git", "rev-parse", "--short=10", rev], cwd=ROOT, check=True, capture_output=True,
                          text=True).stdout.strip()
