@@ -68,16 +68,15 @@ def _own_symbols(package_dir: str, name: str) -> None:
 
 
 def _sources_differ(a: str, b: str) -> bool:
-    """Whether the .py files of two package trees differ in name or content."""
+    """Whether the files of two package trees (their caches apart) differ in name or content."""
     def sources(root):
         out = {}
         for folder, dirs, files in os.walk(root):
             dirs[:] = [d for d in dirs if d != "__pycache__"]
             for file in files:
-                if file.endswith(".py"):
-                    path = os.path.join(folder, file)
-                    with open(path, "rb") as f:
-                        out[os.path.relpath(path, root)] = f.read()
+                path = os.path.join(folder, file)
+                with open(path, "rb") as f:
+                    out[os.path.relpath(path, root)] = f.read()
         return out
 
     return sources(a) != sources(b)

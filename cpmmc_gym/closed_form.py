@@ -697,7 +697,7 @@ def block_rk4_stage(b, actuated, stage):
 
     ``b`` is the flat (BLOCK_ROWS * SIMD_WIDTH,) float64 scratch.  Evaluates
     :func:`accelerations` a_s at the stage's input (rows B_XS, B_VS, B_FS,
-    9 rows each; B_K, N_CONST rows; B_MASS), adds weight v_s and weight a_s
+    dof rows each of their 9; B_K, N_CONST rows; B_MASS), adds weight v_s and weight a_s
     to the sums (B_KX, B_KV), and writes the next stage's state x + c v_s,
     v + c a_s over this one's (:func:`_stage_update`; weight and c from row
     B_COEF); folds each state's status into row B_CODE: a state keeps an

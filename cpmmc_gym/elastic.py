@@ -39,7 +39,7 @@ the disturbance sampled at every stage time as in :mod:`cpmmc_gym.integrator`.
 kernel :func:`elastic_step_kernel`); its batch form, vectorised over a chunk
 of states with the same per-state physics inlined, is
 :func:`cpmmc_gym.elastic_batch.elastic_chunk` (the vector env, and
-:func:`cpmmc_gym.elastic_batch.elastic_step_soa` threading over chunks).
+:func:`cpmmc_gym.elastic_batch.elastic_step_soa` threading over parts of the batch).
 
 Sub-steps (docs/model.md s. 10.7): n = ceil(dt omega_max / OMEGA_H_MAX) with
 omega_max the fastest linearised rope mode (:func:`rope_mode_frequencies`)

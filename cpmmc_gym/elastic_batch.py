@@ -326,13 +326,13 @@ def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n
 
     Parameters
     ----------
-    x, v : (9, C) float64 arrays
-        q and q_dot (rows 6-8 unused in the 6-input model), updated in place.
+    x, v : (9, C) or (dof, C) float64 arrays
+        q and q_dot (rows 6-8, if any, unused in the 6-input model), updated in place.
     P, Pd : (3, C) float64 arrays
         Load position and velocity, updated in place.
-    tau : (9, C) float64 array
+    tau : (9, C) or (dof, C) float64 array
         Generalized force per state, held over the step.
-    dist : (2 n_substeps + 1, 9, C) float64 array
+    dist : (2 n_substeps + 1, 9 or dof, C) float64 array
         Disturbance per state at the stage times.
     mass : (C,) float64 array
         Payload mass per state [kg].
@@ -352,8 +352,9 @@ def elastic_chunk(x, v, P, Pd, tau, dist, mass, kc, rope, status, actuated, h, n
         (rows ``ROPE_*``).
     b : (ELASTIC_SCRATCH,) float64 array
         The block scratch, zeros before its first use (``np.zeros(ELASTIC_SCRATCH)``): its zeros
-        are the l_c rows of the 6-input model, which the step never writes, and finite values in
-        the unused columns of a last, partial block.  Reuse it only for calls of one model
+        are the l_c rows of the 6-input model, which the step never writes.  The unused columns
+        of a last, partial block hold what an earlier block left there (zeros in a new scratch);
+        each column is computed on its own.  Reuse it only for calls of one model
         (``actuated``), as :func:`cpmmc_gym.integrator.rk4_chunk`'s.
     """
     w = SIMD_WIDTH
@@ -441,7 +442,7 @@ def elastic_step_soa(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, dt, n_su
     mass: (N,); outputs of the same layouts (may alias the inputs); ropes:
     (N_ROPE_ROWS, 3, N); status: (N,) int64.  ``n_parts``: parts of whole
     SIMD blocks, one per thread (pass ``numba.get_num_threads()``; 0, the
-    default, one per block), as :func:`cpmmc_gym.integrator.rk4_step_soa`.
+    default, or less: one per block), as :func:`cpmmc_gym.integrator.rk4_step_soa`.
     """
     h = dt / n_substeps
     n = q.shape[1]

@@ -20,7 +20,7 @@ per-state function (:func:`cpmmc_gym.closed_form.accelerations`), run two ways:
   controllers, :meth:`CPMMCModel.step` on one state), through the per-state
   step :func:`cpmmc_gym.closed_form.rk4_substep`;
 * :func:`rk4_chunk`, a chunk of states in structure-of-arrays layout ((9, C)
-  arrays, states along the contiguous axis, per-state plant constants from
+  or (dof, C) arrays, states along the last axis, per-state plant constants from
   :func:`fill_constants`), vectorised over the states: blocks of SIMD_WIDTH
   states in one flat scratch, an RK4 step per block (:func:`_block_rk4_step`:
   four calls of one stage function, :func:`_block_stage`, the vectorised
@@ -410,12 +410,12 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps, b) -> 
 
     Parameters
     ----------
-    x, v : (9, C) float64 arrays
+    x, v : (9, C) or (dof, C) float64 arrays
         Coordinates and velocities of C states (rows 0-5 in the 6-input
-        model, rows 6-8 unused there), updated in place.
-    tau : (9, C) float64 array
+        model; rows 6-8, if any, unused there), updated in place.
+    tau : (9, C) or (dof, C) float64 array
         Generalized force per state, held over the step.
-    dist : (2 * n_substeps + 1, 9, C) float64 array or None
+    dist : (2 * n_substeps + 1, 9 or dof, C) float64 array or None
         Disturbance per state at the stage times t0 + k h / 2; None for none.
     mass : (C,) float64 array
         Payload mass per state [kg].
@@ -435,8 +435,10 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps, b) -> 
         Number of RK4 steps.
     b : (RK4_SCRATCH,) float64 array
         The block scratch, zeros before its first use (``np.zeros(RK4_SCRATCH)``).  Its zeros
-        are an absent disturbance, the l_c rows of the 6-input model and finite values in the
-        unused columns of a last, partial block, and the step never writes those rows.  So a
+        are an absent disturbance and the l_c rows of the 6-input model, and the step never
+        writes those rows.  The unused columns of a last, partial block hold what an earlier
+        block left there (zeros in a new scratch); each column is computed on its own, so they
+        change nothing in the used ones.  So a
         caller may reuse one scratch for all its calls of one model (``actuated``) that all
         pass a disturbance array or all pass None: the vector env keeps one per chunk of envs,
         and a step allocates nothing (``np.zeros`` of a block is a 64 kB memset per call).
@@ -510,8 +512,9 @@ def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, q
         Receives each state's status code.
     n_parts : int, optional
         Parts the batch is split into, one per thread: pass
-        ``numba.get_num_threads()`` (as :meth:`CPMMCModel.step` does).  0,
-        the default, gives one part per SIMD block (the finest split).
+        ``numba.get_num_threads()`` (as :meth:`CPMMCModel.step` does).  0
+        (the default) or less gives one part per SIMD block (the finest
+        split); more parts than blocks, one per block.
 
     Each part is whole SIMD blocks (:func:`_soa_part_step`): it makes one
     block scratch (a 64 kB memset) and runs its blocks on views of the
