@@ -45,7 +45,9 @@ from .elastic import (
     rope_constants,
 )
 from .finite import zero_if_finite
-from .integrator import _copy_columns, _gather_constants, _gather_rows, _scatter_rows, fill_constants
+from .integrator import (
+    _copy_columns, _gather_constants, _gather_rows, _scatter_rows, fill_constants, part_bounds, part_count,
+)
 from .status import NON_FINITE
 
 __all__ = ["elastic_chunk", "elastic_step_soa", "prepare_block_kernels", "E_ROWS", "ELASTIC_SCRATCH"]
@@ -446,12 +448,10 @@ def elastic_step_soa(q, qdot, P, Pdot, tau, dist, mass, p, e, actuated, dt, n_su
     """
     h = dt / n_substeps
     n = q.shape[1]
-    n_blocks = (n + SIMD_WIDTH - 1) // SIMD_WIDTH
-    n_parts = n_blocks if n_parts <= 0 else min(n_blocks, n_parts)
+    n_parts = part_count(n, n_parts)
     kc = np.empty((N_CONST, 1))
     fill_constants(p, kc, np.int64(0))  # one plant for the whole batch: one column, broadcast
     for part in prange(n_parts):
-        c0 = (part * n_blocks // n_parts) * SIMD_WIDTH
-        c1 = min(n, ((part + 1) * n_blocks // n_parts) * SIMD_WIDTH)
+        c0, c1 = part_bounds(part, n_parts, n)
         _soa_part_step(q, qdot, P, Pdot, tau, dist, mass, kc, e, actuated, h, n_substeps, q_out, qdot_out, P_out,
                        Pdot_out, ropes, status, c0, c1)

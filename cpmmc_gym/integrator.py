@@ -470,6 +470,23 @@ def rk4_chunk(x, v, tau, dist, mass, kc, status, actuated, h, n_substeps, b) -> 
 
 
 # ---------------------------------------------------------------- batch
+@njit(inline="always", **FAST_JIT_OPTIONS)
+def part_count(n: int, n_parts: int) -> int:
+    """Parts of whole SIMD blocks a batch of ``n`` states is split into: ``n_parts`` (one per thread), at most
+    one per block; ``n_parts`` <= 0: one per block.  The split of :func:`rk4_step_soa` and
+    :func:`cpmmc_gym.elastic_batch.elastic_step_soa`."""
+    n_blocks = (n + SIMD_WIDTH - 1) // SIMD_WIDTH
+    return n_blocks if n_parts <= 0 else min(n_blocks, n_parts)
+
+
+@njit(inline="always", **FAST_JIT_OPTIONS)
+def part_bounds(part: int, n_parts: int, n: int) -> tuple[int, int]:
+    """States c0 .. c1 - 1 of part ``part`` of ``n_parts`` (:func:`part_count`): whole SIMD blocks, as many in
+    every part as can be, the batch's last (partial) block in the last part."""
+    n_blocks = (n + SIMD_WIDTH - 1) // SIMD_WIDTH
+    return (part * n_blocks // n_parts) * SIMD_WIDTH, min(n, ((part + 1) * n_blocks // n_parts) * SIMD_WIDTH)
+
+
 @njit(**FAST_JIT_OPTIONS)
 def _soa_part_step(q, qdot, tau, dist, mass, kc, actuated, h, n_substeps, q_out, qdot_out, status, c0, c1):
     """States c0 .. c1 - 1 of :func:`rk4_step_soa`: copied into the outputs, then :func:`rk4_chunk` on them in place.
@@ -525,11 +542,9 @@ def rk4_step_soa(q, qdot, tau, dist, mass, p, actuated, dt, n_substeps, q_out, q
     """
     h = dt / n_substeps
     n = q.shape[1]
-    n_blocks = (n + SIMD_WIDTH - 1) // SIMD_WIDTH
-    n_parts = n_blocks if n_parts <= 0 else min(n_blocks, n_parts)
+    n_parts = part_count(n, n_parts)
     kc = np.empty((N_CONST, 1))
     fill_constants(p, kc, np.int64(0))  # one plant for the whole batch: one column, broadcast
     for part in prange(n_parts):
-        c0 = (part * n_blocks // n_parts) * SIMD_WIDTH
-        c1 = min(n, ((part + 1) * n_blocks // n_parts) * SIMD_WIDTH)
+        c0, c1 = part_bounds(part, n_parts, n)
         _soa_part_step(q, qdot, tau, dist, mass, kc, actuated, h, n_substeps, q_out, qdot_out, status, c0, c1)
