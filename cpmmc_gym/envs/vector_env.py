@@ -633,6 +633,7 @@ def _reference_counts(arrays: tuple) -> list[int]:
 #: two, so that a wrapper that holds the last step's outputs while it steps still frees the set before
 _SPARE_OUTPUTS = 2
 
+
 def _array_forms(arrays: tuple) -> tuple:
     """What a caller that owns an array may change of it besides its values: shape, strides, dtype, writeable."""
     return tuple((a.shape, a.strides, a.dtype, a.flags.writeable) for a in arrays)
