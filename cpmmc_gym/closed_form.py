@@ -29,8 +29,11 @@ Lagrange form exactly (``tests/test_closed_form.py`` checks 1e-12).
 
 Implementation: every function works on scalars and tuples of scalars (no
 arrays, no scratch), so that the one per-state evaluation :func:`accelerations`
-serves every kernel.  State tuples always have 9 entries; in the 6-input
-model the last three are zero and unused.  Status checks are selects, not
+serves every kernel.  The 6-input model's branches write its formulas
+without their zero terms (level tips, no luffing; docs/model.md s. 9.5):
+under the kernels' fastmath flags LLVM may not drop x * 0.0 itself.  State
+tuples always have 9 entries; in the 6-input model the last three are zero
+and unused.  Status checks are selects, not
 branches, in the order of the kinematics kernels' checks, so a state gets the
 same code here as there.
 
@@ -156,6 +159,16 @@ def _where(condition, if_true, if_false):
 
 
 @njit(**_INLINE)
+def code_as_float(code):
+    """A status code as the float64 that a block scratch row holds (exact: codes are small integers).
+
+    Through int32: AVX2 converts four int32 to doubles in one instruction,
+    but has no conversion of int64, which LLVM would do one lane at a time.
+    """
+    return float(np.int32(code))
+
+
+@njit(**_INLINE)
 def _first_failure(earlier, later):
     """The status of the earlier check if it failed, else the later one."""
     return later if earlier == OK else earlier
@@ -184,26 +197,31 @@ def _crane_kinematics(phi, lc, phid, lcd, psi, ox, oy, k, actuated):
         d1 = lc * k.inv_ls_r / sb
         d2 = (1.0 - lc * cb * d1 / sb) * k.inv_ls_r / sb
         thd = d1 * lcd
-    else:
-        in_range = True
-        cth = k.cos_theta
-        sth = k.sin_theta
-        d1 = 0.0
-        d2 = 0.0
-        thd = 0.0
+        rho = L * cth - k.boom_foot_offset
+        rhod = -L * sth * thd
+        # A = O + rho u + L sin(theta) e_z; A_dot = rho_dot u + rho phi_dot n + L cos(theta) theta_dot e_z,
+        # n = (-su, cu, 0)
+        return (
+            cu, su, cth, sth, d1, d2, rho,
+            ox + rho * cu, oy + rho * su, L * sth,
+            rhod * cu - rho * su * phid, rhod * su + rho * cu * phid, L * cth * thd,
+            in_range,
+        )
+    # fixed luffing: theta_dot = 0, so A_dot = rho phi_dot n.  Written without the zero terms: LLVM may
+    # not drop x * 0.0 under the kernels' fastmath flags (it is NaN for an infinite x), and computes it
+    cth = k.cos_theta
+    sth = k.sin_theta
     rho = L * cth - k.boom_foot_offset
-    rhod = -L * sth * thd
-    # A = O + rho u + L sin(theta) e_z; A_dot = rho_dot u + rho phi_dot n + L cos(theta) theta_dot e_z, n = (-su, cu, 0)
     return (
-        cu, su, cth, sth, d1, d2, rho,
+        cu, su, cth, sth, 0.0, 0.0, rho,
         ox + rho * cu, oy + rho * su, L * sth,
-        rhod * cu - rho * su * phid, rhod * su + rho * cu * phid, L * cth * thd,
-        in_range,
+        -(rho * su * phid), rho * cu * phid, 0.0,
+        True,
     )
 
 
 @njit(**_LLVM_INLINE)
-def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
+def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol, planar):
     """Hanging root P of |P - A_i| = l_i (s. 4.1), with the checks of
     :func:`cpmmc_gym.kinematics.trilaterate` in its order, as selects.
 
@@ -221,30 +239,56 @@ def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
     ``tests/test_closed_form.py`` checks it against
     :func:`~cpmmc_gym.kinematics.trilaterate`.
 
+    ``planar`` (compile-time): the tips are at one height, a2 = b2 = c2
+    (the 6-input model: one fixed luffing angle and boom length for all
+    cranes), so the plane is horizontal, n = (0, 0, n_z) and u_z = 0.  The
+    same formulas with those zeros left out: LLVM may not drop them itself
+    under the kernels' fastmath flags (b2 - a2 and x * 0.0 are NaN for an
+    infinite operand).
+
     Returns (P_x, P_y, P_z, status).
     """
     e1x = b0 - a0
     e1y = b1 - a1
-    e1z = b2 - a2
     e2x = c0 - a0
     e2y = c1 - a1
-    e2z = c2 - a2
-    nx = e1y * e2z - e1z * e2y  # n = e1 x e2, the normal of the tips' plane
-    ny = e1z * e2x - e1x * e2z
-    nz = e1x * e2y - e1y * e2x
-    n2 = nx * nx + ny * ny + nz * nz
-    e1_sq = e1x * e1x + e1y * e1y + e1z * e1z
     l1_sq = l1 * l1
-    beta1 = 0.5 * (e1_sq + l1_sq - l2 * l2)
-    beta2 = 0.5 * (e2x * e2x + e2y * e2y + e2z * e2z + l1_sq - l3 * l3)
-    inv_n2 = 1.0 / n2
-    # u = (beta1 e2 x n + beta2 n x e1) / |n|^2: P's foot in the tips' plane, from A_0
-    ux = (beta1 * (e2y * nz - e2z * ny) + beta2 * (ny * e1z - nz * e1y)) * inv_n2
-    uy = (beta1 * (e2z * nx - e2x * nz) + beta2 * (nz * e1x - nx * e1z)) * inv_n2
-    uz = (beta1 * (e2x * ny - e2y * nx) + beta2 * (nx * e1y - ny * e1x)) * inv_n2
-    z2 = l1_sq - (ux * ux + uy * uy + uz * uz)
+    if planar:
+        nz = e1x * e2y - e1y * e2x  # n = e1 x e2 = (0, 0, nz), the normal of the tips' plane
+        n2 = nz * nz
+        e1_sq = e1x * e1x + e1y * e1y
+        beta1 = 0.5 * (e1_sq + l1_sq - l2 * l2)
+        beta2 = 0.5 * (e2x * e2x + e2y * e2y + l1_sq - l3 * l3)
+        inv_n2 = 1.0 / n2
+        ux = (beta1 * (e2y * nz) - beta2 * (nz * e1y)) * inv_n2
+        uy = (beta2 * (nz * e1x) - beta1 * (e2x * nz)) * inv_n2
+        z2 = l1_sq - (ux * ux + uy * uy)
+    else:
+        e1z = b2 - a2
+        e2z = c2 - a2
+        nx = e1y * e2z - e1z * e2y  # n = e1 x e2, the normal of the tips' plane
+        ny = e1z * e2x - e1x * e2z
+        nz = e1x * e2y - e1y * e2x
+        n2 = nx * nx + ny * ny + nz * nz
+        e1_sq = e1x * e1x + e1y * e1y + e1z * e1z
+        beta1 = 0.5 * (e1_sq + l1_sq - l2 * l2)
+        beta2 = 0.5 * (e2x * e2x + e2y * e2y + e2z * e2z + l1_sq - l3 * l3)
+        inv_n2 = 1.0 / n2
+        # u = (beta1 e2 x n + beta2 n x e1) / |n|^2: P's foot in the tips' plane, from A_0
+        ux = (beta1 * (e2y * nz - e2z * ny) + beta2 * (ny * e1z - nz * e1y)) * inv_n2
+        uy = (beta1 * (e2z * nx - e2x * nz) + beta2 * (nz * e1x - nx * e1z)) * inv_n2
+        uz = (beta1 * (e2x * ny - e2y * nx) + beta2 * (nx * e1y - ny * e1x)) * inv_n2
+        z2 = l1_sq - (ux * ux + uy * uy + uz * uz)
     t_abs = sqrt(z2 * inv_n2)
     t = _where(nz > 0.0, -t_abs, t_abs)  # the root whose offset along the plane normal points down
+    if planar:
+        px = a0 + ux
+        py = a1 + uy
+        pz = a2 + t * nz
+    else:
+        px = a0 + ux + t * nx
+        py = a1 + uy + t * ny
+        pz = a2 + uz + t * nz
     lmin = min(l1, min(l2, l3))
     z_min = tol * lmin
     # the first failing check wins, as in the sequential kernel: assign in reverse order
@@ -253,7 +297,7 @@ def _trilaterate(a0, a1, a2, b0, b1, b2, c0, c1, c2, l1, l2, l3, tol):
     code = _where(is_finite(z2), code, NON_FINITE)
     code = _where(n2 < 1e-12 * e1_sq * e1_sq, COLLINEAR_TIPS, code)  # j < 1e-6 d
     code = _where(e1_sq > 0.0, code, COLLINEAR_TIPS)  # d > 0
-    return a0 + ux + t * nx, a1 + uy + t * ny, a2 + uz + t * nz, code
+    return px, py, pz, code
 
 
 @njit(**_LLVM_INLINE)
@@ -319,17 +363,21 @@ def _crane_dynamics(px, py, pz, pdx, pdy, pdz, pddx, pddy, pddz, geo, phid, l, l
     phidd, lcdd, thd, thdd, rhod, rhodd, inertias_ok = boom_accelerations(
         rx, ry, rz, geo, phid, lcd, w, f_phi, f_lc, k, actuated
     )
-    # A_ddot = (rho_ddot - rho phi_dot^2) u + (2 rho_dot phi_dot + rho phi_ddot) n + L (cth thdd - sth thd^2) e_z
-    au = rhodd - rho * phid * phid
-    an = 2.0 * rhod * phid + rho * phidd
-    addx = au * cu - an * su
-    addy = au * su + an * cu
-    addz = L * (cth * thdd - sth * thd * thd)
+    # A_ddot = (rho_ddot - rho phi_dot^2) u + (2 rho_dot phi_dot + rho phi_ddot) n + L (cth thdd - sth thd^2) e_z,
+    # needed only as r . A_ddot, taken in the crane's frame (u, n, e_z): r . A_ddot = a_u r_u + a_n r_n + a_z r_z
+    r_u = rx * cu + ry * su
+    r_n = -rx * su + ry * cu
+    if actuated:
+        au = rhodd - rho * phid * phid
+        an = 2.0 * rhod * phid + rho * phidd
+        addz = L * (cth * thdd - sth * thd * thd)
+        r_add = au * r_u + an * r_n + addz * rz
+    else:  # fixed luffing, the zero terms left out (as in _crane_kinematics): rho_dot = 0, A_ddot_z = 0
+        r_add = rho * (phidd * r_n - phid * phid * r_u)
     rdx = pdx - adx
     rdy = pdy - ady
     rdz = pdz - adz
-    ldd = (rdx * rdx + rdy * rdy + rdz * rdz
-           + rx * (pddx - addx) + ry * (pddy - addy) + rz * (pddz - addz) - ld * ld) / l
+    ldd = (rdx * rdx + rdy * rdy + rdz * rdz + rx * pddx + ry * pddy + rz * pddz - r_add - ld * ld) / l
     return phidd, ldd, lcdd, inertias_ok
 
 
@@ -355,7 +403,7 @@ def _load_kinematics(q, v, k, actuated):
     l1 = q[4]
     l2 = q[5]
     px, py, pz, tri_code = _trilaterate(
-        g0[7], g0[8], g0[9], g1[7], g1[8], g1[9], g2[7], g2[8], g2[9], l0, l1, l2, k.singular_tol
+        g0[7], g0[8], g0[9], g1[7], g1[8], g1[9], g2[7], g2[8], g2[9], l0, l1, l2, k.singular_tol, not actuated
     )
     # load velocity: r_i . (P_dot - A_dot_i) = l_i l_dot_i, solved by Cramer's rule
     r0x = px - g0[7]
@@ -367,23 +415,44 @@ def _load_kinematics(q, v, k, actuated):
     r2x = px - g2[7]
     r2y = py - g2[8]
     r2z = pz - g2[9]
-    b0 = r0x * g0[10] + r0y * g0[11] + r0z * g0[12] + l0 * v[3]
-    b1 = r1x * g1[10] + r1y * g1[11] + r1z * g1[12] + l1 * v[4]
-    b2 = r2x * g2[10] + r2y * g2[11] + r2z * g2[12] + l2 * v[5]
-    c12x = r1y * r2z - r1z * r2y  # columns of adj(Phi): r1 x r2, r2 x r0, r0 x r1
-    c12y = r1z * r2x - r1x * r2z
-    c12z = r1x * r2y - r1y * r2x
-    c20x = r2y * r0z - r2z * r0y
-    c20y = r2z * r0x - r2x * r0z
-    c20z = r2x * r0y - r2y * r0x
-    c01x = r0y * r1z - r0z * r1y
-    c01y = r0z * r1x - r0x * r1z
-    c01z = r0x * r1y - r0y * r1x
-    det = r0x * c12x + r0y * c12y + r0z * c12z
-    inv_det = 1.0 / det
-    pdx = (b0 * c12x + b1 * c20x + b2 * c01x) * inv_det
-    pdy = (b0 * c12y + b1 * c20y + b2 * c01y) * inv_det
-    pdz = (b0 * c12z + b1 * c20z + b2 * c01z) * inv_det
+    if actuated:
+        b0 = r0x * g0[10] + r0y * g0[11] + r0z * g0[12] + l0 * v[3]
+        b1 = r1x * g1[10] + r1y * g1[11] + r1z * g1[12] + l1 * v[4]
+        b2 = r2x * g2[10] + r2y * g2[11] + r2z * g2[12] + l2 * v[5]
+        c12x = r1y * r2z - r1z * r2y  # columns of adj(Phi): r1 x r2, r2 x r0, r0 x r1
+        c12y = r1z * r2x - r1x * r2z
+        c12z = r1x * r2y - r1y * r2x
+        c20x = r2y * r0z - r2z * r0y
+        c20y = r2z * r0x - r2x * r0z
+        c20z = r2x * r0y - r2y * r0x
+        c01x = r0y * r1z - r0z * r1y
+        c01y = r0z * r1x - r0x * r1z
+        c01z = r0x * r1y - r0y * r1x
+        det = r0x * c12x + r0y * c12y + r0z * c12z
+        inv_det = 1.0 / det
+        pdx = (b0 * c12x + b1 * c20x + b2 * c01x) * inv_det
+        pdy = (b0 * c12y + b1 * c20y + b2 * c01y) * inv_det
+        pdz = (b0 * c12z + b1 * c20z + b2 * c01z) * inv_det
+    else:
+        # fixed luffing: the tips are level and move horizontally (A_dot_z = 0), so the rows r_i of Phi
+        # share r_z = P_z - A_z and, with e1 = A_1 - A_0, e2 = A_2 - A_0 (r_1 = r_0 - e1, r_2 = r_0 - e2),
+        # det Phi = r_0 . (e1 x e2) = r_z n_z, n_z = e1_x e2_y - e1_y e2_x (docs/model.md s. 9.4).  The
+        # horizontal components of Cramer's rule lose their common factor r_z, which leaves a 2x2 rule
+        # in the tips' plane; P_dot_z then follows from crane 0's row.  The same solution as the general
+        # branch's, in about half the operations
+        b0 = r0x * g0[10] + r0y * g0[11] + l0 * v[3]
+        b1 = r1x * g1[10] + r1y * g1[11] + l1 * v[4]
+        b2 = r2x * g2[10] + r2y * g2[11] + l2 * v[5]
+        e1x = g1[7] - g0[7]
+        e1y = g1[8] - g0[8]
+        e2x = g2[7] - g0[7]
+        e2y = g2[8] - g0[8]
+        nz = e1x * e2y - e1y * e2x
+        det = r0z * nz
+        inv_det = 1.0 / det
+        pdx = (b0 * (e2y - e1y) - b1 * e2y + b2 * e1y) * (r0z * inv_det)
+        pdy = (b0 * (e1x - e2x) + b1 * e2x - b2 * e1x) * (r0z * inv_det)
+        pdz = (b0 - r0x * pdx - r0y * pdy) * (nz * inv_det)
     # the first failing check wins: assign in reverse order
     code = _where((det != 0.0) & is_finite(det), OK, LOAD_IN_TIP_PLANE)
     code = _first_failure(tri_code, code)
@@ -688,7 +757,7 @@ def _block_loop(b, actuated, shared, stage):
             _stage_update(b, i, 7, acc[7], weight, c)
             _stage_update(b, i, 8, acc[8], weight, c)
         old = b[B_CODE * w + i]
-        b[B_CODE * w + i] = _where(old == 0.0, float(code), old)
+        b[B_CODE * w + i] = _where(old == 0.0, code_as_float(code), old)
 
 
 @njit(**_INLINE)
@@ -851,7 +920,7 @@ def _block_load_motion_loop(b, actuated):
         b[(M_HEADINGS + 3) * w + i] = headings[3]
         b[(M_HEADINGS + 4) * w + i] = headings[4]
         b[(M_HEADINGS + 5) * w + i] = headings[5]
-        b[M_CODE * w + i] = float(code)
+        b[M_CODE * w + i] = code_as_float(code)
 
 
 @njit(**_INLINE)

@@ -33,7 +33,7 @@ from llvmlite.binding import add_symbol
 from numba import carray, cfunc, njit, prange, types
 
 from ._jit import FAST_CFUNC_OPTIONS, FAST_JIT_OPTIONS
-from .closed_form import N_CONST, SIMD_WIDTH, _where, block_constants
+from .closed_form import N_CONST, SIMD_WIDTH, _where, block_constants, code_as_float
 from .elastic import (
     N_ROPE_ROWS,
     ROPE_PEAK_TENSION,
@@ -168,7 +168,7 @@ def _stage_loop(b, actuated, shared, stage):
         b[(E_DL + 1) * w + i] = dl[1]
         b[(E_DL + 2) * w + i] = dl[2]
         old = b[E_CODE * w + i]
-        b[E_CODE * w + i] = _where(old == 0.0, float(code), old)
+        b[E_CODE * w + i] = _where(old == 0.0, code_as_float(code), old)
 
 
 def _stage(ptr, actuated, stage):

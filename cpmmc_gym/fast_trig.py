@@ -85,8 +85,9 @@ def sincos(x: float) -> tuple[float, float]:
     # quadrant m = k mod 4 in {0, 1, 2, 3}: sin x = (s, c, -s, -c)[m], cos x = (c, -s, -c, s)[m]
     m = k - 4.0 * np.floor(0.25 * k)
     odd = (m == 1.0) | (m == 3.0)
-    sin_sign = 1.0 - 2.0 * np.floor(0.5 * m)  # + for m in {0, 1}, - for {2, 3}
-    cos_sign = 1.0 - 2.0 * ((m == 1.0) | (m == 2.0))
+    # the signs as selects of constants: a bool turned into a float costs a pack and a conversion
+    sin_sign = -1.0 if m >= 2.0 else 1.0  # + for m in {0, 1}, - for {2, 3}
+    cos_sign = -1.0 if (m == 1.0) | (m == 2.0) else 1.0
     sin_x = (c if odd else s) * sin_sign
     cos_x = (s if odd else c) * cos_sign
     return sin_x, cos_x

@@ -262,11 +262,11 @@ def test_failure_during_the_step_keeps_the_last_valid_state(model, configs):
 
 # ------------------------------------------------- trilateration: two routes
 @njit(cache=False)
-def _trilaterate_many(tips, lengths, tol, P, codes):
+def _trilaterate_many(tips, lengths, tol, planar, P, codes):
     for k in range(tips.shape[0]):
         a, l = tips[k], lengths[k]
         px, py, pz, code = _trilaterate(a[0, 0], a[0, 1], a[0, 2], a[1, 0], a[1, 1], a[1, 2], a[2, 0], a[2, 1],
-                                        a[2, 2], l[0], l[1], l[2], tol)
+                                        a[2, 2], l[0], l[1], l[2], tol, planar)
         P[k, 0], P[k, 1], P[k, 2] = px, py, pz
         codes[k] = code
 
@@ -278,27 +278,21 @@ def _tip_frame(tips, lengths, tol):
     return P, codes
 
 
-def test_trilateration_equals_the_tip_frame(rng):
-    """The closed form's planes-and-normal route (s. 9.4) finds the tip frame's hanging root (s. 4.1)
-    to 1e-12 of the tips' scale and reports the same code on every kind of degenerate input tried here
-    (negative lengths too)."""
-    tol = 0.02
-    n = 400
-    # tips in a crane-like box, loads below and above their plane (the hanging root is then the mirror)
-    tips = np.stack([rng.uniform([-30, -30, 15], [30, 30, 45], (n, 3)) for _ in range(3)], axis=1)
-    loads = rng.uniform([-20, -20, -10], [20, 20, 60], (n, 3))
-    lengths = np.linalg.norm(loads[:, None, :] - tips, axis=2)
+def _trilateration_cases(tips, lengths):
+    """(tips, lengths) cases: hanging loads, no root, the load (nearly) in the tips' plane, collinear and
+    equal tips, negative and non-finite lengths."""
     cases = [(tips, lengths)]
     # no root: the cables too short for the tips' spacing
     cases.append((tips[:20], 0.2 * lengths[:20]))
     # the load (nearly) in the tips' plane
     centre = tips[:20].mean(axis=1, keepdims=True)
     cases.append((tips[:20], np.linalg.norm(tips[:20] - centre, axis=2) * (1.0 + 1e-6)))
-    # collinear tips, exactly and within 1e-6 of the spacing; equal tips
+    # collinear tips, exactly and within 1e-6 of the spacing (off the line in y, so level tips stay
+    # level); equal tips
     line = tips[:10].copy()
     line[:, 2] = line[:, 0] + 2.0 * (line[:, 1] - line[:, 0])
     near = line.copy()
-    near[:, 2, 2] += 1e-8 * np.linalg.norm(line[:, 1] - line[:, 0], axis=1)
+    near[:, 2, 1] += 1e-8 * np.linalg.norm(line[:, 1] - line[:, 0], axis=1)
     same = tips[:10].copy()
     same[:, 1] = same[:, 0]
     for t in (line, near, same):
@@ -313,24 +307,57 @@ def test_trilateration_equals_the_tip_frame(rng):
     bad[[0, 1, 2], [0, 1, 2]] = np.nan
     bad[[3, 4, 5], [0, 1, 2]] = np.inf
     cases.append((tips[:6], bad))
-    seen = set()
+    return cases
+
+
+def _check_against_the_tip_frame(cases, tol, planar):
+    """Codes equal to the tip frame's on every case, P within 1e-12 of the tips' scale; returns
+    (the codes seen, the roots found)."""
+    seen, roots = set(), []
     for t, l in cases:
         P = np.empty((len(t), 3))
         codes = np.empty(len(t), dtype=np.int64)
-        _trilaterate_many(np.ascontiguousarray(t), np.ascontiguousarray(l), tol, P, codes)
+        _trilaterate_many(np.ascontiguousarray(t), np.ascontiguousarray(l), tol, planar, P, codes)
         P_ref, codes_ref = _tip_frame(t, l, tol)
         np.testing.assert_array_equal(codes, codes_ref)
         ok = codes == OK
         scale = 1.0 + np.abs(t).max()
         np.testing.assert_allclose(P[ok], P_ref[ok], rtol=0.0, atol=1e-12 * scale)
         seen |= set(codes.tolist())
-    assert seen == {OK, NO_INTERSECTION, COLLINEAR_TIPS, LOAD_IN_TIP_PLANE, NON_FINITE}
+        roots.append(np.where(ok[:, None], P, 0.0))
+    return seen, roots
+
+
+@pytest.mark.parametrize("level", [False, True], ids=["tips-anywhere", "level-tips"])
+def test_trilateration_equals_the_tip_frame(rng, level):
+    """The closed form's planes-and-normal route (s. 9.4) finds the tip frame's hanging root (s. 4.1)
+    to 1e-12 of the tips' scale and reports the same code on every kind of degenerate input tried here
+    (negative lengths too).  Level tips (one height, as in the 6-input model) go through the planar
+    variant too, which must agree with the general one to 1e-13 of the tips' scale."""
+    tol = 0.02
+    n = 400
+    # tips in a crane-like box, loads below and above their plane (the hanging root is then the mirror)
+    tips = np.stack([rng.uniform([-30, -30, 15], [30, 30, 45], (n, 3)) for _ in range(3)], axis=1)
+    if level:
+        tips[:, :, 2] = tips[:, :1, 2]
+    loads = rng.uniform([-20, -20, -10], [20, 20, 60], (n, 3))
+    lengths = np.linalg.norm(loads[:, None, :] - tips, axis=2)
+    cases = _trilateration_cases(tips, lengths)
+    expected = {OK, NO_INTERSECTION, COLLINEAR_TIPS, LOAD_IN_TIP_PLANE, NON_FINITE}
+    seen, general = _check_against_the_tip_frame(cases, tol, False)
+    assert seen == expected
+    if level:
+        seen, planar = _check_against_the_tip_frame(cases, tol, True)
+        assert seen == expected
+        for a, b in zip(general, planar):
+            np.testing.assert_allclose(b, a, rtol=0.0, atol=1e-13 * (1.0 + np.abs(tips).max()))
     # and the root found is the hanging one: below the tips' plane, on every cable's sphere
     P = np.empty((n, 3))
     codes = np.empty(n, dtype=np.int64)
-    _trilaterate_many(tips, lengths, tol, P, codes)
+    _trilaterate_many(tips, lengths, tol, level, P, codes)
     ok = codes == OK
     np.testing.assert_allclose(np.linalg.norm(P[ok, None, :] - tips[ok], axis=2), lengths[ok], rtol=1e-12)
     normal = np.cross(tips[:, 1] - tips[:, 0], tips[:, 2] - tips[:, 0])
     normal *= np.sign(normal[:, 2:3])  # up
     assert (np.einsum("ij,ij->i", P[ok] - tips[ok, 0], normal[ok]) < 0.0).all()
+
