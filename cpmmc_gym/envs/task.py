@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from ..finite import is_finite
@@ -52,25 +53,29 @@ def apply_action(actions, i, action_limit, actuated):
     Returns (tau, clipped): tau a 9-tuple (zeros beyond dof), clipped whether
     an entry was clipped.  The caller has checked that the row is finite.
     """
-    u0, c0 = _clip(actions, i, 0, action_limit)
-    u1, c1 = _clip(actions, i, 1, action_limit)
-    u2, c2 = _clip(actions, i, 2, action_limit)
-    u3, c3 = _clip(actions, i, 3, action_limit)
-    u4, c4 = _clip(actions, i, 4, action_limit)
-    u5, c5 = _clip(actions, i, 5, action_limit)
+    u0, c0 = _clip(actions, i, np.int64(0), action_limit)
+    u1, c1 = _clip(actions, i, np.int64(1), action_limit)
+    u2, c2 = _clip(actions, i, np.int64(2), action_limit)
+    u3, c3 = _clip(actions, i, np.int64(3), action_limit)
+    u4, c4 = _clip(actions, i, np.int64(4), action_limit)
+    u5, c5 = _clip(actions, i, np.int64(5), action_limit)
     clipped = c0 | c1 | c2 | c3 | c4 | c5
     u6 = 0.0
     u7 = 0.0
     u8 = 0.0
     if actuated:
-        u6, c6 = _clip(actions, i, 6, action_limit)
-        u7, c7 = _clip(actions, i, 7, action_limit)
-        u8, c8 = _clip(actions, i, 8, action_limit)
+        u6, c6 = _clip(actions, i, np.int64(6), action_limit)
+        u7, c7 = _clip(actions, i, np.int64(7), action_limit)
+        u8, c8 = _clip(actions, i, np.int64(8), action_limit)
         clipped |= c6 | c7 | c8
     return (u0, u1, u2, u3, u4, u5, u6, u7, u8), clipped
 
 
-@njit(**ENV_INLINE_OPTIONS)
+# the per-entry helpers below are compiled once each and inlined by LLVM (forceinline), their index an
+# np.int64: numba's own inlining (inline="always") types and inlines the callee again at every call, which
+# cost seconds of compilation in the written-out callers (observe, apply_action), and a literal index
+# would compile a variant per value
+@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
 def _clip(actions, i, j, action_limit):
     """Entry j of action row i clipped to +-action_limit[j], and whether it was clipped."""
     a = float(actions[i, j])
@@ -78,7 +83,7 @@ def _clip(actions, i, j, action_limit):
     return u, u != a
 
 
-@njit(**ENV_INLINE_OPTIONS)
+@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
 def _put(obs, i, col, val, obs_low, obs_high, clip) -> bool:
     """Write one observation entry (clipped into its bounds, non-finite -> 0, with ``clip``); True if out of bounds."""
     if not clip:
@@ -90,7 +95,7 @@ def _put(obs, i, col, val, obs_low, obs_high, clip) -> bool:
     return not ((lo <= val) & (val <= hi))
 
 
-@njit(**ENV_INLINE_OPTIONS)
+@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
 def _put_joint(obs, i, j, dof, x_j, v_j, ref, r, kk, obs_low, obs_high, clip) -> bool:
     """The four observation entries of joint j: e = q_d - q, e_dot, q, q_dot.  True if one is out of bounds."""
     oob = _put(obs, i, j, ref[r, kk, j] - x_j, obs_low, obs_high, clip)
@@ -114,17 +119,18 @@ def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     rw = reference_widths(dof)
     r_P = rw[0] + rw[1] + rw[2]
     # the joints written out, not a loop over j < dof: a tuple read x[j] with a run-time j is a jump
-    # table in numba, an indirect branch per entry (the loop cost 0.2 us per env and step)
-    oob = _put_joint(obs, i, 0, dof, x[0], v[0], ref, r, kk, obs_low, obs_high, clip)
-    oob |= _put_joint(obs, i, 1, dof, x[1], v[1], ref, r, kk, obs_low, obs_high, clip)
-    oob |= _put_joint(obs, i, 2, dof, x[2], v[2], ref, r, kk, obs_low, obs_high, clip)
-    oob |= _put_joint(obs, i, 3, dof, x[3], v[3], ref, r, kk, obs_low, obs_high, clip)
-    oob |= _put_joint(obs, i, 4, dof, x[4], v[4], ref, r, kk, obs_low, obs_high, clip)
-    oob |= _put_joint(obs, i, 5, dof, x[5], v[5], ref, r, kk, obs_low, obs_high, clip)
+    # table in numba, an indirect branch per entry (the loop cost 0.2 us per env and step); j an np.int64
+    # (see _clip), which LLVM folds back into a constant once it has inlined _put_joint
+    oob = _put_joint(obs, i, np.int64(0), dof, x[0], v[0], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, np.int64(1), dof, x[1], v[1], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, np.int64(2), dof, x[2], v[2], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, np.int64(3), dof, x[3], v[3], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, np.int64(4), dof, x[4], v[4], ref, r, kk, obs_low, obs_high, clip)
+    oob |= _put_joint(obs, i, np.int64(5), dof, x[5], v[5], ref, r, kk, obs_low, obs_high, clip)
     if actuated:
-        oob |= _put_joint(obs, i, 6, dof, x[6], v[6], ref, r, kk, obs_low, obs_high, clip)
-        oob |= _put_joint(obs, i, 7, dof, x[7], v[7], ref, r, kk, obs_low, obs_high, clip)
-        oob |= _put_joint(obs, i, 8, dof, x[8], v[8], ref, r, kk, obs_low, obs_high, clip)
+        oob |= _put_joint(obs, i, np.int64(6), dof, x[6], v[6], ref, r, kk, obs_low, obs_high, clip)
+        oob |= _put_joint(obs, i, np.int64(7), dof, x[7], v[7], ref, r, kk, obs_low, obs_high, clip)
+        oob |= _put_joint(obs, i, np.int64(8), dof, x[8], v[8], ref, r, kk, obs_low, obs_high, clip)
     e2 = 0.0
     for c in range(3):
         ec = ref[r, kk, r_P + c] - P[c]
@@ -135,7 +141,7 @@ def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     return math.sqrt(e2), oob
 
 
-@njit(**ENV_INLINE_OPTIONS)
+@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
 def _effort_term(tau_j, action_limit, j, total):
     """``total + (tau_j / action_limit[j])^2``."""
     a = tau_j / action_limit[j]
@@ -171,16 +177,16 @@ def terminate_and_reward(code, err, slew_err, out_of_bounds, P, tau, lateral, mi
     code = task_code if code == OK else code
     # reward: no tracking reward for a state outside the model's validity
     # sum of (tau_j / limit_j)^2 in the order j = 0 .. dof - 1, written out (tuples.py)
-    effort = _effort_term(tau[0], action_limit, 0, 0.0)
-    effort = _effort_term(tau[1], action_limit, 1, effort)
-    effort = _effort_term(tau[2], action_limit, 2, effort)
-    effort = _effort_term(tau[3], action_limit, 3, effort)
-    effort = _effort_term(tau[4], action_limit, 4, effort)
-    effort = _effort_term(tau[5], action_limit, 5, effort)
+    effort = _effort_term(tau[0], action_limit, np.int64(0), 0.0)
+    effort = _effort_term(tau[1], action_limit, np.int64(1), effort)
+    effort = _effort_term(tau[2], action_limit, np.int64(2), effort)
+    effort = _effort_term(tau[3], action_limit, np.int64(3), effort)
+    effort = _effort_term(tau[4], action_limit, np.int64(4), effort)
+    effort = _effort_term(tau[5], action_limit, np.int64(5), effort)
     if actuated:
-        effort = _effort_term(tau[6], action_limit, 6, effort)
-        effort = _effort_term(tau[7], action_limit, 7, effort)
-        effort = _effort_term(tau[8], action_limit, 8, effort)
+        effort = _effort_term(tau[6], action_limit, np.int64(6), effort)
+        effort = _effort_term(tau[7], action_limit, np.int64(7), effort)
+        effort = _effort_term(tau[8], action_limit, np.int64(8), effort)
     effort /= dof
     lat_sum = abs(lateral[0]) + abs(lateral[1]) + abs(lateral[2])
     valid = code == OK or code >= FIRST_TASK_CODE
