@@ -412,7 +412,7 @@ def vector_step_kernel(
 
     Returns the number of envs that ended, or -1 (and nothing is changed)
     if an action is not finite.  Threads run over chunks of :data:`CHUNK`
-    envs (:func:`_run_chunk`; a single chunk, N <= CHUNK, runs in the
+    envs (:func:`_step_chunk`; a single chunk, N <= CHUNK, runs in the
     calling thread); each chunk makes its plant constants once (once per env
     when the envs' parameters differ).
     """
@@ -425,7 +425,7 @@ def vector_step_kernel(
         return -1
     n_chunks = (n + CHUNK - 1) // CHUNK
     if n_chunks == 1:  # one chunk (N <= CHUNK): in this thread, without the threads' launch (about 10 us)
-        return _run_chunk(
+        return _step_chunk(
             np.int64(0), n, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps,
             p, p_index, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
             truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch, motion_scratch, rope,
@@ -433,37 +433,13 @@ def vector_step_kernel(
         )
     n_ended = 0
     for c in prange(n_chunks):
-        # np.int64: prange's index is unsigned, and a second type would compile _run_chunk twice
-        n_ended += _run_chunk(
+        # np.int64: prange's index is unsigned, and a second type would compile _step_chunk twice
+        n_ended += _step_chunk(
             np.int64(c), n, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps,
             p, p_index, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
             truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch, motion_scratch, rope,
             obs_out, info_out,
         )
-    return n_ended
-
-
-@njit(**ENV_JIT_OPTIONS)
-def _run_chunk(c, n, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p,
-               p_index, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
-               truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch, motion_scratch,
-               rope, obs_out, info_out):
-    """Chunk ``c`` of :func:`vector_step_kernel` (envs c CHUNK .. min(n, (c + 1) CHUNK) - 1): its step and, when
-    ``info_out`` has rows, the copy of its rows out.  Returns how many of its envs ended."""
-    c0 = c * CHUNK
-    c1 = min(n, c0 + CHUNK)
-    # the small shared arrays, copied per thread: typed like the single env's (one specialization)
-    settings_c = _thread_copy(settings)
-    limit_c = _thread_copy(action_limit)
-    low_c = _thread_copy(obs_low)
-    high_c = _thread_copy(obs_high)
-    n_ended = _step_chunk(
-        c0, c1, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p, p_index,
-        actuated, settings_c, limit_c, low_c, high_c, obs, info, rewards, terminated, truncated, slack, clipped,
-        codes, record, log_state, log64, log32, block_scratch[c], motion_scratch[c], rope,
-    )
-    if info_out.shape[0] > 0:
-        _copy_out(c0, c1, obs, info, obs_out, info_out)
     return n_ended
 
 
@@ -478,10 +454,12 @@ def _copy_out(c0, c1, obs, info, obs_out, info_out):
 
 
 @njit(**ENV_JIT_OPTIONS)
-def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p,
+def _step_chunk(c, n, actions, state, k, trial, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p,
                 p_index, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
-                truncated, slack, clipped, codes, record, log_state, log64, log32, block, motion, rope):
-    """Envs c0 .. c1 - 1 of :func:`vector_step_kernel` (one thread's chunk).  Returns how many ended.
+                truncated, slack, clipped, codes, record, log_state, log64, log32, block_scratch, motion_scratch,
+                rope, obs_out, info_out):
+    """Chunk ``c`` of :func:`vector_step_kernel`, envs c0 = c CHUNK .. c1 - 1 = min(n, c0 + CHUNK) - 1 (one
+    thread's chunk).  Returns how many ended.
 
     Envs that ended on the previous step restart (:func:`_restart_chunk`).
     The others' states are gathered into structure-of-arrays form
@@ -493,21 +471,35 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
     (:func:`cpmmc_gym.elastic_batch.elastic_chunk`), then takes the tips at
     each env's final state (``load_motion_chunk``) for the report.  Then each
     env reports (:func:`_report_chunk`).  Each env's plant constants come
-    from its row of ``p`` (once per chunk when the envs share one).
+    from its row of ``p`` (once per chunk when the envs share one).  When
+    ``info_out`` has rows, the chunk's observation and info rows are copied
+    out (:func:`_copy_out`).
 
     This function makes the chunk's arrays; the three per-env loops are
     functions without reference counting (:data:`~layouts.ENV_NO_REFCOUNT_OPTIONS`).
-    ``block`` and ``motion`` are the chunk's block scratches (its rows of
-    :func:`vector_step_kernel`'s scratch arrays).
+    ``block_scratch[c]`` and ``motion_scratch[c]`` are the chunk's block
+    scratches.  One function from the threaded loop down to the chunk
+    kernels: numba optimises the code of every callee again in each library
+    that links it, so each level of calls between them cost seconds of
+    compilation.
     """
+    c0 = c * CHUNK
+    c1 = min(n, c0 + CHUNK)
+    block = block_scratch[c]
+    motion = motion_scratch[c]
+    # the small shared arrays, copied per thread: typed like the single env's (one specialization)
+    settings_c = _thread_copy(settings)
+    limit_c = _thread_copy(action_limit)
+    low_c = _thread_copy(obs_low)
+    high_c = _thread_copy(obs_high)
     m = c1 - c0
-    n_sub = int(settings[C_N_SUBSTEPS])
+    n_sub = int(settings_c[C_N_SUBSTEPS])
     rows = 2 * n_sub
-    h = settings[C_DT] / n_sub
+    h = settings_c[C_DT] / n_sub
     shared = p.shape[0] == 1
     p_c = _thread_copy(p[0])
-    _restart_chunk(c0, c1, state, k, trial, pending, ref, ref_index, mass, p, p_index, p_c, actuated, settings,
-                   obs, obs_low, obs_high, info, rewards, terminated, truncated, slack, clipped, codes, record,
+    _restart_chunk(c0, c1, state, k, trial, pending, ref, ref_index, mass, p, p_index, p_c, actuated, settings_c,
+                   obs, low_c, high_c, info, rewards, terminated, truncated, slack, clipped, codes, record,
                    log_state, rope)
     # --- the chunk's states as structure of arrays, integrated together (both plants)
     xs = np.zeros((9, m))
@@ -520,7 +512,7 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
     Ps = np.zeros((3, 1 if rope is None else m))  # the elastic plant's load position and velocity
     Pds = np.zeros((3, 1 if rope is None else m))
     _gather_chunk(c0, c1, actions, state, k, pending, dist, dist_index, mass, p, p_index, p_c, actuated,
-                  action_limit, rows, xs, vs, taus, ds, ms, kcs, status, Ps, Pds, rope is not None)
+                  limit_c, rows, xs, vs, taus, ds, ms, kcs, status, Ps, Pds, rope is not None)
     start = np.empty((N_MOTION, m if rope is None else 1))  # the rigid report's load motion at the step's start
     end = np.empty((N_MOTION, m))
     ropes = np.empty((N_ROPE_ROWS, 3, 1 if rope is None else m))  # the elastic plant's rope record
@@ -538,10 +530,13 @@ def _step_chunk(c0, c1, actions, state, k, trial, pending, dist, dist_index, ref
                     xs[j, col] = state[0, j, i]
                     vs[j, col] = state[1, j, i]
         load_motion_chunk(xs, vs, kcs, actuated, end, motion)  # the tips and headings of the report
-    return _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref_index, mass, episode_steps,
-                         p, p_index, p_c, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards,
-                         terminated, truncated, slack, clipped, codes, record, log_state, log64, log32, rows, xs, vs,
-                         status, start, end, Ps, Pds, ropes, rope)
+    n_ended = _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref_index, mass,
+                            episode_steps, p, p_index, p_c, actuated, settings_c, limit_c, low_c, high_c, obs, info,
+                            rewards, terminated, truncated, slack, clipped, codes, record, log_state, log64, log32,
+                            rows, xs, vs, status, start, end, Ps, Pds, ropes, rope)
+    if info_out.shape[0] > 0:
+        _copy_out(c0, c1, obs, info, obs_out, info_out)
+    return n_ended
 
 
 @njit(**ENV_NO_REFCOUNT_OPTIONS)
