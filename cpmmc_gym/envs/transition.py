@@ -516,13 +516,16 @@ def _step_chunk(c, n, actions, state, k, trial, pending, dist, dist_index, ref, 
     start = np.empty((N_MOTION, m if rope is None else 1))  # the rigid report's load motion at the step's start
     end = np.empty((N_MOTION, m))
     ropes = np.empty((N_ROPE_ROWS, 3, 1 if rope is None else m))  # the elastic plant's rope record
+    # the chunk kernels get views ([:, :], numba's 'A' layout), as the models' batch steps pass them
+    # (integrator.rk4_step_soa, elastic_batch.elastic_step_soa): one compiled variant of each serves both
     if rope is None:
         # the load's motion at the step's start and end, for the report: vectorised over the chunk as well
         load_motion_chunk(xs, vs, kcs, actuated, start, motion)
-        rk4_chunk(xs, vs, taus, ds, ms, kcs, status, actuated, h, n_sub, block)
+        rk4_chunk(xs[:, :], vs[:, :], taus[:, :], ds[:, :, :], ms, kcs, status, actuated, h, n_sub, block)
         load_motion_chunk(xs, vs, kcs, actuated, end, motion)
     else:
-        elastic_chunk(xs, vs, Ps, Pds, taus, ds, ms, kcs, rope, status, actuated, h, n_sub, ropes, block)
+        elastic_chunk(xs[:, :], vs[:, :], Ps[:, :], Pds[:, :], taus[:, :], ds[:, :, :], ms, kcs, rope, status,
+                      actuated, h, n_sub, ropes[:, :, :], block)
         for i in range(c0, c1):  # a failed step goes back to its start (elastic_restore): the tips there
             col = i - c0
             if status[col] > 0:
