@@ -45,9 +45,16 @@ ENV_INLINE_OPTIONS = dict(inline="always", **ENV_JIT_OPTIONS)
 #: made an array, or received a new one from a callee, would leak it.  (``_nrt`` is numba's own option
 #: for this, a private one: its name starts with an underscore.)
 ENV_NO_REFCOUNT_OPTIONS = dict(_nrt=False, **ENV_JIT_OPTIONS)
+#: :data:`ENV_NO_REFCOUNT_OPTIONS`, inlined by LLVM where called (``forceinline``): compiled once, where
+#: numba's own inlining (:data:`ENV_INLINE_OPTIONS`) types and inlines the callee again at every call,
+#: seconds of compilation in a caller that writes out many calls (the observation's per-entry helpers).
+#: Pass a callee's index as ``np.int64(j)``, not a literal: numba compiles one variant per literal value,
+#: and LLVM folds the index back into a constant once it has inlined the callee.
+ENV_LLVM_INLINE_OPTIONS = dict(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
 
 __all__ = [
     "ENV_INLINE_OPTIONS",
+    "ENV_LLVM_INLINE_OPTIONS",
     "ENV_NO_REFCOUNT_OPTIONS",
     "packed",
     "width",

@@ -46,7 +46,7 @@ from ..closed_form import load_motion, rk4_substep
 from ..elastic import control_step, rope_state
 from ..finite import is_finite
 from ..status import NON_FINITE, OK
-from .layouts import ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, ENV_NO_REFCOUNT_OPTIONS
+from .layouts import ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, ENV_LLVM_INLINE_OPTIONS, ENV_NO_REFCOUNT_OPTIONS
 
 NAN3 = (math.nan, math.nan, math.nan)
 ZERO3 = (0.0, 0.0, 0.0)
@@ -116,7 +116,7 @@ def rigid_plant_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, k, ac
 
 # inlined by LLVM into the per-env loops (as elastic_restore and elastic_report): as a call, its tuples in
 # and out (some 90 doubles) went through memory for every env and step
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def rigid_report(x, v, tau, dist, t, row0, n_substeps, x1, v1, code, start, end, actuated):
     """The rigid plant's report of a step, given the load's motion at its start and end.
 
@@ -193,7 +193,7 @@ def elastic_plant_step(x, v, P, Pd, tau, dist_k, mass, h, n_substeps, k, e, actu
     return elastic_report(d0, step, tips, headings)
 
 
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def elastic_restore(x, v, P, Pd, step, mass, k, e, actuated):
     """The control step's result (the tuple of :func:`cpmmc_gym.elastic.control_step`), or, if it failed
     (a non-finite state, a paid-out length <= 0, a cylinder out of range), the step's start (x, v, P, Pd)
@@ -208,7 +208,7 @@ def elastic_restore(x, v, P, Pd, step, mass, k, e, actuated):
     return x1, v1, P1, Pd1, code, tn, dl, peak, snaps
 
 
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def elastic_report(d0, step, tips, headings):
     """The elastic plant's :func:`rigid_plant_report` tuple of a step (:func:`elastic_restore`'s ``step``).
 

@@ -31,7 +31,7 @@ from .layouts import (
     C_SLEWING_TRACKING_SCALE,
     C_W_TRACK,
     ENV_INLINE_OPTIONS,
-    ENV_NO_REFCOUNT_OPTIONS,
+    ENV_LLVM_INLINE_OPTIONS,
     observation_widths,
     reference_widths,
 )
@@ -71,11 +71,9 @@ def apply_action(actions, i, action_limit, actuated):
     return (u0, u1, u2, u3, u4, u5, u6, u7, u8), clipped
 
 
-# the per-entry helpers below are compiled once each and inlined by LLVM (forceinline), their index an
-# np.int64: numba's own inlining (inline="always") types and inlines the callee again at every call, which
-# cost seconds of compilation in the written-out callers (observe, apply_action), and a literal index
-# would compile a variant per value
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+# the per-entry helpers below: compiled once and inlined by LLVM, their index an np.int64
+# (layouts.ENV_LLVM_INLINE_OPTIONS says why)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def _clip(actions, i, j, action_limit):
     """Entry j of action row i clipped to +-action_limit[j], and whether it was clipped."""
     a = float(actions[i, j])
@@ -83,7 +81,7 @@ def _clip(actions, i, j, action_limit):
     return u, u != a
 
 
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def _put(obs, i, col, val, obs_low, obs_high, clip) -> bool:
     """Write one observation entry (clipped into its bounds, non-finite -> 0, with ``clip``); True if out of bounds."""
     if not clip:
@@ -95,7 +93,7 @@ def _put(obs, i, col, val, obs_low, obs_high, clip) -> bool:
     return not ((lo <= val) & (val <= hi))
 
 
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def _put_joint(obs, i, j, dof, x_j, v_j, ref, r, kk, obs_low, obs_high, clip) -> bool:
     """The four observation entries of joint j: e = q_d - q, e_dot, q, q_dot.  True if one is out of bounds."""
     oob = _put(obs, i, j, ref[r, kk, j] - x_j, obs_low, obs_high, clip)
@@ -105,7 +103,7 @@ def _put_joint(obs, i, j, dof, x_j, v_j, ref, r, kk, obs_low, obs_high, clip) ->
     return oob
 
 
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     """Write env i's observation (:func:`layouts.observation_layout`) against row ``kk`` of reference table ``r``.
 
@@ -141,14 +139,14 @@ def observe(x, v, P, Pd, ref, r, kk, obs, i, obs_low, obs_high, actuated, clip):
     return math.sqrt(e2), oob
 
 
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def _effort_term(tau_j, action_limit, j, total):
     """``total + (tau_j / action_limit[j])^2``."""
     a = tau_j / action_limit[j]
     return total + a * a
 
 
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def terminate_and_reward(code, err, slew_err, out_of_bounds, P, tau, lateral, min_tension, rope_slack, settings,
                          action_limit, actuated):
     """Termination and reward of a step the plant has just taken (``docs/model.md`` s. 7-8).

@@ -62,7 +62,8 @@ from ..params import IDX_ROPE_EA
 from ..finite import is_finite
 from ..status import INVALID_ACTION, OK
 from .layouts import (
-    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, ENV_NO_REFCOUNT_OPTIONS,
+    C_DT, C_MIN_TENSION, C_N_SUBSTEPS, ENV_INLINE_OPTIONS, ENV_JIT_OPTIONS, ENV_LLVM_INLINE_OPTIONS,
+    ENV_NO_REFCOUNT_OPTIONS,
     I_EPISODE_MAX_LOAD_ERROR, I_PAYLOAD_MASS, I_T, I_TENSION_MARGIN, S_CLIPPED, S_CODE, S_LOAD_ERROR, S_MAX_LATERAL,
     S_MIN_TENSION, S_R_EFFORT, S_R_LATERAL, S_R_SLEWING, S_R_TRACK, S_REWARD, S_ROPE_SLACK, S_SLACK,
     info_record_widths, reference_widths,
@@ -220,7 +221,7 @@ def env_step_one(i, actions, state, ki, dist, t, ref, r, mass, k, actuated, sett
                           rope is not None)
 
 
-@njit(forceinline=True, **ENV_NO_REFCOUNT_OPTIONS)
+@njit(**ENV_LLVM_INLINE_OPTIONS)
 def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, settings, action_limit, obs_low,
                    obs_high, obs, info, max_load_error_before, record, log_state, log64, log32, elastic):
     """Everything env i reports of its step k -> k + 1 once its plant has stepped.  Returns the code.
@@ -480,7 +481,7 @@ def _step_chunk(c, n, actions, state, k, trial, pending, dist, dist_index, ref, 
     ``block_scratch[c]`` and ``motion_scratch[c]`` are the chunk's block
     scratches.  One function from the threaded loop down to the chunk
     kernels: numba optimises the code of every callee again in each library
-    that links it, so each level of calls between them cost seconds of
+    that links it, so each level of calls between them costs seconds of
     compilation.
     """
     c0 = c * CHUNK
