@@ -87,10 +87,11 @@ def _put(obs, i, col, val, obs_low, obs_high, clip) -> bool:
     if not clip:
         obs[i, col] = val
         return False
-    lo = obs_low[col]
-    hi = obs_high[col]
-    obs[i, col] = min(max(val, lo), hi) if is_finite(val) else 0.0
-    return not ((lo <= val) & (val <= hi))
+    clipped = min(max(val, obs_low[col]), obs_high[col])  # NaN stays NaN (numba's max and min are selects)
+    obs[i, col] = clipped if is_finite(val) else 0.0
+    # out of bounds iff clipping changed it, NaN included: the bounds need not stay live for a compare later,
+    # which spilled them to the stack for every entry
+    return clipped != val
 
 
 @njit(**ENV_LLVM_INLINE_OPTIONS)
