@@ -19,6 +19,11 @@ summarised by the median over repeats:
   and with ``copy=False``, and at N = 16 (the size of this project's SB3
   trainings, ``copy=True``), interleaved with the single env again, so that
   the ratio vector / single is measured in the same conditions;
+* the vector env at N = 1024 **staggered**: its envs' trials spread over
+  the trial period in 16 groups (:meth:`VectorBench._stagger`), so that
+  neighbouring envs are at different steps and a sixteenth of them ends
+  every few steps, as in an RL training's envs (the other rows start and
+  end all envs together);
 * the elastic plant (``cable="elastic"``, issue 10): the single env in this
   process and the vector env at N = 1024 in each child, beside the rigid ones.
 
@@ -65,6 +70,8 @@ TARGET_VECTOR_OVER_SINGLE = 20.0
 TARGET_ELASTIC_OVER_IDP = 1.0
 TARGET_ELASTIC_VECTOR_OVER_RIGID = 0.5
 ELASTIC_VECTOR_N = 1024
+#: the staggered vector env's groups of trial phases (:meth:`VectorBench._stagger`)
+STAGGER_GROUPS = 16
 
 
 class SingleBench:
@@ -92,7 +99,7 @@ class SingleBench:
 class VectorBench:
     """Steps the native vector env (NEXT_STEP autoreset) with a constant action."""
 
-    def __init__(self, name: str, num_envs: int, copy: bool = True, **kwargs):
+    def __init__(self, name: str, num_envs: int, copy: bool = True, staggered: bool = False, **kwargs):
         self.name = name
         self.env = gym.make_vec("CPMMC-v0", num_envs=num_envs, vectorization_mode="vector_entry_point",
                                 record_log=True, copy=copy, **kwargs)
@@ -102,6 +109,19 @@ class VectorBench:
         self.action = np.ascontiguousarray(np.tile(G, (num_envs, 1)))
         self.envs_per_step = num_envs
         self.period = self._trial_period()
+        if staggered:
+            self._stagger()
+
+    def _stagger(self) -> None:
+        """Spread the envs' trials over the trial period: STAGGER_GROUPS groups (env i in group i mod G), each
+        restarted period / G steps after the one before, so that neighbouring envs are at different steps
+        and a G-th of the envs ends every period / G steps, as in an RL training's envs."""
+        u = self.env.unwrapped
+        idx = np.arange(self.env.num_envs)
+        for g in range(STAGGER_GROUPS):
+            for _ in range(self.period // STAGGER_GROUPS):
+                self.env.step(self.action)
+            u.reset_envs(idx % STAGGER_GROUPS == g)
 
     def _trial_period(self) -> int:
         """Steps from one end of the trials to the next (all envs start together and end together here)."""
@@ -183,6 +203,7 @@ def vector_child(repeats: int, block: float) -> dict:
     for n in VECTOR_N:
         benches.append(VectorBench(f"vector N={n}", n))
         benches.append(VectorBench(f"vector N={n} copy=False", n, copy=False))
+    benches.append(VectorBench("vector N=1024 staggered", 1024, staggered=True))
     benches.append(VectorBench(f"vector N={SMALL_VECTOR_N}", SMALL_VECTOR_N))
     benches.append(VectorBench(f"elastic vector N={ELASTIC_VECTOR_N}", ELASTIC_VECTOR_N, cable="elastic"))
     rates = measure(benches, repeats, block)
@@ -260,6 +281,7 @@ def main(argv=None) -> dict:
         ratios[f"vector N={SMALL_VECTOR_N} / single, {t} thread(s)"] = rv[f"vector N={SMALL_VECTOR_N}"] / single
         ratios[f"vector N=1024 [M env-steps/s], {t} thread(s) (target >= {TARGET_VECTOR_RATE / 1e6:g})"] = (
             rv["vector N=1024"] / 1e6)
+        ratios[f"vector N=1024 staggered [M env-steps/s], {t} thread(s)"] = rv["vector N=1024 staggered"] / 1e6
         ratios[f"elastic vector N={ELASTIC_VECTOR_N} / rigid vector, {t} thread(s) "
                f"(target >= {TARGET_ELASTIC_VECTOR_OVER_RIGID})"] = (
             rv[f"elastic vector N={ELASTIC_VECTOR_N}"] / rv[f"vector N={ELASTIC_VECTOR_N}"])

@@ -52,7 +52,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import literally, njit, prange
 
 from ..closed_form import N_CONST, plant_constants, store_column
 from ..elastic import N_ROPE_ROWS, ROPE_PEAK_TENSION, ROPE_SNAPS, ROPE_STRETCH, ROPE_TENSION, rope_constants
@@ -73,7 +73,8 @@ from .plant import (
     rigid_integrate, rigid_load_state, rigid_plant_report, rigid_report,
 )
 from .task import action_is_finite, apply_action, observe, terminate_and_reward
-from .tuples import mul9, put_column, put_row, put_row3
+from .streaming import log_store3, store_fence
+from .tuples import mul9, put_column, put_row
 
 #: envs per chunk of the vector kernels: one thread's unit of work, integrated together by the chunk kernel
 CHUNK = 64
@@ -133,8 +134,7 @@ def _write_desired(info, i, ref, r, kk, dof):
 
 # ------------------------------------------------------------------ one env
 @njit(**ENV_NO_REFCOUNT_OPTIONS)
-def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_high, info, record, log_state, k,
-                  rope=None):
+def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_high, info, k, rope=None):
     """Start env i's trial from row 0 of reference table ``r``.  Returns the plant's status of the initial state.
 
     Rigid: q(0) = q_d(0), q_dot(0) = q_d_dot(0).  Elastic (``rope`` not
@@ -142,8 +142,9 @@ def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_
     stretch under the rigid plant's tension (:func:`plant.elastic_initial_stretch`),
     P, P_dot = P_d, P_d_dot.  Fills the float32 observation (as it is,
     unclipped), the info record (no forces: the step record is 0 but for
-    the load error |P_d(0) - P(0)|; t = 0, the episode's max load error 0) and,
-    with ``record``, row 0 of the trial log.  ``k`` are the plant constants.
+    the load error |P_d(0) - P(0)|; t = 0, the episode's max load error 0);
+    the kernels copy row 0 of the trial log from it (:func:`_log_state_row`).
+    ``k`` are the plant constants.
     """
     dof = 9 if actuated else 6
     rw = reference_widths(dof)
@@ -180,15 +181,12 @@ def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_
     info[i, o_extra + I_PAYLOAD_MASS] = mass
     info[i, o_extra + I_EPISODE_MAX_LOAD_ERROR] = 0.0
     info[i, o_extra + I_TENSION_MARGIN] = -settings[C_MIN_TENSION]
-    if record:
-        for j in range(2 * dof + 3):
-            log_state[0, i, j] = info[i, o_state + j]
     return code
 
 
 @njit(**ENV_NO_REFCOUNT_OPTIONS)
 def env_step_one(i, actions, state, ki, dist, t, ref, r, mass, k, actuated, settings, action_limit, obs_low,
-                 obs_high, obs, info, max_load_error_before, record, log_state, log64, log32, dist_k, rope=None):
+                 obs_high, obs, info, max_load_error_before, dist_k, rope=None):
     """Step k -> k + 1 of env i and report on it.  Returns the code.
 
     ``actions`` (N, dof) raw (float32 or float64): row i is clipped to
@@ -217,13 +215,12 @@ def env_step_one(i, actions, state, ki, dist, t, ref, r, mass, k, actuated, sett
         res = elastic_plant_step(x, v, _load_column(state, 0, i, dof), _load_column(state, 1, i, dof), tau, dist_k,
                                  mass, settings[C_DT] / n_sub, n_sub, k, rope_constants(rope), actuated)
     return env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, settings, action_limit,
-                          obs_low, obs_high, obs, info, max_load_error_before, record, log_state, log64, log32,
-                          rope is not None)
+                          obs_low, obs_high, obs, info, max_load_error_before, rope is not None)
 
 
 @njit(**ENV_LLVM_INLINE_OPTIONS)
 def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, settings, action_limit, obs_low,
-                   obs_high, obs, info, max_load_error_before, record, log_state, log64, log32, elastic):
+                   obs_high, obs, info, max_load_error_before, elastic):
     """Everything env i reports of its step k -> k + 1 once its plant has stepped.  Returns the code.
 
     ``res`` is the plant's report (:func:`plant.rigid_plant_report`), ``v``
@@ -236,7 +233,8 @@ def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, s
     reported is NaN.  Fills env i's info record (state record, step record,
     the desired state at k + 1, t_{k+1}, the payload mass, the episode's
     running max load error from ``max_load_error_before``, the tension
-    margin) and, with ``record``, its trial log's rows: state k + 1, step k.
+    margin).  The kernels copy the trial log's rows of the step (state k + 1,
+    step k) from it (:func:`_log_state_row`, :func:`_log_step_rows`).
     """
     dof = 9 if actuated else 6
     x1, v1, P1, Pd1, code, d0, tension, lateral, tmin, lat_max, rope_slack, stretch, peak, snaps = res
@@ -282,24 +280,47 @@ def env_report_one(i, res, v, tau, clipped, state, ki, ref, r, mass, actuated, s
         max(max_load_error_before, err) if is_finite(err) else max_load_error_before
     )
     info[i, o_extra + I_TENSION_MARGIN] = tmin - settings[C_MIN_TENSION]
-    # --- the trial log
-    if record:
-        for j in range(2 * dof + 3):
-            log_state[kk, i, j] = info[i, j]
-        put_row3(log64, ki, i, 0, tau, actuated)
-        put_row3(log64, ki, i, dof, d0, actuated)
-        put_row3(log64, ki, i, 2 * dof + 3, power, actuated)
-        for c in range(3):
-            log64[ki, i, 2 * dof + c] = tension[c]
-            log32[ki, i, c] = lateral[c]
-        log64[ki, i, 3 * dof + 3] = reward
-        log32[ki, i, 3] = 1.0 if slack else 0.0
-        if elastic:
-            for c in range(3):
-                log64[ki, i, 3 * dof + 4 + c] = stretch[c]
-                log64[ki, i, 3 * dof + 7 + c] = peak[c]
-                log32[ki, i, 4 + c] = snaps[c]
     return code
+
+
+# ------------------------------------------------------------------ the trial log, from the info record
+@njit(**ENV_LLVM_INLINE_OPTIONS)
+def _log_state_row(i, kk, info, log_state, dof, stream):
+    """Row ``kk`` of env i's state log: its info record's state record (q, q_dot, P).
+
+    ``stream`` (a literal; one compiled variant each): streaming stores (:mod:`.streaming`; the vector env)
+    or plain ones (the single env).
+    """
+    literally(stream)  # a constant in each variant: a run-time flag kept a branch at every store
+    for j in range(2 * dof + 3):
+        log_store3(log_state, kk, i, j, info[i, j], stream)
+
+
+@njit(**ENV_LLVM_INLINE_OPTIONS)
+def _log_step_rows(i, ki, info, log64, log32, actuated, elastic, stream):
+    """Row ``ki`` of env i's step logs (:func:`~layouts.log_step64_layout`, :func:`~layouts.log_step32_layout`):
+    the fields of its info record's step record (tau, disturbance, tensions, powers, reward; lateral
+    forces and slack in float32; on the elastic plant the rope record).  ``stream`` as :func:`_log_state_row`.
+
+    The log's columns are the info record's fields, copied, so that each value has one definition.
+    """
+    literally(stream)
+    dof = 9 if actuated else 6
+    _, o_step, _, _, o_rope = info_offsets(dof)
+    o_sc = o_step + 3 * dof + 6
+    for j in range(2 * dof + 3):  # tau, the disturbance at the start, the tensions
+        log_store3(log64, ki, i, j, info[i, o_step + j], stream)
+    for j in range(dof):  # the actuator powers
+        log_store3(log64, ki, i, 2 * dof + 3 + j, info[i, o_step + 2 * dof + 6 + j], stream)
+    log_store3(log64, ki, i, 3 * dof + 3, info[i, o_sc + S_REWARD], stream)
+    for c in range(3):
+        log_store3(log32, ki, i, c, info[i, o_step + 2 * dof + 3 + c], stream)  # lateral forces
+    log_store3(log32, ki, i, 3, info[i, o_sc + S_SLACK], stream)
+    if elastic:
+        for c in range(3):
+            log_store3(log64, ki, i, 3 * dof + 4 + c, info[i, o_rope + c], stream)  # rope stretch
+            log_store3(log64, ki, i, 3 * dof + 7 + c, info[i, o_rope + 3 + c], stream)  # peak tension
+            log_store3(log32, ki, i, 4 + c, info[i, o_rope + 6 + c], stream)  # snaps
 
 
 # ------------------------------------------------------------------ the single env: a batch of one
@@ -316,11 +337,14 @@ def env_reset_kernel(state, ref, mass, p, actuated, settings, obs, obs_low, obs_
     ``info_row`` (info record,), ``log_state`` (K + 1, 1, .).  Returns the plant's status."""
     # env 0 of table 0 as int64, not literal 0s: the vector env's env_reset_one specialization, compiled once
     zero = np.int64(0)
-    return env_reset_one(
+    info = info_row.reshape((1, info_row.shape[0]))
+    code = env_reset_one(
         zero, state.reshape((2, state.shape[1], 1)), ref.reshape((1, ref.shape[0], ref.shape[1])), zero, mass, actuated,
-        settings, obs.reshape((1, obs.shape[0])), obs_low, obs_high, info_row.reshape((1, info_row.shape[0])),
-        record, log_state, plant_constants(p), rope,
+        settings, obs.reshape((1, obs.shape[0])), obs_low, obs_high, info, plant_constants(p), rope,
     )
+    if record:
+        _log_state_row(zero, zero, info, log_state, 9 if actuated else 6, False)
+    return code
 
 
 @njit(**ENV_JIT_OPTIONS)
@@ -334,13 +358,17 @@ def env_step_kernel(state, action, k, dist, ref, mass, p, actuated, settings, ac
     """
     dof = 9 if actuated else 6
     zero = np.int64(0)  # env 0 of tables 0, not literal 0s (as env_reset_kernel)
-    return env_step_one(
+    info = info_row.reshape((1, info_row.shape[0]))
+    code = env_step_one(
         zero, action.reshape((1, action.shape[0])), state.reshape((2, state.shape[1], 1)), k,
         dist.reshape((1, dist.shape[0], dist.shape[1])), zero, ref.reshape((1, ref.shape[0], ref.shape[1])), zero, mass,
         plant_constants(p), actuated, settings, action_limit, obs_low, obs_high, obs.reshape((1, obs.shape[0])),
-        info_row.reshape((1, info_row.shape[0])), max_load_error_before, record, log_state, log64, log32,
-        _working_dist(settings, dof), rope,
+        info, max_load_error_before, _working_dist(settings, dof), rope,
     )
+    if record and code != INVALID_ACTION:  # an invalid action changed nothing
+        _log_state_row(zero, np.int64(k + 1), info, log_state, dof, False)
+        _log_step_rows(zero, np.int64(k), info, log64, log32, actuated, rope is not None, False)
+    return code
 
 
 # ------------------------------------------------------------------ the vector env
@@ -377,10 +405,13 @@ def vector_reset_kernel(mask, state, k, trial, ref, ref_index, mass, p, p_index,
         if mask[i]:
             _copy_row(p, p_index[i], p_c)
             code = env_reset_one(i, state, ref, ref_index[i], mass[i], actuated, settings_c, obs, obs_low,
-                                 obs_high, info, record, log_state, plant_constants(p_c), rope)
+                                 obs_high, info, plant_constants(p_c), rope)
+            if record:
+                _log_state_row(i, np.int64(0), info, log_state, 9 if actuated else 6, True)
             bad += code != OK
             trial[i] += 1
             k[i] = 0
+    store_fence()  # the streamed log rows, visible to the threads of the metrics kernel (streaming.py)
     return bad
 
 
@@ -500,8 +531,7 @@ def _step_chunk(c, n, actions, state, k, trial, pending, dist, dist_index, ref, 
     shared = p.shape[0] == 1
     p_c = _thread_copy(p[0])
     _restart_chunk(c0, c1, state, k, trial, pending, ref, ref_index, mass, p, p_index, p_c, actuated, settings_c,
-                   obs, low_c, high_c, info, rewards, terminated, truncated, slack, clipped, codes, record,
-                   log_state, rope)
+                   obs, low_c, high_c, info, rewards, terminated, truncated, slack, clipped, codes, rope)
     # --- the chunk's states as structure of arrays, integrated together (both plants)
     xs = np.zeros((9, m))
     vs = np.zeros((9, m))
@@ -536,17 +566,35 @@ def _step_chunk(c, n, actions, state, k, trial, pending, dist, dist_index, ref, 
         load_motion_chunk(xs, vs, kcs, actuated, end, motion)  # the tips and headings of the report
     n_ended = _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref_index, mass,
                             episode_steps, p, p_index, p_c, actuated, settings_c, limit_c, low_c, high_c, obs, info,
-                            rewards, terminated, truncated, slack, clipped, codes, record, log_state, log64, log32,
-                            rows, xs, vs, status, start, end, Ps, Pds, ropes, rope)
+                            rewards, terminated, truncated, slack, clipped, codes, rows, xs, vs, status, start, end, Ps,
+                            Pds, ropes, rope)
+    if record:
+        _log_chunk(c0, c1, k, info, log_state, log64, log32, actuated, rope is not None)
     if info_out.shape[0] > 0:
         _copy_out(c0, c1, obs, info, obs_out, info_out)
     return n_ended
 
 
 @njit(**ENV_NO_REFCOUNT_OPTIONS)
+def _log_chunk(c0, c1, k, info, log_state, log64, log32, actuated, elastic):
+    """The trial-log rows of envs c0 .. c1 - 1 from their info records, as streaming stores: the state row k
+    (an env that restarted: k = 0) and, for an env that stepped (k >= 1), the step rows k - 1.
+
+    After the chunk's reports, in a loop of their own, so that the streaming stores meet no load of a
+    report (streaming.py).  Ends with the fence that makes them visible to the other threads.
+    """
+    dof = 9 if actuated else 6
+    for i in range(c0, c1):
+        kk = k[i]
+        _log_state_row(i, kk, info, log_state, dof, True)
+        if kk > 0:
+            _log_step_rows(i, kk - 1, info, log64, log32, actuated, elastic, True)
+    store_fence()
+
+
+@njit(**ENV_NO_REFCOUNT_OPTIONS)
 def _restart_chunk(c0, c1, state, k, trial, pending, ref, ref_index, mass, p, p_index, p_c, actuated, settings, obs,
-                   obs_low, obs_high, info, rewards, terminated, truncated, slack, clipped, codes, record, log_state,
-                   rope):
+                   obs_low, obs_high, info, rewards, terminated, truncated, slack, clipped, codes, rope):
     """The envs of c0 .. c1 - 1 that ended on the previous step start their next trial (:func:`env_reset_one`).
 
     ``p_c`` is the thread's copy of a parameter row (overwritten here when the envs' plants differ).
@@ -558,7 +606,7 @@ def _restart_chunk(c0, c1, state, k, trial, pending, ref, ref_index, mass, p, p_
                 _copy_row(p, p_index[i], p_c)
                 kc = plant_constants(p_c)
             env_reset_one(i, state, ref, ref_index[i], mass[i], actuated, settings, obs, obs_low, obs_high, info,
-                          record, log_state, kc, rope)
+                          kc, rope)
             trial[i] += 1
             k[i] = 0
             rewards[i] = 0.0
@@ -615,8 +663,7 @@ def _gather_chunk(c0, c1, actions, state, k, pending, dist, dist_index, mass, p,
 @njit(**ENV_NO_REFCOUNT_OPTIONS)
 def _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref_index, mass, episode_steps, p,
                   p_index, p_c, actuated, settings, action_limit, obs_low, obs_high, obs, info, rewards, terminated,
-                  truncated, slack, clipped, codes, record, log_state, log64, log32, rows, xs, vs, status, start, end,
-                  Ps, Pds, ropes, rope):
+                  truncated, slack, clipped, codes, rows, xs, vs, status, start, end, Ps, Pds, ropes, rope):
     """Each env of c0 .. c1 - 1 reports its step (:func:`env_report_one`) from the chunk kernels' results.
 
     Rigid: :func:`plant.rigid_report` from the integrated state (``xs``,
@@ -669,8 +716,7 @@ def _report_chunk(c0, c1, actions, state, k, pending, dist, dist_index, ref, ref
             res = elastic_report(dist_sample(dist, dist_index[i], rows * ki, actuated), restored, motion[2],
                                  motion[3])
         code = env_report_one(i, res, v, tau, clip, state, ki, ref, ref_index[i], mass[i], actuated, settings,
-                              action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], record, log_state,
-                              log64, log32, rope is not None)
+                              action_limit, obs_low, obs_high, obs, info, info[i, i_max_err], rope is not None)
         k[i] = ki + 1
         rewards[i] = info[i, o_sc + S_REWARD]
         codes[i] = code
