@@ -481,3 +481,35 @@ def test_copy_false_returns_the_envs_own_buffers_and_the_same_numbers():
     b.step(G)
     assert np.shares_memory(kept, b.step(G)[0])  # copy=False: the same buffer, overwritten by every step
     assert not np.shares_memory(ra[0], a.step(G)[0])
+
+
+@pytest.mark.parametrize("cable", ["rigid", "elastic"])
+def test_trial_metrics_are_the_metrics_of_their_logs_when_envs_end_apart(cable):
+    """Envs that end at different steps, in groups and alone: each env's ``trial_metrics`` equal
+    ``trial_metrics`` of its ``trial_log``, exactly.  The vector env summarises the rows its logs view (a
+    copy per group of envs that ended together), not the buffers; this checks it reads the right ones."""
+    from cpmmc_gym.metrics import trial_metrics
+
+    n = 130  # more than one chunk of the step kernel: its threaded loop
+    venv = make_vec(n, duration=0.2, cable=cable, payload_mass_range=(3000.0, 4000.0))  # a load per env
+    u = venv.unwrapped
+    venv.reset(seed=1)
+    hold = np.tile(u.model.gravity_vector(u.joint_reference.q[0]), (n, 1))
+    for g in range(4):  # four groups of trial phases, then env 5 alone in a fifth
+        for _ in range(3):
+            venv.step(hold)
+        u.reset_envs(np.arange(n) % 4 == g)
+    venv.step(hold)
+    u.reset_envs(np.arange(n) == 5)
+    seen, sizes = 0, []
+    for _ in range(60):
+        _, _, term, trunc, info = venv.step(hold)
+        ended = np.flatnonzero(info.get("_trial_metrics", np.zeros(n, bool)))
+        assert set(ended) == set(np.flatnonzero(term | trunc))
+        for i in ended:
+            assert info["trial_metrics"][i] == trial_metrics(info["trial_log"][i], u.dt), i
+        seen += ended.size
+        if ended.size:
+            sizes.append(ended.size)
+    # every env ended twice or more, at the steps of its group: groups of about n / 4 and env 5 alone
+    assert seen >= 2 * n and len(sizes) >= 10 and min(sizes) == 1 and max(sizes) < n

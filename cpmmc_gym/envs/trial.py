@@ -515,7 +515,7 @@ ONE_ENV = np.zeros(1, dtype=np.int64)
 def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarray, log32: np.ndarray,
                      envs: np.ndarray, k: np.ndarray, termination_reasons, trials, payload_masses,
                      ref_tables=None, plant_masses=None, times: np.ndarray | None = None,
-                     extras=None, give_buffers: bool = False) -> list[TrialLog]:
+                     extras=None, give_buffers: bool = False, rows_out: list | None = None) -> list[TrialLog]:
     """The :class:`TrialLog` of the trials of the envs ``envs`` from their log buffers, env ``envs[j]`` up to
     step ``k[j]``.  One implementation for the single and the vector env.
 
@@ -542,6 +542,12 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
         The caller gives the buffers to the logs and writes into them no more (the vector env, when all
         its envs end at the same step, goes on in spare buffers): the logs view the buffers' rows instead
         of a copy of them.
+    rows_out : list, optional
+        Receives, per group of envs that ended at the same step, ``(positions, k, log_state, log64,
+        log32)``: the group's positions in ``envs``, its step and the arrays its logs view, time major
+        ((k + 1, m, .), (k, m, .); writable, typed as the buffers), so that the metrics can read the
+        group's rows where they lie side by side and just passed through the cache, not scattered
+        over the buffers again (the vector env).
 
     Returns
     -------
@@ -572,8 +578,10 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
     logs = [None] * envs.size
     for kk, group in groups.items():
         rows = envs[group]
-        ls, lp, l32 = (_rows_copy(buf, rows, n, give_buffers)
-                       for buf, n in ((log_state, kk + 1), (log64, kk), (log32, kk)))
+        bases = [_rows_copy(buf, rows, n, give_buffers) for buf, n in ((log_state, kk + 1), (log64, kk), (log32, kk))]
+        if rows_out is not None:
+            rows_out.append((group, kk, *bases))
+        ls, lp, l32 = (_read_only(b.transpose(1, 0, 2)) for b in bases)
         # each log's step arrays: (block, column) of the group's copied rows, viewed on first access
         from_rows = {"q": (ls, q), "qdot": (ls, qdot), "load_position": (ls, pos), "tau": (lp, tau),
                      "tau_disturbance": (lp, dist), "cable_tensions": (lp, tension), "lateral_forces": (l32, lateral),
@@ -621,15 +629,16 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 
 def _rows_copy(buffer: np.ndarray, rows: np.ndarray, n: int, given: bool = False) -> np.ndarray:
-    """A read-only copy of the first ``n`` steps of envs ``rows`` of a time-major (K, N, .) buffer, as an
-    (m, n, .) view (one env: a slice's copy, cheaper than fancy indexing).  A ``given`` buffer's rows of
-    all its envs are viewed, not copied."""
+    """A copy of the first ``n`` steps of envs ``rows`` of a time-major (K, N, .) buffer, time major
+    ((n, m, .), C-contiguous; one env: a slice's copy).  A ``given`` buffer's rows of all its envs are
+    viewed, not copied.  ``np.take`` along the env axis: the same values as ``buffer[:n, rows]``,
+    1.8x as fast for rows scattered over the buffer (a sixteenth of 1024 envs, from memory)."""
     if rows.size == 1 and not given:
         i = int(rows[0])
-        return _read_only(buffer[:n, i : i + 1].copy().transpose(1, 0, 2))
+        return buffer[:n, i : i + 1].copy()
     if rows.size == buffer.shape[1] and np.array_equal(rows, np.arange(rows.size)):  # all envs: one block
-        return _read_only((buffer[:n] if given else buffer[:n].copy()).transpose(1, 0, 2))
-    return _read_only(buffer[:n, rows].transpose(1, 0, 2))
+        return buffer[:n] if given else buffer[:n].copy()
+    return np.take(buffer[:n], rows, axis=1)
 
 
 def _rope_rows(setup: TrialSetup, lp: np.ndarray, l32: np.ndarray) -> dict:

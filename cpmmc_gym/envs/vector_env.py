@@ -505,15 +505,25 @@ class CPMMCVectorEnv(VectorEnv):
         # the task envs' logs view each trial's own table: the next trial overwrites the env's rows of self._ref
         # all envs ended at the same step: their logs get the buffers themselves, the next trials spare ones
         give = idx.size == self.num_envs and bool(np.all(k == k[0]))
+        groups = []  # the rows the logs view, per group of envs that ended at the same step
         logs = build_trial_logs(
             s, self._log_state, self._log64, self._log32, idx, k, self._reasons[idx], self._trial[idx],
             self._nominal_mass[idx], ref_tables=None if tasks is None else [t.ref_table for t in tasks],
             plant_masses=self._mass[idx], times=self._times,
             extras=None if tasks is None else [{"task": t.task.to_dict(), "task_index": t.index} for t in tasks],
-            give_buffers=give,
+            give_buffers=give, rows_out=groups,
         )
-        metrics = batch_metrics(s.log_columns, self.dt, idx, k + 1, k, self._log_state, self._log64, self._log32,
-                                self._ref, self._ref_index, self._mass[idx], threaded=True)
+        # each group's metrics from the rows its logs view: side by side and just read, where the buffers
+        # hold them a whole row of all envs apart (the same values)
+        metrics = [None] * idx.size
+        for positions, kk, ls, lp, l32 in groups:
+            envs = idx[positions]  # column j of the group's arrays is env envs[j] (given buffers: all, in order)
+            m = envs.size
+            group_metrics = batch_metrics(s.log_columns, self.dt, np.arange(m), np.full(m, kk + 1), np.full(m, kk),
+                                          ls, lp, l32, self._ref, self._ref_index[envs], self._mass[envs],
+                                          threaded=True)
+            for j, met in zip(positions, group_metrics):
+                metrics[j] = met
         log_arr = np.empty(self.num_envs, dtype=object)  # all None (np.full is slower)
         met_arr = np.empty(self.num_envs, dtype=object)
         for i, log, met in zip(idx.tolist(), logs, metrics):
