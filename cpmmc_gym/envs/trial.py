@@ -576,6 +576,9 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
                                                               "actuator_powers", "reward"))
     lateral, slack = s32["lateral_forces"], s32["slack"].start
     logs = [None] * envs.size
+    # Python lists: their items are ints, floats and strings already (a numpy item is converted at each access)
+    reasons, trial_numbers = list(termination_reasons), np.asarray(trials).tolist()
+    loads = np.asarray(payload_masses, dtype=float).tolist()
     for kk, group in groups.items():
         rows = envs[group]
         bases = [_rows_copy(buf, rows, n, give_buffers) for buf, n in ((log_state, kk + 1), (log64, kk), (log32, kk))]
@@ -608,9 +611,9 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
                 data["load_reference"] = ref["load_reference"]
                 if setup.elastic and "quasi_static_tensions" not in ropes:
                     data["quasi_static_tensions"] = _read_only(ref["quasi_static_tensions"] * float(masses[j]))
-            data["termination_reason"] = termination_reasons[j]
-            data["trial"] = int(trials[j])
-            data["payload_mass"] = float(payload_masses[j])
+            data["termination_reason"] = reasons[j]
+            data["trial"] = int(trial_numbers[j])
+            data["payload_mass"] = loads[j]
             if extras is not None and extras[j]:
                 data.update(extras[j])
             logs[j] = TrialLog(data, from_rows, n)

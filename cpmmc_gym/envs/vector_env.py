@@ -457,8 +457,10 @@ class CPMMCVectorEnv(VectorEnv):
         logs = None
         if n_ended:
             ended = self._pending
-            for i in np.flatnonzero(self._terminated):
-                self._reasons[i] = termination_reason(int(self._codes[i]))
+            done = np.flatnonzero(self._terminated)
+            codes = self._codes[done]
+            for code in np.unique(codes).tolist():  # one lookup per code, not per env (a thousand at a trial end)
+                self._reasons[done[codes == code]] = termination_reason(code)
             if self.record_log:
                 logs = self._trial_logs(ended)
         obs, infos = self._outputs(stepped=True, obs=obs_out, info=info_out)
