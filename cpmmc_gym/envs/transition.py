@@ -291,7 +291,7 @@ def _log_state_row(i, kk, info, log_state, dof, stream):
     ``stream`` (a literal; one compiled variant each): streaming stores (:mod:`.streaming`; the vector env)
     or plain ones (the single env).
     """
-    literally(stream)  # a constant in each variant: a run-time flag kept a branch at every store
+    literally(stream)  # one compiled variant per value, its stores all of one kind: no branch per store
     for j in range(2 * dof + 3):
         log_store3(log_state, kk, i, j, info[i, j], stream)
 
