@@ -486,12 +486,14 @@ def test_copy_false_returns_the_envs_own_buffers_and_the_same_numbers():
 @pytest.mark.parametrize("cable", ["rigid", "elastic"])
 def test_trial_metrics_are_the_metrics_of_their_logs_when_envs_end_apart(cable):
     """Envs that end at different steps, in groups and alone: each env's ``trial_metrics`` equal
-    ``trial_metrics`` of its ``trial_log``, exactly.  The vector env summarises the rows its logs view (a
-    copy per group of envs that ended together), not the buffers; this checks it reads the right ones."""
+    ``trial_metrics`` of its ``trial_log``, exactly.  The vector env summarises the rows its logs view when
+    the envs that end at a step started together (one group), else the buffers; this checks both read the
+    right rows."""
     from cpmmc_gym.metrics import trial_metrics
 
     n = 130  # more than one chunk of the step kernel: its threaded loop
-    venv = make_vec(n, duration=0.2, cable=cable, payload_mass_range=(3000.0, 4000.0))  # a load per env
+    # a load per env and a tight load-error limit: envs also end early, each at its own step
+    venv = make_vec(n, duration=0.2, cable=cable, payload_mass_range=(3000.0, 4000.0), max_load_error=0.02)
     u = venv.unwrapped
     venv.reset(seed=1)
     hold = np.tile(u.model.gravity_vector(u.joint_reference.q[0]), (n, 1))
@@ -501,8 +503,9 @@ def test_trial_metrics_are_the_metrics_of_their_logs_when_envs_end_apart(cable):
         u.reset_envs(np.arange(n) % 4 == g)
     venv.step(hold)
     u.reset_envs(np.arange(n) == 5)
-    seen, sizes = 0, []
+    seen, groups = 0, []
     for _ in range(60):
+        steps = u.step_index.copy()
         _, _, term, trunc, info = venv.step(hold)
         ended = np.flatnonzero(info.get("_trial_metrics", np.zeros(n, bool)))
         assert set(ended) == set(np.flatnonzero(term | trunc))
@@ -510,6 +513,6 @@ def test_trial_metrics_are_the_metrics_of_their_logs_when_envs_end_apart(cable):
             assert info["trial_metrics"][i] == trial_metrics(info["trial_log"][i], u.dt), i
         seen += ended.size
         if ended.size:
-            sizes.append(ended.size)
-    # every env ended twice or more, at the steps of its group: groups of about n / 4 and env 5 alone
-    assert seen >= 2 * n and len(sizes) >= 10 and min(sizes) == 1 and max(sizes) < n
+            groups.append(np.unique(steps[ended]).size)
+    # every env ended twice or more; some steps ended one group of envs, some several
+    assert seen >= 2 * n and min(groups) == 1 and max(groups) > 1

@@ -612,7 +612,7 @@ def build_trial_logs(setup: "TrialSetup", log_state: np.ndarray, log64: np.ndarr
                 if setup.elastic and "quasi_static_tensions" not in ropes:
                     data["quasi_static_tensions"] = _read_only(ref["quasi_static_tensions"] * float(masses[j]))
             data["termination_reason"] = reasons[j]
-            data["trial"] = int(trial_numbers[j])
+            data["trial"] = trial_numbers[j]
             data["payload_mass"] = loads[j]
             if extras is not None and extras[j]:
                 data.update(extras[j])

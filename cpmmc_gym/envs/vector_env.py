@@ -515,17 +515,18 @@ class CPMMCVectorEnv(VectorEnv):
             extras=None if tasks is None else [{"task": t.task.to_dict(), "task_index": t.index} for t in tasks],
             give_buffers=give, rows_out=groups,
         )
-        # each group's metrics from the rows its logs view: side by side and just read, where the buffers
-        # hold them a whole row of all envs apart (the same values)
-        metrics = [None] * idx.size
-        for positions, kk, ls, lp, l32 in groups:
-            envs = idx[positions]  # column j of the group's arrays is env envs[j] (given buffers: all, in order)
-            m = envs.size
-            group_metrics = batch_metrics(s.log_columns, self.dt, np.arange(m), np.full(m, kk + 1), np.full(m, kk),
-                                          ls, lp, l32, self._ref, self._ref_index[envs], self._mass[envs],
-                                          threaded=True)
-            for j, met in zip(positions, group_metrics):
-                metrics[j] = met
+        # one metrics call per trial end (a call costs about 25 us): with one group of envs that ended at the same
+        # step (all envs in step, or staggered in groups) on the rows its logs view, side by side and just read,
+        # where the buffers hold them a whole row of all envs apart; with several groups on the buffers (the same
+        # values either way)
+        if len(groups) == 1:
+            _, _, ls, lp, l32 = groups[0]
+            rows, ref_index = np.arange(idx.size), self._ref_index[idx]
+        else:
+            ls, lp, l32 = self._log_state, self._log64, self._log32
+            rows, ref_index = idx, self._ref_index
+        metrics = batch_metrics(s.log_columns, self.dt, rows, k + 1, k, ls, lp, l32, self._ref, ref_index,
+                                self._mass[idx], threaded=True)
         log_arr = np.empty(self.num_envs, dtype=object)  # all None (np.full is slower)
         met_arr = np.empty(self.num_envs, dtype=object)
         for i, log, met in zip(idx.tolist(), logs, metrics):
