@@ -169,7 +169,7 @@ def env_reset_one(i, state, ref, r, mass, actuated, settings, obs, obs_low, obs_
     _store_state(state, i, x, v, P, Pd, dof, rope is not None)
     # np.int64 / np.bool_: literal arguments would compile observe once per value (numba's Literal types)
     err, _ = observe(x, v, P, Pd, ref, r, np.int64(0), obs, i, obs_low, obs_high, actuated, np.bool_(False))
-    o_state, o_step, o_desired, o_extra, o_rope = info_offsets(dof)
+    _, o_step, o_desired, o_extra, o_rope = info_offsets(dof)
     _write_state_record(info, i, x, v, P, dof)
     for j in range(o_step, o_desired):
         info[i, j] = 0.0
@@ -323,6 +323,16 @@ def _log_step_rows(i, ki, info, log64, log32, actuated, elastic, stream):
             log_store3(log32, ki, i, 4 + c, info[i, o_rope + 6 + c], stream)  # snaps
 
 
+@njit(**ENV_LLVM_INLINE_OPTIONS)
+def _log_rows(i, kk, info, log_state, log64, log32, actuated, elastic, stream):
+    """Env i's trial-log rows at its step ``kk``, from its info record: the state row kk and, for kk >= 1
+    (a step, not a reset), the step rows kk - 1.  ``stream`` as :func:`_log_state_row`."""
+    literally(stream)
+    _log_state_row(i, kk, info, log_state, 9 if actuated else 6, stream)
+    if kk > 0:
+        _log_step_rows(i, kk - 1, info, log64, log32, actuated, elastic, stream)
+
+
 # ------------------------------------------------------------------ the single env: a batch of one
 @njit(**ENV_JIT_OPTIONS)
 def _working_dist(settings, dof):
@@ -366,8 +376,7 @@ def env_step_kernel(state, action, k, dist, ref, mass, p, actuated, settings, ac
         info, max_load_error_before, _working_dist(settings, dof), rope,
     )
     if record and code != INVALID_ACTION:  # an invalid action changed nothing
-        _log_state_row(zero, np.int64(k + 1), info, log_state, dof, False)
-        _log_step_rows(zero, np.int64(k), info, log64, log32, actuated, rope is not None, False)
+        _log_rows(zero, np.int64(k + 1), info, log_state, log64, log32, actuated, rope is not None, False)
     return code
 
 
@@ -583,12 +592,8 @@ def _log_chunk(c0, c1, k, info, log_state, log64, log32, actuated, elastic):
     After the chunk's reports, in a loop of their own, so that the streaming stores meet no load of a
     report (streaming.py).  Ends with the fence that makes them visible to the other threads.
     """
-    dof = 9 if actuated else 6
     for i in range(c0, c1):
-        kk = k[i]
-        _log_state_row(i, kk, info, log_state, dof, True)
-        if kk > 0:
-            _log_step_rows(i, kk - 1, info, log64, log32, actuated, elastic, True)
+        _log_rows(i, k[i], info, log_state, log64, log32, actuated, elastic, True)
     store_fence()
 
 
